@@ -1,0 +1,1 @@
+"""Operational modal analysis on plain arrays: spectra, FDD, peaks, damping, MAC, forcing lines."""

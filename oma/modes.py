@@ -1,0 +1,384 @@
+"""Modes, mode sets, the Modal Assurance Criterion and the pairing of two mode sets.
+
+Identified modes (from :mod:`oma`) and predicted modes (from :mod:`model`) are
+both :class:`ModeSet` objects, so that one function, :func:`compare_modes`,
+pairs and compares them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+
+__all__ = [
+    "Mode",
+    "ModeSet",
+    "ModePair",
+    "mac",
+    "mac_matrix",
+    "modal_phase_collinearity",
+    "normalise_shape",
+    "compare_modes",
+]
+
+
+def normalise_shape(shape: np.ndarray) -> np.ndarray:
+    """Return a real, unit-norm version of a (possibly complex) mode shape.
+
+    The shape is rotated in the complex plane so that its largest component is
+    real, then the real part is taken, scaled to unit Euclidean norm and signed
+    so that the component of largest magnitude is positive.
+
+    Parameters
+    ----------
+    shape : ndarray, shape (n_points,)
+        Mode shape, real or complex (any unit).
+
+    Returns
+    -------
+    ndarray, shape (n_points,), float
+        Unit-norm real shape (nondimensional).
+    """
+    phi = np.asarray(shape)
+    if phi.ndim != 1 or phi.size == 0:
+        raise ValueError(f"a mode shape must be a non-empty 1-D array, got shape {phi.shape}")
+    if np.iscomplexobj(phi):
+        k = int(np.argmax(np.abs(phi)))
+        if np.abs(phi[k]) > 0:
+            phi = phi * np.exp(-1j * np.angle(phi[k]))
+        phi = phi.real
+    phi = np.asarray(phi, dtype=float)
+    norm = np.linalg.norm(phi)
+    if not np.isfinite(norm) or norm == 0:
+        raise ValueError("a mode shape must have a finite, non-zero norm")
+    phi = phi / norm
+    k = int(np.argmax(np.abs(phi)))
+    return phi if phi[k] >= 0 else -phi
+
+
+def mac(phi_a: np.ndarray, phi_b: np.ndarray) -> float:
+    """Modal Assurance Criterion between two shapes (0 = orthogonal, 1 = collinear).
+
+    ``MAC = |phi_a^H phi_b|^2 / ((phi_a^H phi_a)(phi_b^H phi_b))``; complex
+    shapes are allowed.
+
+    Parameters
+    ----------
+    phi_a, phi_b : ndarray, shape (n_points,)
+        Shapes sampled at the same points (any unit).
+    """
+    a = np.asarray(phi_a)
+    b = np.asarray(phi_b)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"MAC needs two 1-D shapes of equal length, got {a.shape} and {b.shape}")
+    den = np.real(np.vdot(a, a)) * np.real(np.vdot(b, b))
+    if den == 0:
+        raise ValueError("MAC of a zero shape is undefined")
+    return float(np.abs(np.vdot(a, b)) ** 2 / den)
+
+
+def mac_matrix(shapes_a: np.ndarray, shapes_b: np.ndarray) -> np.ndarray:
+    """MAC between every shape of one set and every shape of another.
+
+    Parameters
+    ----------
+    shapes_a : ndarray, shape (n_a, n_points)
+    shapes_b : ndarray, shape (n_b, n_points)
+        One shape per row, sampled at the same points.
+
+    Returns
+    -------
+    ndarray, shape (n_a, n_b)
+        MAC values in [0, 1].
+    """
+    a = np.atleast_2d(np.asarray(shapes_a))
+    b = np.atleast_2d(np.asarray(shapes_b))
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(
+            f"shapes are sampled at different numbers of points: {a.shape[1]} and {b.shape[1]}"
+        )
+    cross = np.abs(a.conj() @ b.T) ** 2
+    na = np.real(np.einsum("ij,ij->i", a.conj(), a))
+    nb = np.real(np.einsum("ij,ij->i", b.conj(), b))
+    den = np.outer(na, nb)
+    if np.any(den == 0):
+        raise ValueError("MAC of a zero shape is undefined")
+    return cross / den
+
+
+def modal_phase_collinearity(shape: np.ndarray) -> float:
+    """Modal phase collinearity (MPC) of a complex shape: 1 for a real (normal) mode.
+
+    Uses the eigenvalue form of Pappa et al.: with ``Sxx = Re.Re``,
+    ``Syy = Im.Im`` and ``Sxy = Re.Im``, MPC = ((l1 - l2)/(l1 + l2))^2, where
+    l1, l2 are the eigenvalues of [[Sxx, Sxy], [Sxy, Syy]].
+
+    Parameters
+    ----------
+    shape : ndarray, shape (n_points,)
+        Complex or real shape.
+    """
+    phi = np.asarray(shape, dtype=complex)
+    x, y = phi.real, phi.imag
+    sxx, syy, sxy = float(x @ x), float(y @ y), float(x @ y)
+    tr = sxx + syy
+    if tr == 0:
+        raise ValueError("MPC of a zero shape is undefined")
+    disc = np.sqrt((sxx - syy) ** 2 + 4 * sxy**2)
+    return float((disc / tr) ** 2)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode, identified or predicted.
+
+    Attributes
+    ----------
+    frequency_hz : float
+        Natural (damped, for identified modes) frequency in Hz.
+    damping_ratio : float
+        Viscous damping ratio as a fraction (0.02 = 2 %); NaN if unknown.
+    shape : ndarray, shape (n_points,)
+        Real, unit-norm shape at the points named by the owning :class:`ModeSet`.
+    frequency_std_hz : float
+        Standard deviation of ``frequency_hz`` (Hz); NaN if unknown.
+    damping_std : float
+        Standard deviation of ``damping_ratio`` (fraction); NaN if unknown.
+    mpc : float
+        Modal phase collinearity of the complex shape (1 = real mode); NaN if unknown.
+    frequency_method, damping_method : str
+        How each value was obtained (e.g. ``"fdd-peak"``, ``"efdd"``, ``"log-decrement"``,
+        ``"eigen"``).
+    label : str
+        Free text (e.g. the dominant DOF group of a model mode).
+    """
+
+    frequency_hz: float
+    damping_ratio: float = float("nan")
+    shape: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    frequency_std_hz: float = float("nan")
+    damping_std: float = float("nan")
+    mpc: float = float("nan")
+    frequency_method: str = ""
+    damping_method: str = ""
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.frequency_hz) or self.frequency_hz < 0:
+            raise ValueError(f"mode frequency must be finite and >= 0 Hz, got {self.frequency_hz}")
+        if np.isfinite(self.damping_ratio) and not (-1.0 < self.damping_ratio < 1.0):
+            raise ValueError(
+                f"damping ratio is a fraction in (-1, 1), got {self.damping_ratio} (percent given?)"
+            )
+        shape = np.asarray(self.shape, dtype=float)
+        if shape.ndim != 1:
+            raise ValueError(f"mode shape must be 1-D, got shape {shape.shape}")
+        object.__setattr__(self, "shape", shape)
+
+
+@dataclass(frozen=True)
+class ModeSet:
+    """An ordered set of modes whose shapes are sampled at the same named points.
+
+    Attributes
+    ----------
+    modes : tuple of Mode
+        Sorted by increasing frequency.
+    points : tuple of str
+        Name of each shape component (e.g. sensor ``"S01"`` or DOF ``"theta_A1"``).
+    source : str
+        Where the set comes from (``"identified"``, ``"model"``, ...).
+    """
+
+    modes: tuple[Mode, ...]
+    points: tuple[str, ...] = ()
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        modes = tuple(sorted(self.modes, key=lambda m: m.frequency_hz))
+        object.__setattr__(self, "modes", modes)
+        object.__setattr__(self, "points", tuple(self.points))
+        for i, m in enumerate(modes):
+            if m.shape.size and m.shape.size != len(self.points):
+                raise ValueError(
+                    f"mode {i + 1} has {m.shape.size} shape components but the set names "
+                    f"{len(self.points)} points"
+                )
+
+    def __len__(self) -> int:
+        return len(self.modes)
+
+    def __iter__(self):
+        return iter(self.modes)
+
+    def __getitem__(self, i: int) -> Mode:
+        return self.modes[i]
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Frequencies in Hz, shape (n_modes,)."""
+        return np.array([m.frequency_hz for m in self.modes], dtype=float)
+
+    @property
+    def damping_ratios(self) -> np.ndarray:
+        """Damping ratios (fraction), shape (n_modes,)."""
+        return np.array([m.damping_ratio for m in self.modes], dtype=float)
+
+    @property
+    def shapes(self) -> np.ndarray:
+        """Shapes, shape (n_modes, n_points)."""
+        if not self.modes:
+            return np.zeros((0, len(self.points)))
+        return np.vstack([m.shape if m.shape.size else np.full(len(self.points), np.nan) for m in self.modes])
+
+    def subset(self, points: Sequence[str]) -> "ModeSet":
+        """The same modes with shapes restricted (and reordered) to ``points``."""
+        missing = [p for p in points if p not in self.points]
+        if missing:
+            raise KeyError(f"points not in this mode set: {missing}")
+        idx = [self.points.index(p) for p in points]
+        modes = []
+        for m in self.modes:
+            shape = m.shape[idx]
+            nrm = np.linalg.norm(shape)
+            modes.append(_replace_shape(m, shape / nrm if nrm > 0 else shape))
+        return ModeSet(tuple(modes), tuple(points), self.source)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per mode (``mode`` numbered from 1); shapes as columns ``shape:<point>``."""
+        rows = []
+        for i, m in enumerate(self.modes, start=1):
+            row = {
+                "mode": i,
+                "frequency_hz": m.frequency_hz,
+                "damping_ratio": m.damping_ratio,
+                "frequency_std_hz": m.frequency_std_hz,
+                "damping_std": m.damping_std,
+                "mpc": m.mpc,
+                "frequency_method": m.frequency_method,
+                "damping_method": m.damping_method,
+                "label": m.label,
+            }
+            for p, v in zip(self.points, m.shape if m.shape.size else [np.nan] * len(self.points)):
+                row[f"shape:{p}"] = v
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    @classmethod
+    def from_dataframe(cls, frame: pd.DataFrame, source: str = "") -> "ModeSet":
+        """Inverse of :meth:`to_dataframe`."""
+        shape_cols = [c for c in frame.columns if str(c).startswith("shape:")]
+        points = tuple(str(c)[len("shape:"):] for c in shape_cols)
+        modes = []
+        for _, row in frame.iterrows():
+            modes.append(
+                Mode(
+                    frequency_hz=float(row["frequency_hz"]),
+                    damping_ratio=float(row.get("damping_ratio", np.nan)),
+                    shape=np.array([row[c] for c in shape_cols], dtype=float),
+                    frequency_std_hz=float(row.get("frequency_std_hz", np.nan)),
+                    damping_std=float(row.get("damping_std", np.nan)),
+                    mpc=float(row.get("mpc", np.nan)),
+                    frequency_method=str(row.get("frequency_method", "") or ""),
+                    damping_method=str(row.get("damping_method", "") or ""),
+                    label=str(row.get("label", "") or ""),
+                )
+            )
+        return cls(tuple(modes), points, source)
+
+
+def _replace_shape(mode: Mode, shape: np.ndarray) -> Mode:
+    from dataclasses import replace
+
+    return replace(mode, shape=shape)
+
+
+@dataclass(frozen=True)
+class ModePair:
+    """One identified mode paired with one predicted mode.
+
+    Attributes
+    ----------
+    index_a, index_b : int
+        0-based indices in the first and second set.
+    frequency_a_hz, frequency_b_hz : float
+        Frequencies (Hz).
+    frequency_error_pct : float
+        ``100 (f_b - f_a) / f_a``: error of the second (predicted) set relative to the first.
+    mac : float
+        MAC between the two shapes (NaN when shapes are missing).
+    """
+
+    index_a: int
+    index_b: int
+    frequency_a_hz: float
+    frequency_b_hz: float
+    frequency_error_pct: float
+    mac: float
+
+
+def compare_modes(
+    first: ModeSet,
+    second: ModeSet,
+    *,
+    mac_weight: float = 0.5,
+    max_frequency_error: float = 0.3,
+    min_mac: float = 0.0,
+) -> list[ModePair]:
+    """Pair the modes of two sets one to one (e.g. identified vs model).
+
+    The pairing minimises, over all one-to-one assignments (Hungarian
+    algorithm), the cost ``(1 - w) |ln(f_b/f_a)| / ln(1 + max_err) + w (1 - MAC)``
+    where ``w = mac_weight``. Pairs whose relative frequency difference exceeds
+    ``max_frequency_error`` or whose MAC is below ``min_mac`` are dropped.
+
+    Parameters
+    ----------
+    first, second : ModeSet
+        The two sets. Shapes are compared on the points the sets share (in the
+        order of ``first``); with no shared points only frequencies are used.
+    mac_weight : float
+        Weight of the shape term in the cost, in [0, 1].
+    max_frequency_error : float
+        Largest relative frequency difference of a valid pair (0.3 = 30 %).
+    min_mac : float
+        Smallest MAC of a valid pair.
+
+    Returns
+    -------
+    list of ModePair
+        Sorted by the index in ``first``.
+    """
+    if not 0 <= mac_weight <= 1:
+        raise ValueError(f"mac_weight must be in [0, 1], got {mac_weight}")
+    if len(first) == 0 or len(second) == 0:
+        return []
+    common = [p for p in first.points if p in second.points]
+    fa = first.frequencies_hz
+    fb = second.frequencies_hz
+    if np.any(fa <= 0) or np.any(fb <= 0):
+        raise ValueError("mode pairing needs strictly positive frequencies")
+    freq_cost = np.abs(np.log(fb[None, :] / fa[:, None])) / np.log1p(max_frequency_error)
+    macs = np.full((len(fa), len(fb)), np.nan)
+    if common:
+        sa = np.nan_to_num(first.subset(common).shapes)
+        sb = np.nan_to_num(second.subset(common).shapes)
+        if np.all(np.linalg.norm(sa, axis=1) > 0) and np.all(np.linalg.norm(sb, axis=1) > 0):
+            macs = mac_matrix(sa, sb)
+    w = mac_weight if np.all(np.isfinite(macs)) else 0.0
+    cost = (1 - w) * freq_cost + w * (1 - np.nan_to_num(macs, nan=0.0))
+    rows, cols = linear_sum_assignment(cost)
+    pairs = []
+    for i, j in zip(rows, cols):
+        rel = abs(fb[j] / fa[i] - 1)
+        m = float(macs[i, j])
+        if rel > max_frequency_error or (np.isfinite(m) and m < min_mac):
+            continue
+        pairs.append(
+            ModePair(int(i), int(j), float(fa[i]), float(fb[j]), float(100 * (fb[j] - fa[i]) / fa[i]), m)
+        )
+    return sorted(pairs, key=lambda p: p.index_a)

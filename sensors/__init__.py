@@ -1,0 +1,1 @@
+"""Reading IMU logger SD-card dumps: decoding, fault reports, clock alignment and orientation."""
