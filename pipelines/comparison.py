@@ -1,0 +1,71 @@
+"""Identified modes against the model's modes: pairing, MAC and frequency errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from oma.modes import ModeSet, compare_modes, mac_matrix
+
+__all__ = ["COMPARISON_COLUMNS", "comparison_table", "shared_mac_matrix"]
+
+#: columns of ``comparison.csv``
+COMPARISON_COLUMNS = ("mode", "model_mode", "frequency_nd", "frequency_model_nd", "frequency_error_pct", "mac")
+
+
+def comparison_table(
+    identified: ModeSet,
+    predicted: ModeSet,
+    time_scale_s: float,
+    *,
+    max_frequency_error: float = 0.3,
+    mac_weight: float = 0.5,
+) -> pd.DataFrame:
+    """Pair identified with predicted modes and tabulate the differences.
+
+    Parameters
+    ----------
+    identified, predicted : ModeSet
+        Frequencies in Hz; shapes at (some) common points, e.g. sensor names.
+    time_scale_s : float
+        The model's characteristic time t_c in s: ``f_nd = f_hz * t_c``.
+    max_frequency_error, mac_weight : float
+        See :func:`oma.modes.compare_modes`.
+
+    Returns
+    -------
+    DataFrame
+        One row per paired mode with :data:`COMPARISON_COLUMNS`; ``mode`` and
+        ``model_mode`` count from 1; ``frequency_error_pct`` is
+        ``100 (f_model - f_identified) / f_identified``.
+    """
+    if not time_scale_s > 0:
+        raise ValueError(f"time scale t_c must be > 0 s, got {time_scale_s}")
+    pairs = compare_modes(identified, predicted, mac_weight=mac_weight, max_frequency_error=max_frequency_error)
+    rows = [
+        {
+            "mode": p.index_a + 1,
+            "model_mode": p.index_b + 1,
+            "frequency_nd": p.frequency_a_hz * time_scale_s,
+            "frequency_model_nd": p.frequency_b_hz * time_scale_s,
+            "frequency_error_pct": p.frequency_error_pct,
+            "mac": p.mac,
+        }
+        for p in pairs
+    ]
+    return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+def shared_mac_matrix(identified: ModeSet, predicted: ModeSet) -> tuple[np.ndarray, tuple[str, ...]]:
+    """MAC of every identified against every predicted mode on the points both sets have.
+
+    Returns
+    -------
+    macs : ndarray, shape (n_identified, n_predicted)
+    points : tuple of str
+        The shared points the MAC was computed on.
+    """
+    common = tuple(p for p in identified.points if p in predicted.points)
+    if not common or len(identified) == 0 or len(predicted) == 0:
+        return np.full((len(identified), len(predicted)), np.nan), common
+    return mac_matrix(identified.subset(common).shapes, predicted.subset(common).shapes), common
