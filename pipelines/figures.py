@@ -1,0 +1,267 @@
+"""The report's figures (matplotlib, readable in greyscale, units on every axis)."""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+__all__ = [
+    "FORCING_MARKERS",
+    "plot_singular_values",
+    "plot_mac_matrix",
+    "plot_frequency_errors",
+    "plot_mode_shapes",
+    "plot_decay_fit",
+    "plot_speed_tracking",
+]
+
+#: marker style per forcing source (greyscale-safe: shapes, not colours)
+FORCING_MARKERS = {
+    "cabin_spacing": ("v", "cabin spacing"),
+    "roller_spacing": ("s", "roller spacing"),
+    "wire_pitch": ("D", "wire pitch"),
+    "harmonic": ("x", "harmonic line"),
+}
+
+_GREYS = ("0.0", "0.45", "0.7", "0.85")
+
+
+def _db(values: np.ndarray) -> np.ndarray:
+    v = np.asarray(values, float)
+    floor = np.nanmax(v) * 1e-12 if np.any(v > 0) else 1e-30
+    return 10 * np.log10(np.maximum(v, floor))
+
+
+def plot_singular_values(
+    frequencies_hz: np.ndarray,
+    values: np.ndarray,
+    *,
+    bands_hz: Sequence[tuple[float, float]],
+    mode_frequencies_hz: Sequence[float] = (),
+    forcing: Sequence[tuple[float, str]] = (),
+    n_values: int = 3,
+    time_scale_s: float | None = None,
+    unit: str = "(m/s²)²/Hz",
+) -> Figure:
+    """First singular values of the spectral matrix, one panel per band (like the paper's Fig. 9).
+
+    Parameters
+    ----------
+    frequencies_hz : ndarray, shape (n_f,)
+    values : ndarray, shape (n_f, n_channels)
+        Singular values (a PSD, in ``unit``), descending along the last axis.
+    bands_hz : sequence of (fmin, fmax)
+        One panel per band (Hz).
+    mode_frequencies_hz : sequence of float
+        Identified modes, marked with dashed vertical lines and numbered.
+    forcing : sequence of (frequency_hz, source)
+        Forcing lines, marked with a symbol per source.
+    n_values : int
+        How many singular values to draw.
+    time_scale_s : float, optional
+        With t_c given, a secondary axis shows the nondimensional frequency f t_c.
+    """
+    f = np.asarray(frequencies_hz, float)
+    s = np.asarray(values, float)
+    fig, axes = plt.subplots(len(bands_hz), 1, figsize=(8, 3.2 * len(bands_hz)), squeeze=False)
+    for ax, (lo, hi) in zip(axes[:, 0], bands_hz):
+        sel = (f >= lo) & (f <= hi)
+        if not np.any(sel):
+            ax.text(0.5, 0.5, "no spectral lines in this band", transform=ax.transAxes, ha="center")
+            continue
+        for k in range(min(n_values, s.shape[1])):
+            ax.plot(f[sel], _db(s[sel, k]), color=_GREYS[min(k, 3)], lw=1.2 if k == 0 else 0.8,
+                    ls="-" if k == 0 else ("--" if k == 1 else ":"), label=f"singular value {k + 1}")
+        top = np.nanmax(_db(s[sel, 0]))
+        for i, fm in enumerate(mode_frequencies_hz, start=1):
+            if lo <= fm <= hi:
+                ax.axvline(fm, color="0.2", ls="--", lw=0.7)
+                ax.text(fm, top, f" {i}", va="top", fontsize=8)
+        seen = set()
+        for ff, src in forcing:
+            if lo <= ff <= hi:
+                marker, label = FORCING_MARKERS.get(src, ("o", src))
+                k = int(np.argmin(np.abs(f - ff)))
+                ax.plot([ff], [_db(s[k, 0])], marker=marker, ls="none", mfc="none", mec="0.0", ms=7,
+                        label=None if src in seen else label)
+                seen.add(src)
+        ax.set_xlim(lo, hi)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel(f"singular value [dB re 1 {unit}]")
+        ax.grid(True, color="0.9")
+        ax.legend(fontsize=7, loc="lower left")
+        if time_scale_s:
+            sec = ax.secondary_xaxis("top", functions=(lambda x: x * time_scale_s, lambda x: x / time_scale_s))
+            sec.set_xlabel("nondimensional frequency f t_c [-]")
+    fig.tight_layout()
+    return fig
+
+
+def plot_mac_matrix(macs: np.ndarray, labels_rows: Sequence[str], labels_cols: Sequence[str],
+                    *, row_title: str = "identified mode", col_title: str = "model mode") -> Figure:
+    """MAC matrix as a greyscale image with the values written in each cell."""
+    m = np.asarray(macs, float)
+    fig, ax = plt.subplots(figsize=(1.2 + 0.55 * max(m.shape[1], 1), 1.0 + 0.5 * max(m.shape[0], 1)))
+    im = ax.imshow(m, cmap="Greys", vmin=0, vmax=1, aspect="auto")
+    for (i, j), v in np.ndenumerate(m):
+        if np.isfinite(v):
+            ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7, color="white" if v > 0.6 else "black")
+    ax.set_xticks(range(m.shape[1]), labels_cols, fontsize=8)
+    ax.set_yticks(range(m.shape[0]), labels_rows, fontsize=8)
+    ax.set_xlabel(col_title)
+    ax.set_ylabel(row_title)
+    fig.colorbar(im, ax=ax, label="MAC [-]")
+    fig.tight_layout()
+    return fig
+
+
+def plot_frequency_errors(comparison: pd.DataFrame) -> Figure:
+    """Bar chart of the model's frequency error per paired mode (percent), MAC written on each bar."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    if len(comparison) == 0:
+        ax.text(0.5, 0.5, "no mode could be paired with the model", ha="center", transform=ax.transAxes)
+    else:
+        x = np.arange(len(comparison))
+        err = comparison["frequency_error_pct"].to_numpy(float)
+        ax.bar(x, err, color="0.55", edgecolor="0.0")
+        for xi, e, m in zip(x, err, comparison["mac"].to_numpy(float)):
+            ax.text(xi, e, f"MAC {m:.2f}" if np.isfinite(m) else "", ha="center",
+                    va="bottom" if e >= 0 else "top", fontsize=7)
+        ax.set_xticks(x, [f"{a}↔{b}" for a, b in zip(comparison["mode"], comparison["model_mode"])])
+        ax.axhline(0, color="0.0", lw=0.8)
+    ax.set_xlabel("identified mode ↔ model mode")
+    ax.set_ylabel("model frequency error [%]")
+    ax.grid(True, axis="y", color="0.9")
+    fig.tight_layout()
+    return fig
+
+
+def plot_mode_shapes(
+    geometry: Mapping[str, tuple[float, float]],
+    sensor_positions: Mapping[str, tuple[float, float]],
+    identified: Sequence[tuple[str, np.ndarray]],
+    model: Sequence[tuple[str, np.ndarray] | None] = (),
+    *,
+    normal: tuple[float, float] = (0.0, 1.0),
+    scale: float = 0.15,
+) -> Figure:
+    """Mode shapes drawn on the battery geometry, identified beside the paired model mode.
+
+    Parameters
+    ----------
+    geometry : mapping point name -> (x, y)
+        Reference positions of the model points (P1..P8, A1..A4, B1, B2, C) in
+        the battery frame (nondimensional lengths); drawn as the battery outline.
+    sensor_positions : mapping sensor name -> (x, y)
+        Where each sensor sits, same frame.
+    identified : sequence of (title, shape)
+        One panel row per mode; ``shape`` has one value per sensor in the order
+        of ``sensor_positions`` (normal component, unit-normalised).
+    model : sequence of (title, shape) or None
+        The paired model shape at the same sensors, or None when unpaired.
+    normal : (x, y)
+        Direction in which the normal component is drawn.
+    scale : float
+        Largest drawn displacement, in the geometry's length unit.
+    """
+    n = max(len(identified), 1)
+    fig, axes = plt.subplots(n, 2, figsize=(9, 1.9 * n), squeeze=False)
+    names = list(sensor_positions)
+    xy = np.array([sensor_positions[k] for k in names], float).reshape(-1, 2)
+    nrm = np.asarray(normal, float) / np.linalg.norm(normal)
+    model = list(model) + [None] * (len(identified) - len(model))
+    for row, ((title, shape), other) in enumerate(zip(identified, model)):
+        for col, item in enumerate([(title, shape), other]):
+            ax = axes[row, col]
+            _draw_battery(ax, geometry)
+            if item is None:
+                ax.set_title("no paired model mode", fontsize=8)
+                continue
+            t, phi = item
+            phi = np.asarray(phi, float)
+            amp = scale * phi / (np.nanmax(np.abs(phi)) or 1.0)
+            order = np.argsort(xy[:, 0])
+            moved = xy + amp[:, None] * nrm[None, :]
+            ax.plot(xy[order, 0], xy[order, 1], "o", color="0.6", ms=3)
+            ax.plot(moved[order, 0], moved[order, 1], "-o", color="0.0", ms=4, lw=1)
+            for (x0, y0), (x1, y1) in zip(xy, moved):
+                ax.plot([x0, x1], [y0, y1], color="0.3", lw=0.6)
+            ax.set_title(t, fontsize=8)
+    for ax in axes.ravel():
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.tick_params(labelsize=6)
+    axes[-1, 0].set_xlabel("along the battery x/L_b [-]")
+    axes[-1, 1].set_xlabel("along the battery x/L_b [-]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("normal y/L_b [-]", fontsize=7)
+    axes[0, 0].annotate("identified", xy=(0.02, 1.25), xycoords="axes fraction", fontsize=9, weight="bold")
+    axes[0, 1].annotate("model", xy=(0.02, 1.25), xycoords="axes fraction", fontsize=9, weight="bold")
+    fig.tight_layout()
+    return fig
+
+
+def _draw_battery(ax, geometry: Mapping[str, tuple[float, float]]) -> None:
+    g = {k: np.asarray(v, float) for k, v in geometry.items()}
+    links = [("C", "B1"), ("C", "B2"), ("B1", "A1"), ("B1", "A2"), ("B2", "A3"), ("B2", "A4")]
+    links += [(f"A{(i + 1) // 2}", f"P{i}") for i in range(1, 9)]
+    for a, b in links:
+        if a in g and b in g:
+            ax.plot([g[a][0], g[b][0]], [g[a][1], g[b][1]], color="0.8", lw=1.5, zorder=0)
+    for k, p in g.items():
+        if k.startswith("P"):
+            ax.plot(*p, "o", mfc="white", mec="0.6", ms=6, zorder=1)
+        else:
+            ax.plot(*p, "^", color="0.7", ms=4, zorder=1)
+
+
+def plot_decay_fit(time_s: np.ndarray, signal: np.ndarray, peak_times_s: np.ndarray, peak_values: np.ndarray,
+                   frequency_hz: float, damping_ratio: float, *, unit: str = "rad/s") -> Figure:
+    """A free decay with its successive peaks and the fitted exponential envelope."""
+    t = np.asarray(time_s, float)
+    fig, ax = plt.subplots(figsize=(8, 3))
+    ax.plot(t, signal, color="0.55", lw=0.8, label="band-passed signal")
+    pt = np.asarray(peak_times_s, float)
+    pv = np.asarray(peak_values, float)
+    ax.plot(pt, pv, "o", mfc="none", mec="0.0", label="peaks used")
+    if len(pt) >= 2 and np.all(pv > 0):
+        t0 = pt[0]
+        env = pv[0] * np.exp(-damping_ratio * 2 * np.pi * frequency_hz * (t - t0))
+        sel = t >= t0
+        ax.plot(t[sel], env[sel], "k--", lw=1, label=f"envelope: f = {frequency_hz:.4g} Hz, ζ = {100 * damping_ratio:.2f} %")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"signal [{unit}]")
+    ax.grid(True, color="0.9")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_speed_tracking(rows: pd.DataFrame) -> Figure:
+    """Line frequencies against cable speed: modes stay, forcing lines move.
+
+    Parameters
+    ----------
+    rows : DataFrame
+        Columns ``cable_speed_m_s``, ``frequency_hz`` and ``kind`` (``"mode"`` or a forcing source).
+    """
+    fig, ax = plt.subplots(figsize=(7, 4))
+    modes = rows[rows["kind"] == "mode"]
+    ax.plot(modes["cable_speed_m_s"], modes["frequency_hz"], "o", mfc="0.2", mec="0.0", label="identified mode")
+    for src, (marker, label) in FORCING_MARKERS.items():
+        sub = rows[rows["kind"] == src]
+        if len(sub):
+            ax.plot(sub["cable_speed_m_s"], sub["frequency_hz"], marker, mfc="none", mec="0.0", ls="none", label=label)
+    ax.set_xlabel("cable speed [m/s]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.grid(True, color="0.9")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
