@@ -1,0 +1,53 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from oma.modes import Mode, ModeSet
+from pipelines.batch import batch_report, mode_tracking_table, speed_rows
+from pipelines.results import modes_frame, read_results, shapes_frame, write_json
+
+SENSORS = ("S01", "S02", "S03")
+SHAPES = np.array([[1.0, 0.5, 0.1], [0.2, -1.0, 0.4], [0.3, 0.3, -1.0]])
+
+
+def _write(folder, name, speed, freqs):
+    folder.mkdir()
+    ms = ModeSet(tuple(Mode(f, 0.03, s / np.linalg.norm(s), 0.01, 0.003, 0.99, "fdd", "efdd")
+                       for f, s in zip(freqs, SHAPES)), SENSORS, name)
+    modes_frame(ms, 0.01157).to_csv(folder / "modes.csv", index=False)
+    shapes_frame(ms).to_csv(folder / "shapes.csv", index=False)
+    pd.DataFrame({"frequency_hz": [speed / 0.0975, speed / 0.5], "source": ["wire_pitch", "roller_spacing"]}).to_csv(
+        folder / "forcing.csv", index=False)
+    write_json(folder / "summary.json", {"acquisition": {"name": name, "kind": "operational",
+                                                         "cable_speed_m_s": speed}, "faults": [],
+                                         "used_fraction": 0.8})
+    return folder
+
+
+def test_modes_stay_and_forcing_moves(tmp_path):
+    folders = [
+        _write(tmp_path / "a", "v4", 4.0, [5.00, 8.00, 10.10]),
+        _write(tmp_path / "b", "v5", 5.0, [5.02, 7.98, 10.12]),
+        _write(tmp_path / "c", "v6", 6.0, [4.99, 8.03]),  # third mode not found here
+    ]
+    results = [read_results(f) for f in folders]
+    table = mode_tracking_table(results)
+    assert list(table["found_in"]) == [3, 3, 2]
+    assert (table["spread_pct"] < 1.0).all()
+    rows = speed_rows(results)
+    wire = rows[rows["kind"] == "wire_pitch"]
+    np.testing.assert_allclose(wire["frequency_hz"] / wire["cable_speed_m_s"], 1 / 0.0975)
+    out = batch_report(folders, tmp_path / "batch.html")
+    text = out.read_text()
+    assert "v4" in text and "v6" in text and "data:image/png" in text
+    assert batch_report(folders, tmp_path / "batch.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_read_results_names_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="summary.json"):
+        read_results(tmp_path)
+
+
+def test_bad_suffix(tmp_path):
+    with pytest.raises(ValueError, match=".html or .pdf"):
+        batch_report([tmp_path], tmp_path / "x.txt")
