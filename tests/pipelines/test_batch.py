@@ -51,3 +51,18 @@ def test_read_results_names_missing_file(tmp_path):
 def test_bad_suffix(tmp_path):
     with pytest.raises(ValueError, match=".html or .pdf"):
         batch_report([tmp_path], tmp_path / "x.txt")
+
+
+def test_report_command(tmp_path):
+    from typer.testing import CliRunner
+
+    from pipelines.cli import app
+
+    folders = [_write(tmp_path / "a", "v4", 4.0, [5.0, 8.0]), _write(tmp_path / "b", "v5", 5.0, [5.01, 8.02])]
+    runner = CliRunner()
+    res = runner.invoke(app, ["report", str(folders[0]), str(folders[1]), "--out", str(tmp_path / "b.html")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "b.html").is_file()
+    res = runner.invoke(app, ["report", str(tmp_path / "nope"), "--out", str(tmp_path / "c.html")])
+    assert res.exit_code == 2
+    assert "summary.json" in res.output
