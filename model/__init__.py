@@ -11,9 +11,11 @@ Public API
 - :func:`model.ambient.simulate_ambient`: response to broadband forcing.
 """
 
-from model.modal import ModelModes, compute_modes
+from model.ambient import AmbientResponse, simulate_ambient
+from model.modal import ModelModes, compute_modes, format_modes_table
 from model.parameters import ModelParameters, Scales, load_parameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
+from model.transit import TransitResult, paper_comparison, pendulum_period, simulate_transits
 
 __all__ = [
     "ModelParameters",
@@ -24,4 +26,11 @@ __all__ = [
     "DOF_GROUPS",
     "ModelModes",
     "compute_modes",
+    "format_modes_table",
+    "simulate_transits",
+    "TransitResult",
+    "paper_comparison",
+    "pendulum_period",
+    "simulate_ambient",
+    "AmbientResponse",
 ]

@@ -10,6 +10,7 @@ eigenfunctions are ``cosh bx - cos bx - s (sinh bx - sin bx)`` with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -40,8 +41,9 @@ def cantilever_eigenvalues(n: int, mu: float) -> np.ndarray:
     if mu < 0:
         raise ValueError(f"tip-mass ratio must be >= 0, got {mu}")
     roots: list[float] = []
-    grid = np.linspace(1e-6, 4.0 * (n + 2), 4000 * (n + 2))
-    vals = np.array([_freq_eq(b, mu) for b in grid])
+    # roots are about pi apart (b_k -> (k - 1/2) pi); a 0.01 grid brackets each one
+    grid = np.arange(1e-6, np.pi * (n + 1) + 2.0, 0.01)
+    vals = _freq_eq(grid, mu)
     for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
         roots.append(brentq(_freq_eq, grid[k], grid[k + 1], args=(mu,), xtol=1e-14))
         if len(roots) == n:
@@ -89,10 +91,16 @@ def _phi(b: np.ndarray, x: np.ndarray, deriv: int) -> np.ndarray:
     return bb * f
 
 
+@lru_cache(maxsize=1)
+def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.polynomial.legendre.leggauss(n)
+
+
+@lru_cache(maxsize=32)
 def beam_basis(n: int, mu: float) -> BeamBasis:
-    """Build the ``n``-function Galerkin basis for tip-mass ratio ``mu``."""
+    """Build the ``n``-function Galerkin basis for tip-mass ratio ``mu`` (cached)."""
     b = cantilever_eigenvalues(n, mu)
-    x, w = np.polynomial.legendre.leggauss(200)
+    x, w = _gauss(200)
     x = 0.5 * (x + 1.0)
     w = 0.5 * w
     phi = _phi(b, x, 0)

@@ -22,14 +22,13 @@ from dataclasses import dataclass, field
 from typing import Iterable, Sequence, Union
 
 import numpy as np
-import scipy.linalg as sla
 
 from model.kinematics import POINT_NAMES
 from model.parameters import ModelParameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
 from oma.modes import Mode, ModeSet, normalise_shape
 
-__all__ = ["ModelModes", "compute_modes", "location_rows", "Location", "NONDIMENSIONAL_SOURCE"]
+__all__ = ["ModelModes", "compute_modes", "format_modes_table", "location_rows", "Location", "NONDIMENSIONAL_SOURCE"]
 
 #: the ModeSet ``source`` used when frequencies are nondimensional (no time scale)
 NONDIMENSIONAL_SOURCE = "model:nondimensional (frequency_hz holds f = omega t_c / 2 pi)"
@@ -200,6 +199,21 @@ class ModelModes:
                 row[f"share_{g}"] = float(e)
             rows.append(row)
         return rows
+
+
+def format_modes_table(rows: Sequence[dict]) -> str:
+    """Plain-text table of :meth:`ModelModes.table` rows (mode, f_nd, [f_Hz], dominant group)."""
+    with_hz = bool(rows) and "frequency_hz" in rows[0]
+    head = f"{'mode':>4}  {'frequency_nd':>12}" + (f"  {'frequency_hz':>12}" if with_hz else "") + \
+        f"  {'dominant_group':<14}  {'damping':>7}"
+    lines = [head]
+    for r in rows:
+        line = f"{r['mode']:>4}  {r['frequency_nd']:>12.5f}"
+        if with_hz:
+            line += f"  {r['frequency_hz']:>12.4f}"
+        line += f"  {r['dominant_group']:<14}  {100 * r['damping_ratio']:>6.2f}%"
+        lines.append(line)
+    return "\n".join(lines)
 
 
 def compute_modes(params: ModelParameters | RollerBatteryModel | None = None) -> ModelModes:

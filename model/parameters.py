@@ -22,16 +22,19 @@ Readings of the paper that are not printed explicitly (documented choices):
   the Galerkin trial functions) defaults to the whole battery mass, ``sum(m_P)
   + sum(m_A) + sum(m_B) + m_t = 0.6632``; the Galerkin basis only, the
   system's inertia is always the lumped masses through the kinematics.
-* ``wire_force_amplitude`` (the 1-cosine wire-pitch force, Section 2.2) is not
-  given in the paper; the default 2e-5 is a choice of ours (see
-  :mod:`model.transit`).
+* ``wire_force_amplitude`` (peak of the 1-cosine wire-pitch force on each
+  roller, Section 2.2) is not given in the paper; our default 5e-6 gives a
+  steady acceleration amplitude of about 1 m/s^2 at sensor S1 (half-way P1-A1)
+  with the campaign scales (L_b = 4.13 m, t_c = 0.01157 s). Note f_c = V_c /
+  L_per = 0.593 at V_c = 0.014 lies on a cable mode (0.590), so this response
+  is resonant and sensitive to V_c.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -172,7 +175,7 @@ class ModelParameters:
     V_c: float = 0.014
     cabin_spacing: float = 24.65
     gravity: float = _DEFAULT_G
-    wire_force_amplitude: float = 2e-5
+    wire_force_amplitude: float = 5e-6
 
     def __post_init__(self) -> None:
         for name, n in (("m_P", 8), ("m_A", 4), ("m_B", 2), ("K_contact", 8)):

@@ -28,7 +28,7 @@ Damping: see :func:`damping_matrix`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np

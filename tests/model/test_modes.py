@@ -1,6 +1,5 @@
 """Eigenanalysis: Table 4, symmetry, convergence, sensor-location shapes, ModeSet."""
 
-import time
 
 import numpy as np
 import pytest
@@ -200,5 +199,3 @@ def test_modeset_shape_is_normal_acceleration_shape():
     _, raw = modes.location_shapes(PAPER_LAYOUT)
     for r in range(8):
         assert mac(ms[r].shape, -(2 * np.pi * modes.frequencies[r]) ** 2 * raw[r]) == pytest.approx(1.0)
-
-

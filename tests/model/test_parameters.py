@@ -103,3 +103,21 @@ def test_finite_rotation_kinematics_and_jacobian():
     h = 1e-4
     acc = (kin.positions(z + h * zd) - 2 * r + kin.positions(z - h * zd)) / h**2
     assert acc == pytest.approx(kin.quadratic_acceleration(z, zd), abs=1e-5)
+
+
+def test_cabin_hanger_direction_is_eq5():
+    # r_G - r_T = R_R R_cab^T (L_cab + b) b1 (Eq. 5): hanging straight down at theta_cab = 0
+    from model.kinematics import cabin_rotation_matrix, global_to_local, vertical_in_local
+    from model.transit import TransitSimulator
+
+    p = ModelParameters()
+    sim = TransitSimulator(p)
+    lay = sim.model.layout_cabin
+    RR = global_to_local(p.phi_R)
+    for th in (0.0, 0.3, -0.7):
+        d_eq5 = RR @ cabin_rotation_matrix(th).T @ np.array([1.0, 0.0])
+        q = np.zeros(lay.size)
+        q[lay.index("theta_cab")] = th
+        cols = sim._cabin_e2_columns(q)        # e2 components of d r_G / d(theta, b)
+        assert cols[1] == pytest.approx(d_eq5[1])
+        assert np.dot(d_eq5, vertical_in_local(p.phi_R)) == pytest.approx(-math.cos(th))
