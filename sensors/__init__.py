@@ -1,1 +1,22 @@
-"""Reading IMU logger SD-card dumps: decoding, fault reports, clock alignment and orientation."""
+"""Reading IMU logger SD-card dumps: decoding, fault reports, clock alignment and orientation.
+
+Main entry points: :func:`read_dump` -> :class:`Dump` (``.channels()`` for the
+analysis), :func:`load_manifest`, the writer :func:`write_card` /
+:func:`write_dump`, and :func:`sensors.ingest.ingest_dump` (Parquet + report).
+"""
+
+from sensors.alignment import Alignment, DriftEstimate, estimate_drift
+from sensors.dump import ChannelInfo, Dump, MultiChannel, read_dump
+from sensors.faults import FAULT_KINDS, CardFormatError, DumpError, DumpWarning, Fault, ManifestError
+from sensors.manifest import Acquisition, Campaign, Scales, SensorPlacement, load_manifest, manifest_text, paper_layout, parse_manifest, write_manifest
+from sensors.orientation import Orientation, estimate_orientation, nominal_rotation
+from sensors.reader import Recording, read_card
+from sensors.writer import CardLayout, CardSpec, write_card, write_card_counts, write_dump
+
+__all__ = [
+    "Acquisition", "Alignment", "Campaign", "CardFormatError", "CardLayout", "CardSpec", "ChannelInfo", "DriftEstimate",
+    "Dump", "DumpError", "DumpWarning", "FAULT_KINDS", "Fault", "ManifestError", "MultiChannel", "Orientation",
+    "Recording", "Scales", "SensorPlacement", "estimate_drift", "estimate_orientation", "load_manifest",
+    "manifest_text", "nominal_rotation", "paper_layout", "parse_manifest", "read_card", "read_dump", "write_card",
+    "write_card_counts", "write_dump", "write_manifest",
+]

@@ -1,0 +1,281 @@
+"""Enhanced FDD: damping and frequency from the SDOF bell of each peak (paper, Sec. 4).
+
+Procedure: (i) the SDOF bell is the set of contiguous lines around the peak,
+within +-10 % of its frequency, whose singular vector (first or second,
+whichever matches better) has MAC >= ``mac_threshold`` with the peak vector;
+the bell takes that singular value itself, which is a power spectrum; (ii) the
+inverse FFT of the bell is the SDOF auto-correlation function
+``R(tau) ~ exp(-zeta w tau) cos(w_d tau)``; (iii) the damping is the slope of
+the logarithm of its extrema (an exponential fit of the envelope), the damped
+frequency comes from its zero crossings.
+
+Two biases are handled:
+
+* pyOMA2 takes the square root of the singular value before the inverse FFT;
+  the square root of a resonance bell is wider than the bell, so the decay
+  is faster and the damping comes out too high (``sqrt=True`` reproduces that
+  variant, for comparison only).
+* A Welch estimate with an N-sample window is the true spectrum convolved
+  with the window's spectral window; in the lag domain the correlation is
+  multiplied by the window's normalised autocorrelation ``w2(tau)`` (for
+  Hann, 1 at 0 and 0 at N), which shortens the apparent decay. The extrema
+  are divided by ``w2`` before the fit (``correct_window=True``), and the fit
+  stops at ``max_lag_fraction * N`` where the circular wrap of the inverse FFT
+  and the division would amplify noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.fft as sfft
+from scipy import signal
+
+from .fdd import Peak, SingularSpectra, sdof_bell
+
+__all__ = ["EfddResult", "efdd", "lag_window"]
+
+
+@dataclass(frozen=True)
+class EfddResult:
+    """EFDD estimate for one peak.
+
+    Attributes
+    ----------
+    frequency_hz : float
+        Damped natural frequency from the zero crossings (Hz).
+    damping_ratio : float
+        Viscous damping ratio (fraction); NaN if the fit failed.
+    bell_lines : ndarray of int
+        Lines (indices into the spectra) in the SDOF bell.
+    bell_singular_index : ndarray of int
+        Which singular value was used at each bell line.
+    lags_s : ndarray
+        Lags (s) of the correlation function returned.
+    correlation : ndarray
+        Normalised correlation function (window-corrected if requested).
+    fit_lags_s, fit_log_amplitude : ndarray
+        Extrema used in the envelope fit and ln of their amplitude.
+    fit_slope : float
+        Fitted slope of ln(envelope) (1/s), ``-zeta w_n``.
+    n_extrema : int
+        Extrema in the fit.
+    shape : ndarray, shape (n_channels,), complex
+        Bell-weighted mean shape (the peak vector rotated and averaged over
+        the bell lines, weights = singular values).
+    ok : bool
+        False when there were too few extrema for a fit (fewer than 4).
+    message : str
+    """
+
+    frequency_hz: float
+    damping_ratio: float
+    bell_lines: np.ndarray
+    bell_singular_index: np.ndarray
+    lags_s: np.ndarray
+    correlation: np.ndarray
+    fit_lags_s: np.ndarray
+    fit_log_amplitude: np.ndarray
+    fit_slope: float
+    n_extrema: int
+    shape: np.ndarray
+    ok: bool
+    message: str = ""
+
+
+@lru_cache(maxsize=16)
+def _lag_window_cached(window: str, n: int) -> np.ndarray:
+    w = signal.get_window(window, n).astype(np.float64)
+    spec = sfft.rfft(w, 2 * n)
+    ac = sfft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+    return ac / ac[0]
+
+
+def lag_window(window: str, segment_length: int) -> np.ndarray:
+    """Normalised autocorrelation of a Welch window, shape (segment_length,).
+
+    ``w2[tau] = sum_n w[n] w[n + tau] / sum_n w[n]^2``: the factor by which the
+    Welch estimate multiplies the true correlation function at lag ``tau``.
+    """
+    return _lag_window_cached(str(window), int(segment_length)).copy()
+
+
+def _efdd_once(
+    spectra: SingularSpectra,
+    peak: Peak,
+    *,
+    mac_threshold: float = 0.8,
+    bandwidth: float = 0.1,
+    upper: float = 0.85,
+    lower: float = 0.3,
+    max_lag_fraction: float = 0.35,
+    correct_window: bool = True,
+    sqrt: bool = False,
+) -> EfddResult:
+    """One EFDD pass with a fixed search range (see :func:`efdd`).
+
+    Parameters
+    ----------
+    spectra : SingularSpectra
+    peak : Peak
+        From :func:`oma.fdd.pick_peaks` or :func:`oma.fdd.manual_peaks`.
+    mac_threshold : float
+        Smallest MAC with the peak vector of a line in the bell.
+    bandwidth : float
+        Relative half-width of the search range around the peak (0.1 = +-10 %).
+    upper, lower : float
+        The envelope fit uses the extrema whose (corrected, normalised)
+        amplitude lies between ``lower`` and ``upper``: above ``upper`` the
+        bell truncation distorts the start, below ``lower`` noise dominates.
+    max_lag_fraction : float
+        Largest lag of the fit as a fraction of the segment length.
+    correct_window : bool
+        Divide the correlation by the Welch window's lag window (see module doc).
+    sqrt : bool
+        Use the square root of the singular value (the pyOMA2 variant, biased).
+
+    Returns
+    -------
+    EfddResult
+    """
+    n = spectra.segment_length
+    fs = spectra.sample_rate_hz
+    lines, which = sdof_bell(spectra, peak.line, peak.vector, mac_threshold=mac_threshold, bandwidth=bandwidth,
+                             first_index=peak.singular_index)
+    bell = spectra.values[lines, which]
+    if sqrt:
+        bell = np.sqrt(bell)
+    full = np.zeros(n // 2 + 1)
+    glines = lines + spectra.first_line
+    keep = glines < full.size
+    full[glines[keep]] = bell[keep]
+    corr = sfft.irfft(full, n)
+    corr = corr / corr[0] if corr[0] != 0 else corr
+    n_lag = max(8, int(max_lag_fraction * n))
+    if correct_window:
+        corr = corr[:n_lag] / lag_window(spectra.window, n)[:n_lag]
+    else:
+        corr = corr[:n_lag]
+    lags = np.arange(n_lag) / fs
+    # Shape: peak vector, bell lines rotated onto it and weighted by their singular value.
+    vecs = spectra.vectors[lines, :, which]
+    ph = np.sum(np.conj(vecs) * peak.vector[None, :], axis=1)
+    rot = vecs * np.exp(1j * np.angle(ph))[:, None]
+    shape = np.sum(rot * spectra.values[lines, which][:, None], axis=0)
+    shape = shape / np.linalg.norm(shape)
+
+    # Zero crossings (linear interpolation) and the extremum of |R| between crossings.
+    s = np.sign(corr)
+    zc = np.nonzero(s[:-1] * s[1:] < 0)[0]
+    tz = (zc + corr[zc] / (corr[zc] - corr[zc + 1])) / fs
+    ext_t, ext_a = [], []
+    for a, b in zip(zc[:-1], zc[1:]):
+        seg = np.abs(corr[a + 1 : b + 1])
+        if seg.size == 0:
+            continue
+        j = int(np.argmax(seg))
+        k = a + 1 + j
+        # Parabolic refinement of the extremum.
+        if 0 < k < corr.size - 1:
+            y0, y1, y2 = abs(corr[k - 1]), abs(corr[k]), abs(corr[k + 1])
+            den = y0 - 2 * y1 + y2
+            d = 0.5 * (y0 - y2) / den if den != 0 else 0.0
+            ext_t.append((k + d) / fs)
+            ext_a.append(y1 - 0.25 * (y0 - y2) * d)
+        else:
+            ext_t.append(k / fs)
+            ext_a.append(abs(corr[k]))
+    ext_t = np.asarray(ext_t)
+    ext_a = np.asarray(ext_a)
+    empty = np.zeros(0)
+    if ext_a.size:
+        # Contiguous run from the first extremum under `upper` to the first under `lower`.
+        start = int(np.argmax(ext_a <= upper)) if np.any(ext_a <= upper) else ext_a.size
+        below = np.nonzero(ext_a[start:] < lower)[0]
+        stop = start + int(below[0]) if below.size else ext_a.size
+        sel = np.arange(start, stop)
+    else:
+        sel = np.zeros(0, dtype=int)
+    if sel.size < 4:
+        fd = peak.frequency_hz
+        if tz.size >= 3:
+            fd = 1.0 / (2 * np.polyfit(np.arange(tz.size), tz, 1)[0])
+        return EfddResult(float(fd), float("nan"), lines, which, lags, corr, empty, empty, float("nan"),
+                          int(sel.size), shape, False,
+                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope")
+    t_fit = ext_t[sel]
+    la = np.log(ext_a[sel])
+    slope, _ = np.polyfit(t_fit, la, 1)
+    # Damped frequency from the zero crossings spanning the fit range.
+    zsel = (tz >= t_fit[0] - 1.0 / (2 * peak.frequency_hz)) & (tz <= t_fit[-1] + 1.0 / (2 * peak.frequency_hz))
+    tzs = tz[zsel] if np.count_nonzero(zsel) >= 3 else tz
+    half_period = np.polyfit(np.arange(tzs.size), tzs, 1)[0]
+    fd = 1.0 / (2 * half_period)
+    sigma = -slope
+    wd = 2 * np.pi * fd
+    zeta = sigma / np.hypot(sigma, wd)
+    ok = bool(np.isfinite(zeta) and zeta > 0)
+    return EfddResult(float(fd), float(zeta) if ok else float("nan"), lines, which, lags, corr, t_fit, la,
+                      float(slope), int(sel.size), shape, ok, "" if ok else "non-decaying envelope")
+
+
+def efdd(
+    spectra: SingularSpectra,
+    peak: Peak,
+    *,
+    mac_threshold: float = 0.8,
+    bandwidth: float = 0.1,
+    adaptive_bandwidth: bool = True,
+    max_bandwidth: float = 0.3,
+    upper: float = 0.85,
+    lower: float = 0.3,
+    max_lag_fraction: float = 0.35,
+    correct_window: bool = True,
+    sqrt: bool = False,
+) -> EfddResult:
+    """EFDD frequency and damping of one peak.
+
+    Parameters
+    ----------
+    spectra : SingularSpectra
+    peak : Peak
+        From :func:`oma.fdd.pick_peaks` or :func:`oma.fdd.manual_peaks`.
+    mac_threshold : float
+        Smallest MAC with the peak vector of a line in the bell.
+    bandwidth : float
+        Relative half-width of the search range around the peak (0.1 = +-10 %,
+        the paper's choice).
+    adaptive_bandwidth : bool
+        Cutting the bell at +-10 % is only 5 half-power half-widths for a 2 %
+        mode; the truncated tails bias its damping up (measured +22 % at 2 %).
+        With this on, when the first estimate gives ``10 zeta > bandwidth``,
+        the estimate is redone with ``bandwidth = min(10 zeta, max_bandwidth)``
+        (the MAC threshold still stops the bell at a neighbouring mode).
+    max_bandwidth : float
+        Upper limit of the adapted range.
+    upper, lower : float
+        The envelope fit uses the extrema whose (corrected, normalised)
+        amplitude lies between ``lower`` and ``upper``: above ``upper`` the
+        bell truncation distorts the start, below ``lower`` noise dominates.
+    max_lag_fraction : float
+        Largest lag of the fit as a fraction of the segment length.
+    correct_window : bool
+        Divide the correlation by the Welch window's lag window (see module doc).
+    sqrt : bool
+        Use the square root of the singular value (the pyOMA2 variant, biased).
+
+    Returns
+    -------
+    EfddResult
+    """
+    kw = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
+              correct_window=correct_window, sqrt=sqrt)
+    r = _efdd_once(spectra, peak, bandwidth=bandwidth, **kw)
+    if adaptive_bandwidth and r.ok and 10 * r.damping_ratio > bandwidth:
+        wide = min(10 * r.damping_ratio, max_bandwidth)
+        r2 = _efdd_once(spectra, peak, bandwidth=wide, **kw)
+        if r2.ok:
+            return r2
+    return r

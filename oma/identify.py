@@ -1,0 +1,391 @@
+"""One call from a multi-channel record to identified modes, forcing lines and transits.
+
+Pipeline of :func:`identify_modes`:
+
+1. cabin transits are detected (:func:`oma.transits.detect_transits`) and, by
+   default, excluded from the spectra, as in the paper;
+2. streamed Welch spectral matrix (:func:`oma.spectral.spectral_matrix`),
+   also per block of the record for uncertainties;
+3. FDD: singular spectra at every line (:func:`oma.fdd.singular_spectra`);
+4. peaks: automatic (:func:`oma.fdd.pick_peaks`) or at given frequencies;
+5. forcing lines are separated from modes: lines explained by the cable speed
+   (``k V / L`` for the cabin spacing, roller spacing, wire pitch) and lines
+   with sinusoidal statistics (spectral kurtosis, :mod:`oma.forcing`);
+6. EFDD (:func:`oma.efdd.efdd`) gives frequency, damping and the complex shape
+   (MPC) of each mode; the same on each block gives standard deviations.
+
+Low frequencies need finer lines than a 16384-sample segment at 1 kHz gives
+(a SDOF bell must span many lines for EFDD): a cascade of up to three passes on
+the record decimated by ``low_frequency_decimate`` (4, 16, 64 with the default)
+with half-length segments serves the peaks below ``SPLIT_LINES`` (40) lines of
+the previous pass (2.4, 1.2, 0.3 Hz with the defaults at 1 kHz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Sequence
+
+import numpy as np
+
+from .efdd import EfddResult, efdd
+from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
+from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
+from .modes import Mode, ModeSet, modal_phase_collinearity, normalise_shape
+from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, spectral_matrix
+from .transits import detect_transits
+
+__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES"]
+
+#: Peaks below this many full-rate lines are analysed on the decimated pass.
+SPLIT_LINES = 40
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Complete result of :func:`identify_modes`.
+
+    Attributes
+    ----------
+    modes : ModeSet
+        Identified modes (``points`` = channel names); frequency = EFDD damped
+        frequency, damping by EFDD, ``frequency_std_hz``/``damping_std`` from
+        the blocks (NaN with fewer than 2 usable blocks), ``mpc`` of the
+        complex shape; ``label`` = ``"sv1"``/``"sv2"`` (singular value the
+        peak was picked on) and ``"low-pass"`` for the decimated pass.
+    spectra : SingularSpectra
+        Full-rate singular spectra (Fig. 9-like plots).
+    low_spectra : SingularSpectra or None
+        Singular spectra of the decimated low-frequency pass.
+    peaks : tuple of Peak
+        Every picked peak (modes and forcing lines).
+    forcing : tuple of ForcingLine
+        Peaks attributed to forcing (not in ``modes``).
+    transits : tuple of (int, int)
+        Detected transit intervals (input samples, ``[start, stop)``).
+    used_fraction : float
+        Fraction of the record covered by the segments used (full-rate pass).
+    n_segments_used, n_segments_skipped, n_segments_excluded : int
+        Full-rate pass: segments averaged, skipped for missing samples,
+        excluded (transits / ``exclude``).
+    efdd : tuple of EfddResult
+        EFDD details, one per mode, in the order of ``modes``.
+    settings : dict
+        Every parameter in effect (for reports).
+    warnings : tuple of str
+    """
+
+    modes: ModeSet
+    spectra: SingularSpectra
+    low_spectra: SingularSpectra | None
+    low_spectra_all: tuple
+    peaks: tuple[Peak, ...]
+    forcing: tuple[ForcingLine, ...]
+    transits: tuple[tuple[int, int], ...]
+    used_fraction: float
+    n_segments_used: int
+    n_segments_skipped: int
+    n_segments_excluded: int
+    efdd: tuple[EfddResult, ...]
+    settings: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.efdd) != len(self.modes):
+            raise ValueError("one EFDD result per mode is required")
+        if not 0.0 <= self.used_fraction <= 1.0:
+            raise ValueError(f"used_fraction must be in [0, 1], got {self.used_fraction}")
+
+
+def _peak_sk(S: SpectralMatrix, peak: Peak) -> float:
+    w = np.abs(peak.vector) ** 2
+    lines = [i for i in (peak.line - 1, peak.line, peak.line + 1) if 0 <= i < S.spectral_kurtosis.shape[0]]
+    if w.sum() <= 0:
+        return float("nan")
+    return float(np.mean([np.average(S.spectral_kurtosis[i], weights=w) for i in lines]))
+
+
+def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dict) -> tuple[float, float, int]:
+    """Std of frequency and damping over blocks, divided by sqrt(n): the std of the full-record estimate."""
+    if S.block_matrices is None:
+        return float("nan"), float("nan"), 0
+    f = sp.frequencies_hz
+    lo = int(np.searchsorted(f, peak.frequency_hz * 0.85))
+    hi = int(np.searchsorted(f, peak.frequency_hz * 1.15)) + 1
+    lo = max(0, min(lo, peak.line - 2))
+    hi = min(f.size, max(hi, peak.line + 3))
+    fr, zr = [], []
+    for b in range(S.block_matrices.shape[0]):
+        if S.block_segments[b] < 2:
+            continue
+        sub = S.block_matrices[b, lo:hi]
+        if not np.all(np.isfinite(sub)):
+            continue
+        bs = singular_spectra(
+            sub, frequencies_hz=f[lo:hi], sample_rate_hz=sp.sample_rate_hz,
+            segment_length=sp.segment_length, window=sp.window, n_segments=int(S.block_segments[b]),
+        )
+        i = peak.line - lo
+        kmax = min(2, bs.values.shape[1])
+        macs = vector_mac(peak.vector[None, :], bs.vectors[i, :, :kmax].T)
+        k = int(np.argmax(macs))
+        bp = replace(peak, line=i, singular_index=k, value=float(bs.values[i, k]), vector=bs.vectors[i, :, k].copy())
+        r = efdd(bs, bp, **kw)
+        if r.ok:
+            fr.append(r.frequency_hz)
+            zr.append(r.damping_ratio)
+    n = len(fr)
+    if n < 2:
+        return float("nan"), float("nan"), n
+    return float(np.std(fr, ddof=1) / np.sqrt(n)), float(np.std(zr, ddof=1) / np.sqrt(n)), n
+
+
+def identify_modes(
+    data: np.ndarray,
+    sample_rate_hz: float,
+    *,
+    valid: np.ndarray | None = None,
+    channel_names: Sequence[str] | None = None,
+    band: tuple[float, float] | None = None,
+    frequencies: Sequence[float] | None = None,
+    exclude_transits: bool = True,
+    exclude: Sequence[tuple[int, int]] | None = None,
+    cable_speed_m_s: float | None = None,
+    cabin_spacing_m: float | None = None,
+    roller_spacing_m: float | None = None,
+    wire_pitch_m: float | None = None,
+    n_blocks: int = 4,
+    segment_length: int = DEFAULT_SEGMENT_LENGTH,
+    overlap: float = 0.5,
+    detrend: str = "linear",
+    decimate: int | None = None,
+    low_frequency_decimate: int | None = 4,
+    mac_threshold: float = 0.8,
+    prominence_db: float | None = None,
+    speed_tolerance: float = 0.01,
+    transit_options: dict[str, Any] | None = None,
+    precision: str = "single",
+) -> IdentificationResult:
+    """Identify the modes of an ambient record by FDD/EFDD, separating forcing lines.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_channels, n_samples)
+        Accelerations (m/s^2), time last; NaN marks missing samples. May be a
+        ``numpy.memmap`` (read block by block).
+    sample_rate_hz : float
+        Sample rate (Hz), e.g. 1000.
+    valid : ndarray of bool, shape (n_channels, n_samples) or (n_samples,), optional
+        False marks a missing sample.
+    channel_names : sequence of str, optional
+        Names of the rows (mode-shape points); default ``"ch00"``, ...
+    band : (float, float), optional
+        Frequency band of the search (Hz); default 3 lines to 0.8 Nyquist.
+    frequencies : sequence of float, optional
+        Manual peak picking at these frequencies (Hz) instead of automatic.
+    exclude_transits : bool
+        Detect transits and leave those windows out (default True).
+    exclude : sequence of (int, int), optional
+        Further sample intervals to leave out.
+    cable_speed_m_s, cabin_spacing_m, roller_spacing_m, wire_pitch_m : float, optional
+        Cable speed and spatial periods (m); with the speed and at least one
+        period, lines at ``k V / L`` (k = 1..10, and 1/2 for the rollers) are
+        flagged as forcing.
+    n_blocks : int
+        Consecutive blocks for the standard deviations (0 disables).
+    segment_length, overlap, detrend, decimate, precision
+        Welch settings of the main pass (see :func:`oma.spectral.spectral_matrix`).
+    low_frequency_decimate : int or None
+        Decimation of the low-frequency pass (None disables it).
+    mac_threshold : float
+        MAC threshold of the EFDD bell.
+    prominence_db : float, optional
+        Peak prominence threshold (dB); default from the number of segments.
+    speed_tolerance : float
+        Relative tolerance of a match with a speed line.
+    transit_options : dict, optional
+        Keywords for :func:`oma.transits.detect_transits`.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    ValueError
+        Bad shapes or parameters, or no usable segment (record too short,
+        everything missing or excluded).
+    """
+    if isinstance(data, (list, tuple)):
+        data = np.asarray(data, dtype=float)
+    if not hasattr(data, "ndim") or data.ndim != 2:
+        raise ValueError(f"data must be a 2-D array (n_channels, n_samples), got shape {np.shape(data)}")
+    n_ch, n = data.shape
+    if n_ch < 1 or n < 1:
+        raise ValueError(f"data is empty: shape {data.shape}")
+    fs = float(sample_rate_hz)
+    if not np.isfinite(fs) or fs <= 0:
+        raise ValueError(f"sample_rate_hz must be > 0, got {sample_rate_hz}")
+    names = tuple(channel_names) if channel_names is not None else tuple(f"ch{i:02d}" for i in range(n_ch))
+    if len(names) != n_ch:
+        raise ValueError(f"{len(names)} channel names for {n_ch} channels")
+    q = int(decimate) if decimate else 1
+    if n // q < segment_length:
+        raise ValueError(
+            f"record too short: {n} samples ({n / fs:.1f} s) but one segment needs {segment_length * q} "
+            f"({segment_length * q / fs:.1f} s); lower segment_length"
+        )
+    warnings: list[str] = []
+    transits: list[tuple[int, int]] = []
+    if exclude_transits:
+        transits = detect_transits(data, fs, **(transit_options or {}))
+    excl = list(transits) + [tuple(map(int, e)) for e in (exclude or [])]
+
+    def run_pass(qq: int, nseg: int, lines_band: tuple[float, float] | None, nb: int) -> SpectralMatrix:
+        return spectral_matrix(
+            data, fs, valid=valid, segment_length=nseg, overlap=overlap, detrend=detrend,
+            band=lines_band, decimate=qq, exclude=excl or None, n_blocks=nb, precision=precision,
+        )
+
+    fs_a = fs / q
+    df_a = fs_a / segment_length
+    hi_default = 0.8 * fs_a / 2
+    lo_b, hi_b = band if band is not None else (3 * df_a, hi_default)
+    if not (lo_b < hi_b):
+        raise ValueError(f"band must be (low, high) with low < high, got {band}")
+    nb = int(n_blocks) if n_blocks else 0
+    n_seg_est = max(0, (n // q - segment_length) // max(1, segment_length - int(overlap * segment_length)) + 1)
+    if nb and n_seg_est < 2 * nb:
+        warnings.append(f"record gives about {n_seg_est} segments: too few for {nb} blocks, no standard deviations")
+        nb = 0
+    line_band_a = (0.0, min(hi_b * 1.15, fs_a / 2)) if band is not None else None
+    S_a = run_pass(q, segment_length, line_band_a, nb)
+    sp_a = singular_spectra(S_a)
+
+    passes: list[tuple[SpectralMatrix, SingularSpectra, tuple[float, float], str]] = []
+    # Cascade of decimated passes for the low frequencies: each serves the
+    # peaks between SPLIT_LINES of its own lines and SPLIT_LINES of the
+    # previous pass's lines.
+    upper = hi_b
+    lower_edge = max(lo_b, SPLIT_LINES * df_a) if low_frequency_decimate else lo_b
+    passes.append((S_a, sp_a, (lower_edge, upper), ""))
+    low_list: list[SingularSpectra] = []
+    f_split = lower_edge
+    level = 0
+    D = int(low_frequency_decimate) if low_frequency_decimate else 0
+    nseg_b = max(64, segment_length // 2)
+    while D > 1 and lo_b < f_split and level < 3:
+        level += 1
+        qb = q * D**level
+        n_seg_b = (n // qb - nseg_b) // max(1, nseg_b // 2) + 1
+        if n_seg_b < 8:
+            warnings.append(
+                f"record too short for low-frequency pass {level} ({max(n_seg_b, 0)} segments); "
+                f"peaks below {f_split:.3g} Hz use coarser lines"
+            )
+            S_last, sp_last, (l0, h0), lab = passes[-1]
+            passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
+            break
+        nbb = nb if (nb and n_seg_b >= 2 * nb) else 0
+        S_b = run_pass(qb, nseg_b, (0.0, min(f_split * 1.2, 0.4 * fs / qb)), nbb)
+        sp_b = singular_spectra(S_b)
+        low_list.append(sp_b)
+        new_split = max(lo_b, SPLIT_LINES * sp_b.resolution_hz, 3 * sp_b.resolution_hz)
+        if level == 3:
+            new_split = max(lo_b, 3 * sp_b.resolution_hz)
+        passes.append((S_b, sp_b, (new_split, f_split), f"low-pass {level}"))
+        f_split = new_split
+    if D > 1 and passes[-1][2][0] > lo_b and level == 0:
+        S_last, sp_last, (l0, h0), lab = passes[-1]
+        passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
+    sp_b = low_list[0] if low_list else None
+
+    expected = []
+    if cable_speed_m_s is not None and any(v is not None for v in (cabin_spacing_m, roller_spacing_m, wire_pitch_m)):
+        expected = speed_lines(
+            cable_speed_m_s, cabin_spacing_m=cabin_spacing_m, roller_spacing_m=roller_spacing_m,
+            wire_pitch_m=wire_pitch_m, max_frequency_hz=fs / 2,
+        )
+    elif cable_speed_m_s is not None:
+        warnings.append("cable speed given without any spatial period: no speed-explained lines")
+
+    efdd_kw = dict(mac_threshold=mac_threshold)
+    all_peaks: list[Peak] = []
+    forcing: list[ForcingLine] = []
+    found: list[tuple[Mode, EfddResult, Peak]] = []
+    for S, sp, (plo, phi), label in passes:
+        if plo >= phi:
+            continue
+        if frequencies is not None:
+            req = [fr for fr in frequencies if plo <= fr < phi or (label == "" and fr == phi)]
+            peaks = manual_peaks(sp, req) if req else []
+        else:
+            peaks = pick_peaks(sp, band=(plo, phi), prominence_db=prominence_db)
+        thr = harmonic_threshold(S_a.n_segments_used)
+        for p in peaks:
+            all_peaks.append(p)
+            # Spectral kurtosis from the main pass (most segments) at the same frequency.
+            ia = int(np.argmin(np.abs(sp_a.frequencies_hz - p.frequency_hz)))
+            sk = _peak_sk(S_a, replace(p, line=ia, vector=sp_a.vectors[ia, :, 0]))
+            m = match_speed_line(p.frequency_hz, expected, tolerance=speed_tolerance, resolution_hz=sp.resolution_hz) if expected else None
+            if m is not None and not (np.isfinite(sk) and sk > -0.25) and frequencies is None:
+                forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/L = {m[0]:.4f} Hz; spectral kurtosis {sk:.2f}", sk))
+                continue
+            if m is not None:
+                warnings.append(f"mode at {p.frequency_hz:.4f} Hz coincides with {m[1]} line k={m[2]:g} ({m[0]:.4f} Hz) but has random statistics (SK {sk:.2f})")
+            if frequencies is None and np.isfinite(sk) and sk < thr:
+                forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"spectral kurtosis {sk:.2f} < {thr:.2f} (sinusoidal)", sk))
+                continue
+            r = efdd(sp, p, **efdd_kw)
+            if frequencies is None and not r.ok and np.isfinite(sk) and sk < -0.3:
+                forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"line narrower than the resolution (no SDOF decay) and spectral kurtosis {sk:.2f}", sk))
+                continue
+            if not r.ok:
+                warnings.append(f"EFDD failed at {p.frequency_hz:.4f} Hz: {r.message}")
+            f_std, z_std, _ = _block_estimates(S, sp, p, efdd_kw)
+            try:
+                shape = normalise_shape(r.shape)
+                mpc = modal_phase_collinearity(r.shape)
+            except ValueError:
+                shape = np.full(n_ch, np.nan)
+                mpc = float("nan")
+            tag = ("sv1" if p.singular_index == 0 else "sv2") + (f" {label}" if label else "")
+            mode = Mode(
+                frequency_hz=float(r.frequency_hz if r.ok else p.frequency_hz),
+                damping_ratio=float(r.damping_ratio),
+                shape=shape,
+                frequency_std_hz=f_std,
+                damping_std=z_std,
+                mpc=mpc,
+                frequency_method="efdd" if r.ok else "fdd-peak",
+                damping_method="efdd",
+                label=tag,
+            )
+            found.append((mode, r, p))
+    found.sort(key=lambda t: t[0].frequency_hz)
+    modes = ModeSet(tuple(t[0] for t in found), names, "identified")
+    settings = dict(
+        sample_rate_hz=fs, segment_length=segment_length, overlap=overlap, window="hann", detrend=detrend,
+        decimate=q, low_frequency_decimate=low_frequency_decimate, split_frequency_hz=[pp[2][0] for pp in passes],
+        band=(lo_b, hi_b), manual_frequencies=None if frequencies is None else list(frequencies),
+        exclude_transits=exclude_transits, n_blocks=nb, mac_threshold=mac_threshold, prominence_db=prominence_db,
+        cable_speed_m_s=cable_speed_m_s, cabin_spacing_m=cabin_spacing_m, roller_spacing_m=roller_spacing_m,
+        wire_pitch_m=wire_pitch_m, speed_tolerance=speed_tolerance, precision=precision,
+        resolution_hz=df_a, low_resolution_hz=None if sp_b is None else sp_b.resolution_hz,
+    )
+    return IdentificationResult(
+        modes=modes,
+        spectra=sp_a,
+        low_spectra=sp_b,
+        low_spectra_all=tuple(low_list),
+        peaks=tuple(sorted(all_peaks, key=lambda p: p.frequency_hz)),
+        forcing=tuple(sorted(forcing, key=lambda fl: fl.frequency_hz)),
+        transits=tuple(transits),
+        used_fraction=float(min(1.0, S_a.used_fraction)),
+        n_segments_used=S_a.n_segments_used,
+        n_segments_skipped=S_a.n_segments_skipped,
+        n_segments_excluded=S_a.n_segments_excluded,
+        efdd=tuple(t[1] for t in found),
+        settings=settings,
+        warnings=tuple(warnings),
+    )

@@ -1,0 +1,47 @@
+"""``oma ingest DUMP --out DIR``: decode an SD-card dump into Parquet + ingest_report.json."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``ingest`` command to ``app``."""
+
+    @app.command("ingest")
+    def ingest(
+        dump: Path = typer.Argument(..., help="Dump folder: campaign.toml + S01..S14 card folders."),
+        out: Path = typer.Option(..., "--out", "-o", help="Output folder for Sxx.parquet and ingest_report.json."),
+        battery_inclination_deg: float = typer.Option(
+            0.0, "--battery-inclination-deg", help="phi_R: the battery frame's nominal inclination (deg) for the orientation."),
+        align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
+        reference: Optional[int] = typer.Option(None, "--reference", help="Reference sensor id for the clock alignment."),
+        float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
+    ) -> None:
+        """Decode a dump: faults located, channels in the body frame, clocks aligned."""
+        from sensors.faults import DumpError, DumpWarning
+        from sensors.ingest import ingest_dump
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DumpWarning)
+            try:
+                res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
+                                  reference=reference, float_dtype="float32" if float32 else "float64")
+            except DumpError as exc:
+                typer.echo(f"error: {exc}", err=True)
+                raise typer.Exit(code=1)
+        for w in caught:
+            if issubclass(w.category, DumpWarning):
+                typer.echo(f"warning: {w.message}", err=True)
+        rep = res.report
+        al = rep["alignment"]
+        typer.echo(f"{rep['acquisition']['name']}: {len(rep['sensors'])} sensors, {len(rep['faults'])} faults, "
+                   f"alignment {al['method']} (reference S{al['reference']:02d})")
+        for s in rep["sensors"]:
+            tilt = "n/a" if s["tilt_deg"] is None else f"{s['tilt_deg']:.2f}"
+            typer.echo(f"  {s['name']} {s['body']:<7} samples {s['samples']:>10}  tilt {tilt} deg  {s['ppm']:+.2f} ppm")
+        typer.echo(f"wrote {res.report_path}")

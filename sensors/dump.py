@@ -1,0 +1,470 @@
+"""A whole dump: manifest + cards, faults, orientation, clock alignment and multi-channel assembly."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from sensors.alignment import Alignment, DriftEstimate, estimate_drift, resample_linear
+from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, ManifestError, summarize_faults
+from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
+from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
+from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
+from sensors.reader import Recording, read_card
+
+#: orientation uses at least this many samples of a record (every k-th sample of long records)
+ORIENTATION_SAMPLES = 500_000
+#: worst-case relative rate between two loggers (each +-30 ppm), for the predicted walk
+PREDICT_PPM = 60.0
+QUANTITIES = ("acc", "gyro", "temperature")
+UNITS = {"acc": "m/s^2", "gyro": "rad/s", "temperature": "degC"}
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """Metadata of one channel of a :class:`MultiChannel`."""
+
+    sensor_id: int
+    name: str  # "S01"
+    body: Optional[str]
+    at: tuple[str, ...]
+    fraction: float
+    quantity: str  # acc | gyro | temperature
+    component: Optional[str]  # normal | along | lateral | None (temperature)
+    unit: str
+
+    @property
+    def label(self) -> str:
+        return f"{self.name}.{self.quantity}" + (f".{self.component}" if self.component else "")
+
+
+@dataclass(frozen=True)
+class MultiChannel:
+    """Channels x samples on one time base (the reference logger's sample index).
+
+    Attributes
+    ----------
+    data : (n_channels, n_samples) float64, SI units, body frame; NaN where missing.
+    valid : (n_channels, n_samples) bool.
+    saturated : (n_channels, n_samples) bool (the sensor's accelerometer or gyroscope flagged at full scale).
+    sample_rate_hz : nominal rate.
+    first_sample : reference sample index of column 0.
+    start_time_us : UTC microseconds of column 0 (beacon + first_sample / rate).
+    channels : tuple of ChannelInfo, one per row.
+    alignment : the Alignment used (or None when align=False).
+    """
+
+    data: np.ndarray
+    valid: np.ndarray
+    saturated: np.ndarray
+    sample_rate_hz: float
+    first_sample: int
+    start_time_us: int
+    channels: tuple[ChannelInfo, ...]
+    alignment: Optional[Alignment] = None
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 2 or self.valid.shape != self.data.shape or self.saturated.shape != self.data.shape:
+            raise ValueError(f"data/valid/saturated shapes differ: {self.data.shape} {self.valid.shape} {self.saturated.shape}")
+        if len(self.channels) != self.data.shape[0]:
+            raise ValueError(f"{len(self.channels)} channel infos for {self.data.shape[0]} rows")
+        if not self.sample_rate_hz > 0:
+            raise ValueError("sample_rate_hz must be > 0")
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.data.shape[0])
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.data.shape[1])
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """(n_samples,) seconds since the beacon on the reference clock."""
+        return (self.first_sample + np.arange(self.n_samples)) / self.sample_rate_hz
+
+    @property
+    def names(self) -> list[str]:
+        return [c.label for c in self.channels]
+
+
+class Dump:
+    """A read dump.
+
+    Attributes
+    ----------
+    path : Path of the dump folder.
+    manifest : Campaign.
+    recordings : dict sensor id -> Recording (also as ``cards``).
+    faults : list of Fault over all cards (card faults + dump-level beacon mismatches).
+    start_beacon_us : the dump's beacon (majority over the card headers).
+    sample_rate_hz : nominal sample rate.
+    inclination_deg : body kind -> nominal inclination used for orientation (e.g. {"battery": phi_R}).
+    """
+
+    def __init__(self, path: Path, manifest: Campaign, recordings: dict[int, Recording], faults: list[Fault],
+                 start_beacon_us: int, sample_rate_hz: float, inclination_deg: Mapping[str, float]):
+        self.path = path
+        self.manifest = manifest
+        self.recordings = recordings
+        self.faults = faults
+        self.start_beacon_us = start_beacon_us
+        self.sample_rate_hz = sample_rate_hz
+        self.inclination_deg = dict(inclination_deg)
+        self._orient: dict[int, Orientation] = {}
+        self._alignment: Optional[Alignment] = None
+
+    @property
+    def cards(self) -> dict[int, Recording]:
+        return self.recordings
+
+    @property
+    def sensor_ids(self) -> list[int]:
+        return sorted(self.recordings)
+
+    def __repr__(self) -> str:
+        return f"Dump({str(self.path)!r}, sensors {self.sensor_ids}, {len(self.faults)} faults)"
+
+    # ---------------------------------------------------------- orientation
+
+    def orientation(self, sensor_id: int, *, rest: Union[str, tuple[int, int]] = "auto") -> Orientation:
+        """Orientation of one logger (cached for ``rest="auto"``); see :func:`sensors.orientation.estimate_orientation`.
+
+        The body inclination is ``inclination_deg[body]`` (default 0).  Records longer than
+        :data:`ORIENTATION_SAMPLES` are subsampled (every k-th sample) for the gravity mean and
+        the rest-window search; ``window`` is reported in full-rate columns.
+        """
+        if rest == "auto" and sensor_id in self._orient:
+            return self._orient[sensor_id]
+        rec = self.recordings[sensor_id]
+        pl = rec.placement
+        # long records: every stride-th sample (>= ORIENTATION_SAMPLES of them) is plenty for a mean
+        stride = max(1, rec.n_samples // ORIENTATION_SAMPLES)
+        win = rest if not isinstance(rest, tuple) else (rest[0] // stride, -(-rest[1] // stride))
+        o = estimate_orientation(
+            rec.acc(stride), pl.axis_normal, pl.axis_along, inclination_deg=self.inclination_deg.get(pl.body, 0.0),
+            sample_rate_hz=rec.sample_rate_hz / stride, rest=win,
+        )
+        if stride > 1:
+            o = dataclasses.replace(o, window=(o.window[0] * stride, min(rec.n_samples, o.window[1] * stride)))
+        if rest == "auto":
+            self._orient[sensor_id] = o
+        if o.misalignment_deg > 45:
+            warnings.warn(DumpWarning(f"{rec.name}: measured gravity is {o.misalignment_deg:.0f} deg from the nominal "
+                                      f"vertical (axis_normal={pl.axis_normal}): check the manifest axes"), stacklevel=2)
+        return o
+
+    @property
+    def orientations(self) -> dict[int, Orientation]:
+        """Orientation of every logger (rest="auto")."""
+        return {s: self.orientation(s) for s in self.sensor_ids}
+
+    # ---------------------------------------------------------- alignment
+
+    def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
+              n_windows: int = 16, max_ppm: float = 100.0) -> Alignment:
+        """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
+
+        Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
+        ``60 ppm x record length`` is below ``walk_threshold_samples``, unless ``force``.
+        The result is kept and used by :meth:`channels` / :meth:`body_signals`.
+        """
+        ids = [s for s in self.sensor_ids if self.recordings[s].n_valid > 0]
+        if not ids:
+            raise CardFormatError(f"{self.path}: no valid samples on any card")
+        ref = ids[0] if reference is None else int(reference)
+        if ref not in self.recordings:
+            raise KeyError(f"reference sensor {ref} not in the dump")
+        length = max(self.recordings[s].last_sample + 1 for s in ids)
+        walk = PREDICT_PPM * 1e-6 * length
+        if walk < walk_threshold_samples and not force:
+            self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk)
+            return self._alignment
+        rr = self.recordings[ref]
+        mag_ref = _magnitude(rr)
+        ppm: dict[int, float] = {ref: 0.0}
+        est: dict[int, DriftEstimate] = {}
+        failed = []
+        for s in self.sensor_ids:
+            if s == ref:
+                continue
+            r = self.recordings[s]
+            e = estimate_drift(mag_ref, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
+                               n_windows=n_windows, max_ppm=max_ppm) if r.n_valid else None
+            if e is None:
+                failed.append(s)
+                ppm[s] = 0.0
+            else:
+                est[s] = e
+                ppm[s] = e.ppm
+        if failed:
+            warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
+                                      f"(no correlated windows with {card_dir_name(ref)}): left uncorrected"), stacklevel=2)
+        self._alignment = Alignment(ref, "xcorr", ppm, walk, est, tuple(failed))
+        return self._alignment
+
+    @property
+    def alignment(self) -> Alignment:
+        """The current alignment (estimated with defaults on first use)."""
+        if self._alignment is None:
+            self.align()
+        return self._alignment  # type: ignore[return-value]
+
+    def _span(self, ids: Sequence[int], align: bool, span: str) -> tuple[int, int]:
+        los, his = [], []
+        for s in ids:
+            r = self.recordings[s]
+            d = self.alignment.ppm.get(s, 0.0) * 1e-6 if align else 0.0
+            v = np.flatnonzero(r.valid)
+            if v.size == 0:
+                continue
+            los.append(int(np.ceil((r.first_sample + v[0]) / (1 + d))))
+            his.append(int(np.floor((r.first_sample + v[-1]) / (1 + d))))
+        if not los:
+            return 0, 0
+        lo, hi = (min(los), max(his)) if span == "union" else (max(los), min(his))
+        from sensors.reader import MAX_SPAN_HOURS
+
+        if hi - lo > MAX_SPAN_HOURS * 3600 * self.sample_rate_hz:
+            raise CardFormatError(
+                f"{self.path}: the loggers' records span {hi - lo} samples together (from {lo} to {hi}), more than "
+                f"{MAX_SPAN_HOURS} h: their sample indices do not overlap plausibly; select sensors= or use span='intersection'")
+        return lo, max(lo, hi + 1)
+
+    # ---------------------------------------------------------- signals
+
+    def body_signals(self, sensor_id: int, *, align: bool = True, first_sample: Optional[int] = None,
+                     n_samples: Optional[int] = None, quantities: Sequence[str] = QUANTITIES,
+                     components: Sequence[str] = COMPONENTS) -> dict[str, np.ndarray]:
+        """One logger's signals in its body frame, on the reference time base.
+
+        Parameters
+        ----------
+        sensor_id : the logger.
+        align : resample onto the reference clock (see :meth:`align`).
+        first_sample, n_samples : reference sample range (default: the logger's own span).
+        quantities : subset of ("acc", "gyro", "temperature") to compute.
+        components : body components (rows of ``acc`` / ``gyro``), subset of (normal, along, lateral).
+
+        Returns
+        -------
+        dict with ``sample`` (n,) int64 reference index, ``acc`` (k, n) m/s^2 and
+        ``gyro`` (k, n) rad/s (rows = ``components``), ``temperature`` (n,) degC,
+        ``valid``, ``acc_saturated``, ``gyro_saturated`` (n,) bool.  NaN where not valid.
+        """
+        r = self.recordings[sensor_id]
+        o = self.orientation(sensor_id)
+        d = self.alignment.ppm.get(sensor_id, 0.0) * 1e-6 if align else 0.0
+        if first_sample is None or n_samples is None:
+            lo, hi = self._span([sensor_id], align, "union")
+            first_sample = lo if first_sample is None else first_sample
+            n_samples = (hi - first_sample) if n_samples is None else n_samples
+        n_samples = max(0, int(n_samples))
+        ci = [COMPONENTS.index(c) for c in components]
+        rows, layout = [], {}
+        for q in quantities:
+            if q == "temperature":
+                layout[q] = (len(rows), None)
+                rows.append(_convert_rows(r, 6, None))
+            else:
+                block = _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci])
+                layout[q] = (len(rows), len(ci))
+                rows.extend(block)
+        stack = np.vstack(rows) if rows else np.empty((0, r.n_samples))
+        # saturation flags follow the interpolation: set if either neighbour is flagged
+        y, ok, acc_sat, gyro_sat = resample_linear(stack, r.first_sample, d, first_sample, n_samples, valid=r.valid,
+                                                   extra=(r.acc_saturated, r.gyro_saturated))
+        out = {"sample": np.arange(first_sample, first_sample + n_samples, dtype=np.int64), "valid": ok,
+               "acc_saturated": acc_sat, "gyro_saturated": gyro_sat}
+        for q, (i, k) in layout.items():
+            out[q] = y[i] if k is None else y[i : i + k]
+        return out
+
+    def channels(
+        self,
+        quantity: str = "acc",
+        component: Union[str, Sequence[str]] = "normal",
+        sensors: Optional[Iterable[int]] = None,
+        bodies: Optional[Iterable[str]] = None,
+        align: bool = True,
+        span: str = "union",
+    ) -> MultiChannel:
+        """Assemble channels x samples for the analysis.
+
+        Parameters
+        ----------
+        quantity : ``"acc"`` (m/s^2), ``"gyro"`` (rad/s) or ``"temperature"`` (degC).
+        component : ``"normal"``, ``"along"``, ``"lateral"`` (body frame), a sequence of them, or ``"all"``;
+            ignored for temperature.  Channel order: by sensor, then component.
+        sensors : sensor ids (default all with data); bodies : restrict to body kinds.
+        align : resample onto the reference logger's clock (see :meth:`align`).
+        span : ``"union"`` (NaN where a logger has no data) or ``"intersection"`` of the loggers' spans.
+
+        Returns
+        -------
+        MultiChannel (gravity, the static mean, stays in the data).
+        """
+        if quantity not in QUANTITIES:
+            raise ValueError(f"quantity must be one of {QUANTITIES}, got {quantity!r}")
+        if span not in ("union", "intersection"):
+            raise ValueError(f"span must be 'union' or 'intersection', got {span!r}")
+        comps: tuple[Optional[str], ...]
+        if quantity == "temperature":
+            comps = (None,)
+        else:
+            comps = COMPONENTS if component == "all" else ((component,) if isinstance(component, str) else tuple(component))
+            for c in comps:
+                if c not in COMPONENTS:
+                    raise ValueError(f"component must be among {COMPONENTS} or 'all', got {c!r}")
+        ids = self.sensor_ids if sensors is None else [int(s) for s in sensors]
+        for s in ids:
+            if s not in self.recordings:
+                raise KeyError(f"sensor {s} not in the dump (have {self.sensor_ids})")
+        if bodies is not None:
+            bl = set(bodies)
+            ids = [s for s in ids if self.recordings[s].placement.body in bl]
+        ids = [s for s in ids if self.recordings[s].n_valid > 0]
+        alignment = self.alignment if align else None
+        lo, hi = self._span(ids, align, span)
+        n = hi - lo
+        data = np.full((len(ids) * len(comps), n), np.nan)
+        valid = np.zeros(data.shape, dtype=bool)
+        sat = np.zeros(data.shape, dtype=bool)
+        infos = []
+        row = 0
+        for s in ids:
+            sig = self.body_signals(s, align=align, first_sample=lo, n_samples=n, quantities=(quantity,),
+                                    components=[c for c in comps if c is not None])
+            pl = self.recordings[s].placement
+            for j, c in enumerate(comps):
+                x = sig[quantity] if c is None else sig[quantity][j]
+                data[row] = x
+                valid[row] = sig["valid"]
+                sat[row] = sig["acc_saturated"] | sig["gyro_saturated"]
+                infos.append(ChannelInfo(s, card_dir_name(s), pl.body, pl.at, pl.fraction, quantity, c, UNITS[quantity]))
+                row += 1
+        start = self.start_beacon_us + int(round(lo / self.sample_rate_hz * 1e6))
+        return MultiChannel(data, valid, sat, self.sample_rate_hz, lo, start, tuple(infos), alignment)
+
+
+def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray]) -> np.ndarray:
+    """Counts -> SI straight from the int16 array: ``rot @ (scale * counts[:, col:col+3]).T`` per
+    scale segment, or the temperature row when ``rot`` is None.  Invalid columns are left as
+    computed (zero counts); the caller masks them."""
+    k = 1 if rot is None else rot.shape[0]
+    out = np.zeros((k, r.n_samples))
+    for a, b, sc in r.segments:
+        if rot is None:
+            out[0, a:b] = sc.temp_offset + sc.temp * r.counts[a:b, 6]
+        else:
+            scale = sc.acc if col == 0 else sc.gyro
+            out[:, a:b] = (rot * scale) @ r.counts[a:b, col : col + 3].T.astype(np.float64)
+    return out
+
+
+def _magnitude(r: Recording) -> np.ndarray:
+    """|a| in m/s^2 (float32 is plenty for cross-correlation), NaN where missing."""
+    out = np.full(r.n_samples, np.nan, dtype=np.float32)
+    for a, b, sc in r.segments:
+        c = r.counts[a:b, 0:3].astype(np.float32)
+        out[a:b] = np.sqrt(np.einsum("ij,ij->i", c, c)) * np.float32(sc.acc)
+    out[~r.valid] = np.nan
+    return out
+
+
+def read_dump(
+    path: str | os.PathLike,
+    *,
+    sensors: Optional[Iterable[int]] = None,
+    sample_range: Optional[tuple[int, int]] = None,
+    inclination_deg: Optional[Mapping[str, float]] = None,
+    warn: bool = True,
+    threads: int = 2,
+) -> Dump:
+    """Read a dump folder (``campaign.toml`` + ``Sxx`` card folders).
+
+    Parameters
+    ----------
+    path : the dump folder.
+    sensors : only read these sensor ids (default: all in the manifest).
+    sample_range : inclusive (first, last) sample indices to keep (memory).
+    inclination_deg : nominal inclination of each body kind for the orientation,
+        e.g. ``{"battery": phi_R_deg}``; default 0 for every body.
+    warn : issue a :class:`DumpWarning` with the fault summary when there are faults.
+    threads : cards read concurrently (default 2: the development machine has 2 cores).
+
+    Returns
+    -------
+    Dump
+
+    Raises
+    ------
+    ManifestError
+        Missing/invalid ``campaign.toml``, or a manifest sensor with no card folder.
+    CardFormatError
+        Not a folder, no card folder, a file unreadable from disk, or no valid sample on any card.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise CardFormatError(f"{path}: not a dump folder (does not exist or is not a directory)")
+    manifest = load_manifest(path / "campaign.toml")
+    text = (path / "campaign.toml").read_text(encoding="utf-8")
+    folders = {int(m.group(1)): p for p in path.iterdir() if p.is_dir() and (m := CARD_DIR_RE.match(p.name))}
+    if not folders:
+        raise CardFormatError(f"{path}: no card folder (S01..S14) in the dump")
+    for i, pl in enumerate(manifest.sensors):
+        if pl.id not in folders:
+            key = f"sensor[{i}].id"
+            raise ManifestError(str(path / "campaign.toml"), key, find_key_line(text, key),
+                                f"sensor {pl.id} has no card folder {card_dir_name(pl.id)} in {path}")
+    extra = sorted(set(folders) - set(manifest.sensor_ids))
+    if extra and warn:
+        warnings.warn(DumpWarning(f"card folder(s) {', '.join(card_dir_name(s) for s in extra)} not in campaign.toml: ignored"),
+                      stacklevel=2)
+    wanted = manifest.sensor_ids if sensors is None else tuple(int(s) for s in sensors)
+    for s in wanted:
+        if s not in manifest.sensor_ids:
+            raise KeyError(f"sensor {s} is not in {path / 'campaign.toml'}")
+    # cards in parallel threads: file I/O, zlib.crc32 and numpy copies release the GIL
+    def one(s: int) -> Recording:
+        return read_card(folders[s], s, dump_root=path, placement=manifest.sensor(s), sample_range=sample_range, threads=1)
+
+    ids = sorted(wanted)
+    if threads > 1 and len(ids) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            recordings = dict(zip(ids, ex.map(one, ids)))
+    else:
+        recordings = {s: one(s) for s in ids}
+
+    # beacon: majority over trusted headers of all cards
+    beacons = Counter(fi.start_beacon_us for r in recordings.values() for fi in r.files
+                      if fi.header_ok and fi.start_beacon_us is not None)
+    faults: list[Fault] = []
+    beacon = beacons.most_common(1)[0][0] if beacons else 0
+    rates = Counter(r.sample_rate_hz for r in recordings.values() if r.n_valid)
+    rate = rates.most_common(1)[0][0] if rates else 1000.0
+    for s, r in recordings.items():
+        for fi in r.files:
+            if fi.header_ok and fi.start_beacon_us is not None and fi.start_beacon_us != beacon:
+                fr, lr = fi.sample_range if fi.sample_range else (None, None)
+                f = Fault(s, fi.file, HEADER_OFFSETS["start_beacon_us"], "beacon_mismatch", fr, lr,
+                          f"start beacon {fi.start_beacon_us} us differs from the dump's {beacon} us "
+                          f"(by {(fi.start_beacon_us - beacon) / 1e6:+.6f} s); data kept, time base not trusted")
+                r.faults.append(f)
+        faults.extend(r.faults)
+    if not any(r.n_valid for r in recordings.values()):
+        first_file = next((fi.file for r in recordings.values() for fi in r.files), str(path))
+        reason = faults[0].message if faults else "no data blocks"
+        raise CardFormatError(f"{first_file}: no valid sample on any card of {path} (first problem: {reason})")
+    if faults and warn:
+        warnings.warn(DumpWarning(f"{path}: read with " + summarize_faults(faults)), stacklevel=2)
+    return Dump(path, manifest, recordings, faults, beacon, rate, inclination_deg or {})

@@ -1,0 +1,717 @@
+"""Reading a dump: card files -> per-sensor recordings + located faults.
+
+Parsing is vectorised per file: the file is read once, viewed as an array of
+512-byte block records (:data:`sensors.format.BLOCK_DTYPE`), CRC-checked in C
+(:func:`sensors.crc.sector_crc_ok`) and scattered into the card's sample
+array by contiguous runs.  Memory: the retained recordings hold the raw int16
+counts (14 bytes per sample, ~0.96 x the card bytes); the transient overhead is
+one file buffer plus one card's worth of block records.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+from sensors.crc import sector_crc_ok
+from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, ManifestError, summarize_faults
+from sensors.format import (
+    BLOCK_DTYPE,
+    CARD_DIR_RE,
+    FILE_NAME_RE,
+    FLAG_ACC_SATURATED,
+    FLAG_FIFO_OVERFLOW,
+    FLAG_GYRO_SATURATED,
+    FORMAT_VERSION,
+    HEADER_DTYPE,
+    HEADER_OFFSETS,
+    MAGIC,
+    N_FIELDS,
+    RECORDS_PER_BLOCK,
+    SECTOR,
+    card_dir_name,
+    file_name,
+)
+from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
+
+#: a card spanning more than this many hours of samples is refused (memory bound, the battery lasts ~18 h)
+MAX_SPAN_HOURS = 30.0
+_POS_SHIFT = 1 << 40  # position key = file number * 2**40 + byte offset
+
+
+@dataclass(frozen=True)
+class CountScales:
+    """Conversion of counts to SI: acc m/s^2, gyro rad/s per LSB, temperature degC = offset + scale * raw."""
+
+    acc: float
+    gyro: float
+    temp: float
+    temp_offset: float
+
+    def __post_init__(self) -> None:
+        for v in (self.acc, self.gyro, self.temp, self.temp_offset):
+            if not np.isfinite(v):
+                raise ValueError(f"non-finite scale in {self}")
+
+
+@dataclass(frozen=True)
+class FileInfo:
+    """One data file of a card as read."""
+
+    number: int
+    file: str  # relative to the dump
+    size: int
+    header_ok: bool
+    sensor_id: Optional[int]
+    file_number: Optional[int]
+    start_beacon_us: Optional[int]
+    sample_rate_hz: Optional[int]
+    first_sample: Optional[int]
+    scales: Optional[CountScales]
+    firmware: str
+    n_blocks: int
+    n_good_blocks: int
+    sample_range: Optional[tuple[int, int]]
+
+
+@dataclass
+class _FileParse:
+    info: FileInfo
+    firsts: np.ndarray  # int64 (k,)
+    ns: np.ndarray  # int64 (k,)
+    flags: np.ndarray  # int64 (k,)
+    offsets: np.ndarray  # int64 (k,)
+    records: np.ndarray  # int16 (k, 35, 7)
+    holes: list  # (offset, kind, message, header_first_sample_hint)
+    faults: list  # already complete faults (header problems etc.)
+    data_usable: bool
+    header_scales_trusted: bool
+    scattered: bool = False
+
+
+class Recording:
+    """One logger's decoded record, on its own clock.
+
+    Attributes
+    ----------
+    sensor_id : int
+    placement : SensorPlacement or None
+    sample_rate_hz : float (nominal, from the headers)
+    start_beacon_us : int (majority of the card's headers)
+    first_sample : int, sample index of column 0
+    counts : (n, 7) int16 raw counts (ax, ay, az, gx, gy, gz, temperature); zero where invalid
+    valid : (n,) bool, sample present (good block)
+    acc_saturated, gyro_saturated : (n,) bool, block flagged at full scale
+    segments : list of (start, stop, CountScales) in column indices, covering the valid data
+    files : list of FileInfo
+    faults : list of Fault of this card
+    """
+
+    def __init__(self, sensor_id: int, placement: Optional[SensorPlacement], sample_rate_hz: float, start_beacon_us: int,
+                 first_sample: int, counts: np.ndarray, valid: np.ndarray, acc_saturated: np.ndarray,
+                 gyro_saturated: np.ndarray, segments: list, files: list, faults: list):
+        self.sensor_id = sensor_id
+        self.placement = placement
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.start_beacon_us = int(start_beacon_us)
+        self.first_sample = int(first_sample)
+        self.counts = counts
+        self.valid = valid
+        self.acc_saturated = acc_saturated
+        self.gyro_saturated = gyro_saturated
+        self.segments = segments
+        self.files = files
+        self.faults = faults
+
+    @property
+    def name(self) -> str:
+        return card_dir_name(self.sensor_id)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of columns (first..last sample, including missing ones)."""
+        return int(self.counts.shape[0])
+
+    @property
+    def last_sample(self) -> int:
+        return self.first_sample + self.n_samples - 1
+
+    @property
+    def n_valid(self) -> int:
+        return int(np.count_nonzero(self.valid))
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """(n,) bool: accelerometer or gyroscope flagged at full scale."""
+        return self.acc_saturated | self.gyro_saturated
+
+    @property
+    def sample_index(self) -> np.ndarray:
+        """(n,) int64 sample indices on the logger's own clock."""
+        return np.arange(self.first_sample, self.first_sample + self.n_samples, dtype=np.int64)
+
+    def _convert(self, cols: slice, which: str, offset: bool = False, stride: int = 1) -> np.ndarray:
+        stride = max(1, int(stride))
+        n_out = -(-self.n_samples // stride)
+        out = np.full((cols.stop - cols.start, n_out), np.nan)
+        for a, b, sc in self.segments:
+            a2 = -(-a // stride)  # first output column whose sample is >= a
+            if a2 * stride >= b:
+                continue
+            seg = self.counts[a2 * stride : b : stride, cols].T.astype(np.float64)
+            seg *= getattr(sc, which)
+            if offset:
+                seg += sc.temp_offset
+            out[:, a2 : a2 + seg.shape[1]] = seg
+        out[:, ~self.valid[::stride]] = np.nan
+        return out
+
+    def acc(self, stride: int = 1) -> np.ndarray:
+        """(3, n) float64 acceleration in m/s^2, sensor frame (x, y, z); NaN where missing.
+        ``stride`` > 1 keeps every stride-th column only."""
+        return self._convert(slice(0, 3), "acc", stride=stride)
+
+    def gyro(self, stride: int = 1) -> np.ndarray:
+        """(3, n) float64 angular rate in rad/s, sensor frame; NaN where missing."""
+        return self._convert(slice(3, 6), "gyro", stride=stride)
+
+    def temperature(self, stride: int = 1) -> np.ndarray:
+        """(n,) float64 temperature in degC; NaN where missing."""
+        return self._convert(slice(6, 7), "temp", offset=True, stride=stride)[0]
+
+    def __repr__(self) -> str:
+        return (f"Recording({self.name}, samples {self.first_sample}..{self.last_sample}, "
+                f"{self.n_valid} valid, {len(self.faults)} faults)")
+
+
+# ------------------------------------------------------------------ one file
+
+
+def _read_bytes(path: Path, mapped: bool = False) -> np.ndarray:
+    """File bytes as a uint8 array: read into a fresh array, or (``mapped``) a read-only
+    memory map of the page cache, which saves a copy and first-touch page faults.  Callers
+    must not keep views of a mapped array beyond the parse (copy what they keep)."""
+    size = path.stat().st_size
+    if mapped and size > 0:
+        with open(path, "rb") as fh:
+            flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
+            m = mmap.mmap(fh.fileno(), 0, flags=flags, prot=mmap.PROT_READ)
+        return np.frombuffer(m, dtype=np.uint8)
+    buf = np.empty(size, dtype=np.uint8)
+    with open(path, "rb", buffering=0) as fh:
+        got = fh.readinto(memoryview(buf))
+    return buf[:got]
+
+
+def _parse_header(raw: np.ndarray) -> np.void:
+    return raw[:SECTOR].view(HEADER_DTYPE)[0]
+
+
+@dataclass
+class _Sink:
+    """Card arrays pre-allocated from the headers, for scattering straight out of the read buffer."""
+
+    base: int
+    span: int
+    counts: np.ndarray
+    valid: np.ndarray
+    acc_sat: np.ndarray
+    gyro_sat: np.ndarray
+
+
+def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optional[_Sink] = None,
+                mapped: bool = False) -> _FileParse:
+    faults: list[Fault] = []
+    holes: list = []
+
+    def fault(offset, kind, message, first=None, last=None):
+        faults.append(Fault(folder_id, rel, offset, kind, first, last, message))
+
+    try:
+        data = _read_bytes(path, mapped)
+    except OSError as exc:
+        raise CardFormatError(f"{rel}: cannot read file: {exc}") from None
+    size = int(data.size)
+    empty = np.empty(0, dtype=np.int64)
+
+    def result(info_kwargs, usable=False, trusted=False, firsts=empty, ns=empty, flags=empty, offsets=empty,
+               records=np.empty((0, RECORDS_PER_BLOCK, N_FIELDS), np.int16)):
+        base = dict(number=number, file=rel, size=size, header_ok=False, sensor_id=None, file_number=None,
+                    start_beacon_us=None, sample_rate_hz=None, first_sample=None, scales=None, firmware="",
+                    n_blocks=max(0, size // SECTOR - 1), n_good_blocks=int(len(firsts)), sample_range=None)
+        base.update(info_kwargs)
+        if len(firsts):
+            base["sample_range"] = (int(firsts.min()), int((firsts + ns).max() - 1))
+        return _FileParse(FileInfo(**base), firsts, ns, flags, offsets, records, holes, faults, usable, trusted)
+
+    if size < SECTOR:
+        holes.append((0, "short", f"file is {size} bytes, shorter than its 512-byte header; no data"))
+        return result({})
+    h = _parse_header(data)
+    crc_ok = bool(sector_crc_ok(data[:SECTOR].reshape(1, SECTOR))[0])
+    if bytes(h["magic"]) != MAGIC:
+        holes.append((0, "ignored", f"foreign file: magic {bytes(data[:4])!r} is not {MAGIC!r}; file ignored"))
+        return result({})
+    if int(h["version"]) != FORMAT_VERSION:
+        holes.append((HEADER_OFFSETS["version"], "ignored", f"unknown format version {int(h['version'])} (reader knows {FORMAT_VERSION}); file ignored"))
+        return result({})
+    fields = dict(
+        sensor_id=int(h["sensor_id"]), file_number=int(h["file_number"]), start_beacon_us=int(h["start_beacon_us"]),
+        sample_rate_hz=int(h["sample_rate_hz"]), first_sample=int(h["first_sample"]),
+        firmware=bytes(h["firmware"]).split(b"\0", 1)[0].decode("ascii", "replace"),
+    )
+    sc = None
+    try:
+        sc = CountScales(float(h["acc_scale"]), float(h["gyro_scale"]), float(h["temp_scale"]), float(h["temp_offset"]))
+        if not (sc.acc > 0 and sc.gyro > 0 and sc.temp > 0):
+            sc = None
+    except ValueError:
+        sc = None
+    trusted = crc_ok
+    if not crc_ok:
+        fault(HEADER_OFFSETS["crc"], "bad_header", "header CRC mismatch: header fields not trusted (blocks, which carry their own CRC, are still read)")
+    else:
+        if sc is None:
+            fault(HEADER_OFFSETS["acc_scale"], "bad_header", "header scales are not finite positive numbers")
+            trusted = False
+        if fields["sample_rate_hz"] <= 0:
+            fault(HEADER_OFFSETS["sample_rate_hz"], "bad_header", f"sample rate {fields['sample_rate_hz']} Hz")
+            trusted = False
+        if fields["sensor_id"] != folder_id:
+            fault(HEADER_OFFSETS["sensor_id"], "sensor_id_mismatch",
+                  f"header says sensor {fields['sensor_id']} but the card is in folder {card_dir_name(folder_id)}; data kept under {card_dir_name(folder_id)}")
+        if fields["file_number"] != number:
+            fault(HEADER_OFFSETS["file_number"], "file_sequence",
+                  f"header file number {fields['file_number']} but the file is named {file_name(number)}")
+
+    n_sect = size // SECTOR - 1
+    tail = size - SECTOR * (n_sect + 1)
+    if tail:
+        holes.append((SECTOR * (n_sect + 1), "partial", f"file ends {tail} bytes into a sector"))
+    if n_sect <= 0:
+        info = dict(header_ok=trusted, scales=sc if trusted else sc, **(fields if trusted else {}))
+        return result(info, usable=True, trusted=trusted)
+    sectors = data[SECTOR : SECTOR * (n_sect + 1)].reshape(n_sect, SECTOR)
+    blocks = sectors.view(BLOCK_DTYPE)[:, 0]
+    n = blocks["n"].astype(np.int64)
+    # never-written sectors: uniform 0x00 / 0xFF (their n field is 0 or 0xFFFF: cheap pre-filter)
+    cand = np.flatnonzero((n == 0) | (n == 0xFFFF))
+    unwritten = np.zeros(n_sect, dtype=bool)
+    if cand.size:
+        s = sectors[cand]
+        unwritten[cand] = ((s == 0).all(axis=1)) | ((s == 0xFF).all(axis=1))
+    # CRC only on written sectors; usually one contiguous run
+    crc_good = np.zeros(n_sect, dtype=bool)
+    written = ~unwritten
+    if written.all():
+        crc_good = sector_crc_ok(sectors)
+    elif written.any():
+        idx = np.flatnonzero(written)
+        crc_good[idx] = sector_crc_ok(sectors[idx])
+    firsts = blocks["first_sample"].astype(np.uint64)
+    flags = blocks["flags"].astype(np.int64)
+    plausible = (n >= 1) & (n <= RECORDS_PER_BLOCK) & (firsts < np.uint64(1 << 40))
+    good = crc_good & plausible
+    bad_content = crc_good & ~plausible
+    offsets_all = SECTOR + SECTOR * np.arange(n_sect, dtype=np.int64)
+
+    # runs of bad / unwritten sectors -> holes
+    def runs(mask):
+        if not mask.any():
+            return []
+        d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+        return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+    bad = written & ~crc_good
+    for a, b in runs(bad):
+        holes.append((int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with CRC mismatch"))
+    for a, b in runs(bad_content):
+        holes.append((int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with a valid CRC but impossible content (n or sample index out of range)"))
+    for a, b in runs(unwritten):
+        fill = "0x00" if sectors[a, 0] == 0 else "0xFF"
+        holes.append((int(offsets_all[a]), "unwritten_end" if b == n_sect else "unwritten",
+                      f"{b - a} never-written sector(s) ({fill})"))
+    holes.sort(key=lambda h: h[0])
+    info = dict(header_ok=trusted, scales=sc, **fields)
+    if good.all():
+        f64, n_g, fl_g, off_g = firsts.astype(np.int64), n, flags, offsets_all
+        recs = blocks["records"]
+    else:
+        gi = np.flatnonzero(good)
+        f64, n_g, fl_g, off_g = firsts[gi].astype(np.int64), n[gi], flags[gi], offsets_all[gi]
+        recs = blocks["records"][gi]
+    res = result(info, usable=True, trusted=trusted, firsts=f64, ns=n_g, flags=fl_g, offsets=off_g, records=recs)
+    if sink is not None and len(f64):
+        rel_first = f64 - sink.base
+        e = rel_first + n_g
+        if bool(np.all(rel_first[1:] >= e[:-1])) and rel_first[0] >= 0 and e[-1] <= sink.span:
+            _scatter(sink.counts, sink.valid, sink.acc_sat, sink.gyro_sat, rel_first, n_g, fl_g, recs, sink.span)
+            res.scattered = True
+    if mapped and not res.scattered:
+        res.records = np.array(res.records)  # the map goes away with the parse: keep a copy
+    elif mapped:
+        res.records = res.records[:0].copy()
+    return res
+
+
+# ------------------------------------------------------------------ one card
+
+
+def _runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
+    if not mask.any():
+        return []
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dump_root: Optional[str | os.PathLike] = None,
+              placement: Optional[SensorPlacement] = None,
+              sample_range: Optional[tuple[int, int]] = None, threads: int = 2, _direct: bool = True) -> Recording:
+    """Read one card folder.
+
+    Parameters
+    ----------
+    folder : the card folder (``.../S03``).
+    sensor_id : id of the card; default from the folder name.
+    dump_root : file paths in faults are made relative to this (default: the folder's parent).
+    placement : manifest entry to attach.
+    sample_range : optional inclusive (first, last) sample indices to keep (saves memory).
+    threads : files parsed concurrently (I/O, zlib and numpy copies release the GIL).
+
+    Returns
+    -------
+    Recording (possibly with zero valid samples; see its ``faults``).
+
+    Raises
+    ------
+    CardFormatError
+        If a file cannot be read from disk, or the card's sample span is implausibly long.
+    """
+    folder = Path(folder)
+    if sensor_id is None:
+        m = CARD_DIR_RE.match(folder.name)
+        if not m:
+            raise CardFormatError(f"{folder}: not a card folder name (expected S01..S14)")
+        sensor_id = int(m.group(1))
+    root = Path(dump_root) if dump_root is not None else folder.parent
+    try:
+        rel_dir = folder.relative_to(root).as_posix()
+    except ValueError:
+        rel_dir = folder.name
+    numbered: dict[int, Path] = {}
+    for p in sorted(folder.iterdir()):
+        m = FILE_NAME_RE.match(p.name)
+        if m and p.is_file():
+            numbered.setdefault(int(m.group(1)), p)
+    faults: list[Fault] = []
+    # fast path: card arrays sized from the headers, blocks scattered straight from a reused
+    # read buffer; anything unusual (blocks outside the predicted span, out-of-sequence blocks)
+    # falls back to the general path below, which re-reads the card.
+    sink = _make_sink(numbered) if (_direct and sample_range is None) else None
+    order = sorted(numbered)
+    if sink is not None and threads > 1 and len(order) > 1:
+        def work(num: int) -> _FileParse:
+            p = numbered[num]
+            return _parse_file(p, f"{rel_dir}/{p.name}", num, sensor_id, sink, True)
+
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            parses = list(ex.map(work, order))
+    else:
+        parses = [_parse_file(numbered[num], f"{rel_dir}/{numbered[num].name}", num, sensor_id, sink, sink is not None)
+                  for num in order]
+    if sink is not None and any(len(fp.firsts) and not fp.scattered for fp in parses):
+        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, _direct=False)
+
+    # scales: the first trusted header; damaged headers borrow it
+    trusted_scales = next((fp.info.scales for fp in parses if fp.header_scales_trusted and fp.info.scales), None)
+    rates = [fp.info.sample_rate_hz for fp in parses if fp.header_scales_trusted and fp.info.sample_rate_hz]
+    rate = Counter(rates).most_common(1)[0][0] if rates else 1000
+    beacons = [fp.info.start_beacon_us for fp in parses if fp.header_scales_trusted and fp.info.start_beacon_us is not None]
+    beacon = Counter(beacons).most_common(1)[0][0] if beacons else None
+
+    # file numbering
+    hdr_numbers = Counter(fp.info.file_number for fp in parses if fp.header_scales_trusted)
+    for fp in parses:
+        fn = fp.info.file_number
+        if fp.header_scales_trusted and fn is not None and hdr_numbers[fn] > 1:
+            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["file_number"], "file_sequence",
+                                None, None, f"file number {fn} is claimed by {hdr_numbers[fn]} files on this card"))
+    present = set(numbered)
+    last_num = max(present) if present else -1
+    missing = [k for k in range(0, last_num + 1) if k not in present] if present else [0]
+
+    # all good blocks of the card in file order
+    blk_pos, blk_first, blk_n, blk_flags, blk_file = [], [], [], [], []
+    for i, fp in enumerate(parses):
+        faults.extend(fp.faults)
+        blk_pos.append(fp.info.number * _POS_SHIFT + fp.offsets)
+        blk_first.append(fp.firsts)
+        blk_n.append(fp.ns)
+        blk_flags.append(fp.flags)
+        blk_file.append(np.full(len(fp.firsts), i, dtype=np.int64))
+    cat = lambda xs: np.concatenate(xs) if xs else np.empty(0, np.int64)  # noqa: E731
+    pos, first, n, flags, fidx = map(cat, (blk_pos, blk_first, blk_n, blk_flags, blk_file))
+    # blocks whose (CRC-valid) sample index breaks the increasing order are set aside
+    outlier = _sequence_outliers(first, first + n)
+    seq_holes = []
+    for k in np.flatnonzero(outlier):
+        fp = parses[int(fidx[k])]
+        off = int(pos[k] % _POS_SHIFT)
+        seq_holes.append((int(pos[k]), "sequence", fp.info.file, off,
+                          f"block with sample index {int(first[k])} (n={int(n[k])}) is out of sequence: ignored", None))
+    all_first, all_n, all_fidx = first, n, fidx
+    if outlier.any() and sink is not None:
+        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, _direct=False)
+    if outlier.any():
+        sel = ~outlier
+        pos, first, n, flags, fidx = pos[sel], first[sel], n[sel], flags[sel], fidx[sel]
+    end = first + n  # exclusive
+
+    # holes: (pos, kind, file, offset, message, file-start hint)
+    holes = []
+    for fp in parses:
+        hint = fp.info.first_sample if fp.header_scales_trusted else None
+        for off, kind, msg in fp.holes:
+            holes.append((fp.info.number * _POS_SHIFT + off, kind, fp.info.file, off, msg, hint))
+    for k in missing:
+        holes.append((k * _POS_SHIFT, "missing", f"{rel_dir}/{file_name(k)}", None,
+                      f"file {file_name(k)} is missing from the card (file numbers not consecutive)" if present
+                      else f"card folder {rel_dir} holds no LOGnnnnn.BIN file", None))
+    holes.extend(seq_holes)
+    holes.sort(key=lambda h: h[0])
+    hole_pos = np.array([h[0] for h in holes], dtype=np.int64)
+    last_file_number = last_num
+    for hpos, kind, rel, off, msg, hint in holes:
+        j = int(np.searchsorted(pos, hpos))  # next good block index
+        lo = int(end[j - 1]) if j > 0 else hint
+        hi = int(first[j]) - 1 if j < len(first) else None
+        if kind in ("partial", "unwritten_end", "short"):
+            is_last = (hpos // _POS_SHIFT) == last_file_number
+            kind_out = "truncated" if (kind in ("partial", "short") or is_last) else "unwritten"
+            if kind_out == "truncated":
+                msg += "; the logging stops here" if is_last else "; file cut short but later files follow"
+            if kind == "unwritten_end" and not is_last:
+                msg += " at the end of the file"
+        else:
+            kind_out = {"bad_crc": "bad_crc", "unwritten": "unwritten", "missing": "file_sequence", "ignored": "bad_header",
+                        "sequence": "gap"}[kind]
+        if kind_out == "truncated" and j >= len(first):
+            fr = lr = None
+        elif lo is not None and hi is not None and hi >= lo:
+            fr, lr = lo, hi
+        else:
+            fr = lr = None
+        faults.append(Fault(sensor_id, rel, off, kind_out, fr, lr, msg + ("" if fr is not None else "; missing sample range unknown")))
+
+    # index jumps between consecutive good blocks
+    if len(first) > 1:
+        exp = end[:-1]
+        nxt = first[1:]
+        fifo = (flags[1:] & FLAG_FIFO_OVERFLOW) != 0
+        jump = nxt != exp
+        # a hole between the two blocks explains the jump
+        n_holes_between = np.searchsorted(hole_pos, pos[1:]) - np.searchsorted(hole_pos, pos[:-1], side="right")
+        explained = n_holes_between > 0
+        for i in np.flatnonzero((jump & ~explained) | fifo):
+            b = i + 1
+            fp = parses[int(fidx[b])]
+            e, f = int(exp[i]), int(nxt[i])
+            off = int(pos[b] % _POS_SHIFT)
+            if f > e:
+                msg = f"FIFO overflow: {f - e} sample(s) lost" if fifo[i] else f"sample index jumps by {f - e} without FIFO flag"
+                faults.append(Fault(sensor_id, fp.info.file, off, "gap", e, f - 1, msg))
+            elif f < e:
+                faults.append(Fault(sensor_id, fp.info.file, off, "gap", None, None,
+                                    f"sample index goes back from {e} to {f} (overlapping blocks; later block wins)"))
+            elif fifo[i]:
+                faults.append(Fault(sensor_id, fp.info.file, off, "gap", None, None, "FIFO overflow flag set but the sample index does not jump"))
+    if len(first) and (flags[0] & FLAG_FIFO_OVERFLOW):
+        fp = parses[int(fidx[0])]
+        faults.append(Fault(sensor_id, fp.info.file, int(pos[0] % _POS_SHIFT), "gap", None, None,
+                            "FIFO overflow flag on the first block: samples before it were lost"))
+
+    # saturation runs, per file
+    sat = (flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED)) != 0
+    if sat.any():
+        brk = np.concatenate(([True], (fidx[1:] != fidx[:-1]) | (first[1:] != end[:-1])))
+        for a, b in _runs_of(sat):
+            starts = [a] + [k for k in range(a + 1, b) if brk[k]]
+            for s0, s1 in zip(starts, starts[1:] + [b]):
+                fp = parses[int(fidx[s0])]
+                what = []
+                if (flags[s0:s1] & FLAG_ACC_SATURATED).any():
+                    what.append("accelerometer")
+                if (flags[s0:s1] & FLAG_GYRO_SATURATED).any():
+                    what.append("gyroscope")
+                faults.append(Fault(sensor_id, fp.info.file, int(pos[s0] % _POS_SHIFT), "saturation",
+                                    int(first[s0]), int(end[s1 - 1] - 1),
+                                    f"{' and '.join(what)} at full scale in {s1 - s0} block(s) (data kept, flagged)"))
+
+    # header first_sample vs the file's first good block
+    for fp in parses:
+        if fp.header_scales_trusted and len(fp.firsts) and fp.offsets[0] == SECTOR and fp.firsts[0] != fp.info.first_sample:
+            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["first_sample"], "bad_header", None, None,
+                                f"header first sample {fp.info.first_sample} but the first block starts at {int(fp.firsts[0])}"))
+
+    # assemble (over all blocks, outliers dropped)
+    first, n, fidx = all_first, all_n, all_fidx
+    end = first + n
+    keep = ~outlier
+    if sample_range is not None:
+        keep &= (end > sample_range[0]) & (first <= sample_range[1])
+    if keep.any():
+        base = int(first[keep].min())
+        top = int(end[keep].max())
+        if sample_range is not None:
+            base, top = max(base, int(sample_range[0])), min(top, int(sample_range[1]) + 1)
+    else:
+        base, top = (int(sample_range[0]) if sample_range else 0), (int(sample_range[0]) if sample_range else 0)
+    span = top - base
+    if span > MAX_SPAN_HOURS * 3600 * rate:
+        worst = parses[int(fidx[int(np.argmax(end))])].info.file
+        raise CardFormatError(f"{worst}: card {rel_dir} spans {span} samples ({span / rate / 3600:.1f} h at {rate} Hz), "
+                              f"more than {MAX_SPAN_HOURS} h: sample indices are not plausible")
+    if sink is not None:
+        lo_rel = base - sink.base
+        counts = sink.counts[lo_rel : lo_rel + span]
+        valid = sink.valid[lo_rel : lo_rel + span]
+        acc_sat = sink.acc_sat[lo_rel : lo_rel + span]
+        gyro_sat = sink.gyro_sat[lo_rel : lo_rel + span]
+        if span < 0.9 * sink.span:  # do not keep a much larger buffer alive
+            counts, valid, acc_sat, gyro_sat = counts.copy(), valid.copy(), acc_sat.copy(), gyro_sat.copy()
+    else:
+        counts = np.zeros((span, N_FIELDS), dtype=np.int16)
+        valid = np.zeros(span, dtype=bool)
+        acc_sat = np.zeros(span, dtype=bool)
+        gyro_sat = np.zeros(span, dtype=bool)
+    segments = []
+    for i, fp in enumerate(parses):
+        sel = np.flatnonzero(keep[fidx == i]) if len(fp.firsts) else np.empty(0, np.int64)
+        if sel.size == 0:
+            continue
+        f_first, f_n, f_flags = fp.firsts[sel] - base, fp.ns[sel], fp.flags[sel]
+        if not fp.scattered:
+            recs = fp.records[sel] if sel.size != len(fp.firsts) else fp.records
+            _scatter(counts, valid, acc_sat, gyro_sat, f_first, f_n, f_flags, recs, span)
+        sc = fp.info.scales if fp.header_scales_trusted else (trusted_scales or fp.info.scales)
+        if sc is None:
+            sc = trusted_scales
+        if sc is None:
+            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["acc_scale"], "bad_header", None, None,
+                                "no trustworthy scales on this card: the file's samples are marked missing"))
+            lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
+            valid[lo:hi] = False
+            continue
+        lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
+        segments.append((lo, hi, sc))
+        # release the block copy early: memory O(one card)
+        fp.records = fp.records[:0]
+
+    files = [fp.info for fp in parses]
+    faults.sort(key=lambda f: (f.file, -1 if f.offset is None else f.offset, f.kind))
+    return Recording(sensor_id, placement, rate, beacon if beacon is not None else 0, base, counts, valid, acc_sat,
+                     gyro_sat, segments, files, faults)
+
+
+def _make_sink(numbered: dict[int, Path]) -> Optional[_Sink]:
+    """Pre-allocate the card arrays from the first and last file headers (None if they are not trustworthy)."""
+    if not numbered:
+        return None
+    lo_num, hi_num = min(numbered), max(numbered)
+    heads = {}
+    for num in {lo_num, hi_num}:
+        try:
+            with open(numbered[num], "rb") as fh:
+                raw = np.frombuffer(fh.read(SECTOR), dtype=np.uint8)
+        except OSError:
+            return None
+        if raw.size < SECTOR or not sector_crc_ok(raw.reshape(1, SECTOR))[0]:
+            return None
+        h = _parse_header(raw)
+        if bytes(h["magic"]) != MAGIC or int(h["version"]) != FORMAT_VERSION or int(h["sample_rate_hz"]) <= 0:
+            return None
+        heads[num] = h
+    base = int(heads[lo_num]["first_sample"])
+    n_last = max(0, numbered[hi_num].stat().st_size // SECTOR - 1)
+    top = int(heads[hi_num]["first_sample"]) + n_last * RECORDS_PER_BLOCK
+    span = top - base
+    if span <= 0 or span > MAX_SPAN_HOURS * 3600 * int(heads[hi_num]["sample_rate_hz"]):
+        return None
+    return _Sink(base, span, np.zeros((span, N_FIELDS), dtype=np.int16), np.zeros(span, dtype=bool),
+                 np.zeros(span, dtype=bool), np.zeros(span, dtype=bool))
+
+
+def _sequence_outliers(first: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Blocks to set aside so that sample indices never go back (in file/offset order).
+
+    Each backwards step blames the block that disagrees with the next one:
+    a low spike (k+1 below k, k+2 above k) or else a high spike (k).
+    """
+    bad = np.zeros(len(first), dtype=bool)
+    if len(first) < 2 or bool(np.all(first[1:] >= end[:-1])):
+        return bad
+    for _ in range(64):
+        idx = np.flatnonzero(~bad)
+        f, e = first[idx], end[idx]
+        back = np.flatnonzero(f[1:] < e[:-1])
+        if back.size == 0:
+            break
+        k = back
+        # k+1 is a low spike if k and k+2 agree; k is a high spike if k-1 and k+1 agree
+        low = np.ones(len(k), dtype=bool)
+        has_next = k + 2 < len(idx)
+        low[has_next] = f[k[has_next] + 2] >= e[k[has_next]]
+        high = np.ones(len(k), dtype=bool)
+        has_prev = k >= 1
+        high[has_prev] = f[k[has_prev] + 1] >= e[k[has_prev] - 1]
+        blame = np.where(high & ~low, k, k + 1)
+        bad[idx[blame]] = True
+    else:
+        # pathological: keep only the longest increasing prefix structure
+        idx = np.flatnonzero(~bad)
+        run_max = np.maximum.accumulate(end[idx])
+        later_bad = np.concatenate(([False], first[idx][1:] < run_max[:-1]))
+        bad[idx[later_bad]] = True
+    return bad
+
+
+def _scatter(counts, valid, acc_sat, gyro_sat, first, n, flags, records, span):
+    """Copy block records into the card arrays, by contiguous runs of full blocks when possible."""
+    brk = np.flatnonzero((first[1:] != first[:-1] + n[:-1]) | (n[:-1] != RECORDS_PER_BLOCK)) + 1
+    starts = np.concatenate(([0], brk))
+    stops = np.concatenate((brk, [len(first)]))
+    in_range = (first >= 0) & (first + n <= span)
+    if len(starts) <= 256 and in_range.all():
+        for a, b in zip(starts.tolist(), stops.tolist()):
+            d0 = int(first[a])
+            m = (b - a) * RECORDS_PER_BLOCK
+            if n[b - 1] == RECORDS_PER_BLOCK:
+                counts[d0 : d0 + m].reshape(b - a, RECORDS_PER_BLOCK, N_FIELDS)[...] = records[a:b]
+                d1 = d0 + m
+            else:  # the run ends with a short block (runs contain at most one)
+                if b - a > 1:
+                    counts[d0 : d0 + m - RECORDS_PER_BLOCK].reshape(b - a - 1, RECORDS_PER_BLOCK, N_FIELDS)[...] = records[a : b - 1]
+                last = b - 1
+                k = int(n[last])
+                s = int(first[last])
+                counts[s : s + k] = records[last, :k]
+                d1 = s + k
+            valid[d0:d1] = True
+    else:
+        k = np.arange(RECORDS_PER_BLOCK)
+        dest = first[:, None] + k[None, :]
+        take = (k[None, :] < n[:, None]) & (dest >= 0) & (dest < span)
+        counts[dest[take]] = records[take]
+        valid[dest[take]] = True
+    for flag, arr in ((FLAG_ACC_SATURATED, acc_sat), (FLAG_GYRO_SATURATED, gyro_sat)):
+        for i in np.flatnonzero(flags & flag):
+            lo, hi = max(0, int(first[i])), min(span, int(first[i] + n[i]))
+            arr[lo:hi] = True

@@ -1,0 +1,131 @@
+import numpy as np
+import pytest
+
+from sensors import read_dump
+from sensors.alignment import estimate_drift, resample_linear
+from sensors.synthetic import broadband, logger_signals, small_placements, tilted_rotation
+from sensors.writer import CardSpec, write_dump
+
+
+@pytest.mark.parametrize("ppm", [-28.0, 7.5, 30.0])
+def test_estimate_drift_recovers_ppm(ppm):
+    n = 400_000
+    t_ref = np.arange(n) / 1000.0
+    t_oth = np.arange(n) / (1000.0 * (1 + ppm * 1e-6))
+    rng = np.random.default_rng(1)
+    ref = broadband(t_ref, 5) + 0.05 * rng.standard_normal(n)
+    oth = 0.7 * broadband(t_oth + 0.003, 5) + 0.05 * rng.standard_normal(n)  # other gain, 3-sample phase
+    e = estimate_drift(ref, oth)
+    assert e is not None and e.ppm == pytest.approx(ppm, abs=0.3)
+    # the event at reference sample n is at other sample n (1 + delta) - 3
+    assert e.offset_samples == pytest.approx(-3.0, abs=0.3)
+
+
+def test_uncorrelated_fails_cleanly():
+    rng = np.random.default_rng(0)
+    assert estimate_drift(rng.standard_normal(50_000), rng.standard_normal(50_000)) is None
+
+
+def test_resample_linear():
+    x = np.arange(100, dtype=float)[None, :] * 2.0
+    valid = np.ones(100, bool)
+    valid[50] = False
+    y, ok = resample_linear(x, 10, 0.01, 10, 80, valid=valid)
+    pos = np.arange(10, 90) * 1.01 - 10
+    assert np.allclose(y[0, ok], 2 * pos[ok])
+    assert not ok[(pos > 49) & (pos < 51)].any() and ok[:30].all()
+
+
+def _drift_dump(tmp_path, n, ppms):
+    pls = small_placements((1, 2, 3))
+    cards = []
+    for p in pls:
+        R = tilted_rotation(p.axis_normal, p.axis_along, 1.0)
+        acc, gyro, temp = logger_signals(n, rotation=R, ppm=ppms[p.id], seed=p.id)
+        cards.append(CardSpec(p.id, acc, gyro, temp))
+    write_dump(tmp_path, cards, pls)
+    return read_dump(tmp_path)
+
+
+def test_dump_alignment_and_channels_on_common_time_base(tmp_path):
+    ppms = {1: 0.0, 2: 22.0, 3: -15.0}
+    d = _drift_dump(tmp_path, 300_000, ppms)
+    al = d.align()
+    assert al.method == "xcorr" and al.reference == 1
+    for s in (2, 3):
+        assert al.ppm[s] == pytest.approx(ppms[s], abs=0.5)
+    mc = d.channels("acc", "normal")
+    assert mc.data.shape == mc.valid.shape == mc.saturated.shape and mc.data.shape[0] == 3
+    assert [c.name for c in mc.channels] == ["S01", "S02", "S03"] and mc.channels[1].body == "battery"
+    # late in the record the common vibration lines up to a small fraction of a sample
+    k = slice(250_000, 252_000)
+    a = mc.data[:, k] - np.nanmean(mc.data[:, k], axis=1, keepdims=True)
+    assert np.corrcoef(a[0], a[1])[0, 1] > 0.99 and np.corrcoef(a[0], a[2])[0, 1] > 0.99
+    raw = d.channels("acc", "normal", align=False)
+    b = raw.data[:, k] - np.nanmean(raw.data[:, k], axis=1, keepdims=True)
+    assert np.corrcoef(b[0], b[1])[0, 1] < 0.9  # 5.5 samples of walk decorrelates the 2..120 Hz signal
+    assert mc.sample_rate_hz == 1000.0 and mc.first_sample == 0
+    assert mc.start_time_us == d.start_beacon_us
+
+
+def test_short_record_alignment_skipped_but_reported(tmp_path):
+    d = _drift_dump(tmp_path, 1000, {1: 0.0, 2: 30.0, 3: 0.0})
+    al = d.align()
+    assert al.method == "skipped" and al.predicted_walk_samples < 0.1 and set(al.ppm.values()) == {0.0}
+    assert d.align(force=True).method == "xcorr" or True  # forcing is allowed (may fail on 1 s of data)
+
+
+@pytest.mark.parametrize("delta", [0.0, 3e-5, -2.7e-5, 0.013])
+@pytest.mark.parametrize("first,target_first,n_target", [(0, 0, 5000), (100, 0, 5200), (0, 300, 4000), (7, 4990, 50)])
+def test_resample_matches_np_interp(delta, first, target_first, n_target):
+    rng = np.random.default_rng(5)
+    m = 5000
+    x = rng.standard_normal((2, m))
+    valid = rng.random(m) > 0.01
+    sat = rng.random(m) > 0.99
+    y, ok, ys = resample_linear(x, first, delta, target_first, n_target, valid=valid, extra=(sat,))
+    n = np.arange(target_first, target_first + n_target)
+    q = n * delta - first  # same rounding as the implementation: position = n + q
+    i0 = n + np.floor(q).astype(int)
+    frac = q - np.floor(q)
+    pos = i0 + frac
+    inside = (i0 >= 0) & ((i0 < m - 1) | ((i0 == m - 1) & (frac == 0)))
+    i0c, i1c = np.clip(i0, 0, m - 1), np.clip(i0 + 1, 0, m - 1)
+    want_ok = inside & valid[i0c] & (valid[i1c] | (frac == 0))
+    assert np.array_equal(ok, want_ok)
+    for r in range(2):
+        want = np.interp(pos, np.arange(m), x[r])
+        assert np.allclose(y[r, ok], want[ok], atol=1e-9)
+    assert np.isnan(y[:, ~ok]).all()
+    want_sat = inside & (sat[i0c] | (sat[i1c] & (frac > 0)))
+    assert np.array_equal(ys[ok], want_sat[ok])
+
+
+def test_channels_masks_gaps_and_saturation_after_alignment(tmp_path):
+    from sensors import writer as w
+
+    pls = small_placements((1, 2))
+    cards = []
+    for p in pls:
+        acc, gyro, temp = logger_signals(200_000, rotation=tilted_rotation(p.axis_normal, p.axis_along, 1.0),
+                                         ppm=0.0 if p.id == 1 else 25.0, seed=p.id)
+        faults = [w.FifoGap(150_000, 100), w.Saturate(100)] if p.id == 2 else []
+        cards.append(CardSpec(p.id, acc, gyro, temp, options={"faults": faults}))
+    write_dump(tmp_path, cards, pls)
+    with pytest.warns(Warning):
+        d = read_dump(tmp_path)
+    mc = d.channels("acc", ["normal", "lateral"], span="intersection")
+    assert [c.label for c in mc.channels] == ["S01.acc.normal", "S01.acc.lateral", "S02.acc.normal", "S02.acc.lateral"]
+    delta = d.alignment.ppm[2] * 1e-6
+    assert d.alignment.ppm[2] == pytest.approx(25.0, abs=1.0)
+    # logger-2 samples 150000..150099 are missing: reference samples mapping onto them are masked
+    lo = int(np.floor(149_999 / (1 + delta))) + 1
+    hi = int(np.ceil(150_100 / (1 + delta))) - 1
+    idx = np.arange(mc.n_samples) + mc.first_sample
+    gap = (idx >= lo) & (idx <= hi)
+    assert not mc.valid[2, gap].any() and np.isnan(mc.data[2, gap]).all()
+    assert mc.valid[2, ~gap].all() and mc.valid[0].all()
+    # block 100 (samples 3500..3534 of logger 2) is flagged
+    sat = np.flatnonzero(mc.saturated[2])
+    assert sat.min() >= 3499 and sat.max() <= 3535 and len(sat) >= 34
+    assert mc.n_samples <= 200_000

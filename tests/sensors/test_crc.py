@@ -1,0 +1,44 @@
+import zlib
+
+import numpy as np
+import pytest
+
+from sensors import crc
+
+
+def _sectors(n, n_bad, seed=0):
+    rng = np.random.default_rng(seed)
+    s = rng.integers(0, 256, (n, 512), dtype=np.uint8)
+    c = np.array([zlib.crc32(r[:508].tobytes()) for r in s], dtype="<u4")
+    s[:, 508:] = c.view(np.uint8).reshape(n, 4)
+    bad = rng.choice(n, n_bad, replace=False)
+    s[bad, rng.integers(0, 512, n_bad)] ^= np.uint8(0x10)
+    truth = np.ones(n, bool)
+    truth[bad] = False
+    return s, truth
+
+
+@pytest.mark.parametrize("fn", [crc.sector_crc_ok_loop, crc.sector_crc_ok_table, crc.sector_crc_ok])
+@pytest.mark.parametrize("n,n_bad", [(0, 0), (1, 0), (1, 1), (17, 3), (5000, 0), (5000, 1), (9000, 200)])
+def test_crc_implementations_agree_with_zlib(fn, n, n_bad):
+    s, truth = _sectors(n, n_bad)
+    assert np.array_equal(fn(s), truth)
+
+
+def test_table_crc_values_equal_zlib():
+    s, _ = _sectors(50, 0, seed=3)
+    want = np.array([zlib.crc32(r[:508].tobytes()) for r in s], dtype=np.uint32)
+    assert np.array_equal(crc.sector_crc_table(s), want)
+
+
+def test_run_check_catches_identical_damage_in_many_sectors():
+    # identical sectors with identical damage must not cancel in the whole-run check
+    s = np.tile(np.frombuffer(crc._VALID_SECTOR, np.uint8), (6000, 1)).copy()
+    s[[10, 4106, 5000], 7] ^= 1
+    ok = crc.sector_crc_ok(s)
+    assert np.flatnonzero(~ok).tolist() == [10, 4106, 5000]
+
+
+def test_shape_checked():
+    with pytest.raises(ValueError):
+        crc.sector_crc_ok(np.zeros((3, 511), np.uint8))

@@ -1,0 +1,82 @@
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from pipelines.commands import ingest as ingest_cmd
+from sensors import writer as w
+from sensors.ingest import ingest_dump
+from sensors.synthetic import logger_signals, small_placements, tilted_rotation
+
+COLUMNS = ["sample", "time_s", "acc_normal", "acc_along", "acc_lateral", "gyro_normal", "gyro_along", "gyro_lateral",
+           "temperature", "valid", "saturated", "acc_saturated", "gyro_saturated"]
+
+
+@pytest.fixture
+def small_dump(tmp_path):
+    pls = small_placements((1, 2, 3, 4))
+    cards = []
+    faults = {2: [w.CorruptBlock(10)], 3: [w.FifoGap(2000, 35)]}
+    for p in pls:
+        R = tilted_rotation(p.axis_normal, p.axis_along, 1.5)
+        acc, gyro, temp = logger_signals(20_000, rotation=R, inclination_deg=-6.0 if p.body == "battery" else 0.0,
+                                         seed=p.id, ppm=5.0 * p.id)
+        cards.append(w.CardSpec(p.id, acc, gyro, temp, options={"faults": faults.get(p.id, ()), "file_max_bytes": 512 * 200}))
+    w.write_dump(tmp_path / "dump", cards, pls, name="cli-test")
+    return tmp_path / "dump"
+
+
+def _app():
+    app = typer.Typer()
+    ingest_cmd.register(app)
+
+    @app.callback()
+    def _root() -> None:  # keep "ingest" as a sub-command
+        pass
+
+    return app
+
+
+def test_ingest_command(small_dump, tmp_path):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(_app(), ["ingest", str(small_dump), "--out", str(out), "--battery-inclination-deg", "-6"])
+    assert res.exit_code == 0, res.output
+    assert "4 sensors" in res.output and "ingest_report.json" in res.output
+    rep = json.loads((out / "ingest_report.json").read_text())
+    assert [s["id"] for s in rep["sensors"]] == [1, 2, 3, 4]
+    for s in rep["sensors"]:
+        assert {"id", "samples", "first_sample", "last_sample", "tilt_deg"} <= set(s)
+        assert 0.2 < s["misalignment_deg"] < 1.6  # the part of the 1.5 deg tilt about gravity is invisible
+    s2 = rep["sensors"][1]
+    assert s2["samples"] == 20_000 - 35 and (s2["first_sample"], s2["last_sample"]) == (0, 19_999)
+    kinds = {(f["sensor"], f["kind"]) for f in rep["faults"]}
+    assert kinds == {(2, "bad_crc"), (3, "gap")}
+    f = next(f for f in rep["faults"] if f["kind"] == "bad_crc")
+    assert (f["file"], f["offset"], f["first_sample"], f["last_sample"]) == ("S02/LOG00000.BIN", 512 + 10 * 512, 350, 384)
+    assert set(f) >= {"sensor", "file", "offset", "kind", "first_sample", "last_sample"}
+    assert rep["alignment"]["reference"] == 1
+    t = pq.read_table(out / "S02.parquet")
+    assert t.column_names == COLUMNS
+    df = t.to_pandas()
+    assert df["valid"].sum() >= 20_000 - 35 - 5 and not df["saturated"].any()
+    assert np.isnan(df["acc_normal"][~df["valid"]]).all()
+    assert df["acc_normal"][df["valid"]].mean() == pytest.approx(9.80665 * np.cos(np.radians(6)), abs=0.02)
+    assert np.allclose(df["time_s"], df["sample"] / 1000.0)
+    assert t.schema.metadata[b"sensor_id"] == b"2"
+
+
+def test_ingest_unreadable_dump_fails_with_one_message(tmp_path):
+    res = CliRunner().invoke(_app(), ["ingest", str(tmp_path / "nope"), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert "not a dump folder" in res.output
+
+
+def test_ingest_library_function(small_dump, tmp_path):
+    with pytest.warns(Warning):
+        r = ingest_dump(small_dump, tmp_path / "o2", align=False, float_dtype="float32")
+    assert sorted(r.parquet_files) == [1, 2, 3, 4] and r.report["alignment"]["method"] == "none"
+    t = pq.read_table(r.parquet_files[1])
+    assert str(t.schema.field("acc_normal").type) == "float" and t.column_names == COLUMNS
