@@ -21,7 +21,7 @@ app = typer.Typer(
 )
 
 #: command modules, registered in this order
-COMMAND_MODULES: tuple[str, ...] = ("ingest", "model", "report")
+COMMAND_MODULES: tuple[str, ...] = ("ingest", "identify", "model", "report")
 
 
 def _version_callback(value: bool) -> None:

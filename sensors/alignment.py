@@ -44,7 +44,8 @@ class Alignment:
     Attributes
     ----------
     reference : sensor id of the reference logger.
-    method : ``"xcorr"`` (estimated), ``"skipped"`` (predicted walk below threshold: no correction), ``"none"`` (not requested).
+    method : ``"xcorr"`` (estimated), ``"skipped"`` (predicted walk below threshold: no correction),
+        ``"none"`` (not requested), ``"given"`` (rates supplied by the caller, e.g. a crystal calibration).
     ppm : sensor id -> relative rate in ppm (0 for the reference and when skipped).
     predicted_walk_samples : max_ppm * 1e-6 * record length: the worst-case walk without correction.
     estimates : sensor id -> DriftEstimate (xcorr only).
@@ -59,7 +60,7 @@ class Alignment:
     failed: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.method not in ("xcorr", "skipped", "none"):
+        if self.method not in ("xcorr", "skipped", "none", "given"):
             raise ValueError(f"unknown alignment method {self.method!r}")
 
     def to_dict(self) -> dict:
@@ -96,6 +97,7 @@ def estimate_drift(
     max_offset: int = 50,
     min_correlation: float = 0.3,
     max_residual: float = 0.5,
+    quiet: bool = True,
 ) -> Optional[DriftEstimate]:
     """Relative rate of ``other`` w.r.t. ``reference`` by windowed cross-correlation.
 
@@ -108,6 +110,7 @@ def estimate_drift(
     max_ppm : largest rate difference searched.
     max_offset : largest constant lag searched, samples (structural phase, start jitter).
     min_correlation : windows whose normalised correlation peak is below this are dropped.
+    quiet : drop windows whose reference RMS exceeds 1.5 x the median (bursts such as transits).
     max_residual : the estimate is refused (None) if the lags scatter about the fitted line by
         more than this (rms, samples), or if the slope exceeds ``max_ppm``.
 
@@ -130,6 +133,14 @@ def estimate_drift(
         return None
     starts = np.linspace(lo + max_lag, hi - max_lag - window, n_windows).astype(np.int64)
     starts = np.unique(starts[starts >= lo + max_lag])
+    if quiet and len(starts) > 6:
+        # non-stationary bursts (transits) change the two points' cross-correlation shape from
+        # window to window; keep the quieter (stationary, ambient) windows of the reference
+        rms = np.array([np.sqrt(np.nanmean(_prep(ref[s - first_reference : s - first_reference + window]) ** 2))
+                        for s in starts])
+        keep = rms <= 1.5 * np.median(rms)
+        if keep.sum() >= 4:
+            starts = starts[keep]
     # 1. normalised cross-correlation of every window over the whole lag range
     centres, curves = [], []
     for s in starts:
@@ -272,12 +283,13 @@ def resample_linear(x: np.ndarray, first: int, delta: float, target_first: int, 
     x = np.asarray(x, dtype=np.float64)
     m = x.shape[-1]
     if valid is None:
-        valid = np.isfinite(x).reshape(-1, m).all(axis=0)
+        valid = np.isfinite(x).reshape(-1, m).all(axis=0) if m else np.zeros(0, dtype=bool)
     n_target = max(0, int(n_target))
-    y = np.full(x.shape[:-1] + (n_target,), np.nan)
+    y = np.empty(x.shape[:-1] + (n_target,))  # every column not written below is set to NaN at the end
     ok = np.zeros(n_target, dtype=bool)
     ex = [np.zeros(n_target, dtype=bool) for _ in extra]
     if m == 0 or n_target == 0:
+        y.fill(np.nan)
         return (y, ok, *ex)
     if delta == 0.0:
         segs, frac = [], None

@@ -171,11 +171,15 @@ class Dump:
     # ---------------------------------------------------------- alignment
 
     def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
-              n_windows: int = 16, max_ppm: float = 100.0) -> Alignment:
+              n_windows: int = 16, max_ppm: float = 100.0, ppm: Optional[Mapping[int, float]] = None) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
         ``60 ppm x record length`` is below ``walk_threshold_samples``, unless ``force``.
+        With ``ppm`` (sensor id -> rate relative to the reference, ppm; missing ids 0) the
+        rates are taken as given (method ``"given"``) instead of estimated.
+        A logger whose estimate fails or is not credible (lag-fit residual > 0.5 sample,
+        |ppm| > max_ppm) is left uncorrected, listed in ``failed`` and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
         """
         ids = [s for s in self.sensor_ids if self.recordings[s].n_valid > 0]
@@ -185,13 +189,19 @@ class Dump:
         if ref not in self.recordings:
             raise KeyError(f"reference sensor {ref} not in the dump")
         length = max(self.recordings[s].last_sample + 1 for s in ids)
+        if ppm is not None:
+            given = {s: float(ppm.get(s, 0.0)) for s in self.sensor_ids}
+            given[ref] = 0.0
+            self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length)
+            return self._alignment
+        length = max(self.recordings[s].last_sample + 1 for s in ids)
         walk = PREDICT_PPM * 1e-6 * length
         if walk < walk_threshold_samples and not force:
             self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk)
             return self._alignment
         rr = self.recordings[ref]
         mag_ref = _magnitude(rr)
-        ppm: dict[int, float] = {ref: 0.0}
+        rates: dict[int, float] = {ref: 0.0}
         est: dict[int, DriftEstimate] = {}
         failed = []
         for s in self.sensor_ids:
@@ -202,14 +212,15 @@ class Dump:
                                n_windows=n_windows, max_ppm=max_ppm) if r.n_valid else None
             if e is None:
                 failed.append(s)
-                ppm[s] = 0.0
+                rates[s] = 0.0
             else:
                 est[s] = e
-                ppm[s] = e.ppm
+                rates[s] = e.ppm
         if failed:
             warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
-                                      f"(no correlated windows with {card_dir_name(ref)}): left uncorrected"), stacklevel=2)
-        self._alignment = Alignment(ref, "xcorr", ppm, walk, est, tuple(failed))
+                                      f"(no credible estimate against {card_dir_name(ref)}: correlation too weak or lag fit inconsistent): "
+                                      f"left uncorrected (ppm 0)"), stacklevel=2)
+        self._alignment = Alignment(ref, "xcorr", rates, walk, est, tuple(failed))
         return self._alignment
 
     @property
@@ -270,16 +281,17 @@ class Dump:
             n_samples = (hi - first_sample) if n_samples is None else n_samples
         n_samples = max(0, int(n_samples))
         ci = [COMPONENTS.index(c) for c in components]
-        rows, layout = [], {}
+        layout, n_rows = {}, 0
         for q in quantities:
-            if q == "temperature":
-                layout[q] = (len(rows), None)
-                rows.append(_convert_rows(r, 6, None))
+            k = None if q == "temperature" else len(ci)
+            layout[q] = (n_rows, k)
+            n_rows += 1 if k is None else k
+        stack = np.empty((n_rows, r.n_samples))
+        for q, (i, k) in layout.items():
+            if k is None:
+                _convert_rows(r, 6, None, stack[i : i + 1])
             else:
-                block = _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci])
-                layout[q] = (len(rows), len(ci))
-                rows.extend(block)
-        stack = np.vstack(rows) if rows else np.empty((0, r.n_samples))
+                _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k])
         # saturation flags follow the interpolation: set if either neighbour is flagged
         y, ok, acc_sat, gyro_sat = resample_linear(stack, r.first_sample, d, first_sample, n_samples, valid=r.valid,
                                                    extra=(r.acc_saturated, r.gyro_saturated))
@@ -356,18 +368,20 @@ class Dump:
         return MultiChannel(data, valid, sat, self.sample_rate_hz, lo, start, tuple(infos), alignment)
 
 
-def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray]) -> np.ndarray:
-    """Counts -> SI straight from the int16 array: ``rot @ (scale * counts[:, col:col+3]).T`` per
-    scale segment, or the temperature row when ``rot`` is None.  Invalid columns are left as
-    computed (zero counts); the caller masks them."""
-    k = 1 if rot is None else rot.shape[0]
-    out = np.zeros((k, r.n_samples))
+def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.ndarray) -> np.ndarray:
+    """Counts -> SI straight from the int16 array into ``out`` (k, n): ``rot @ (scale * counts[:, col:col+3]).T``
+    per scale segment, or the temperature row when ``rot`` is None.  Columns outside every
+    segment are set to 0; invalid columns are left as computed and masked by the caller."""
+    out[...] = 0.0
     for a, b, sc in r.segments:
         if rot is None:
-            out[0, a:b] = sc.temp_offset + sc.temp * r.counts[a:b, 6]
+            np.multiply(r.counts[a:b, 6], sc.temp, out=out[0, a:b])
+            out[0, a:b] += sc.temp_offset
         else:
             scale = sc.acc if col == 0 else sc.gyro
-            out[:, a:b] = (rot * scale) @ r.counts[a:b, col : col + 3].T.astype(np.float64)
+            # float32 for the int16 -> float step halves the memory traffic; exact to 2**-24 relative
+            c = r.counts[a:b, col : col + 3].astype(np.float32)
+            out[:, a:b] = (rot * scale) @ c.T
     return out
 
 

@@ -26,7 +26,8 @@ The schema metadata holds ``sensor_id``, ``body``, ``at``, ``fraction``,
 ``ingest_report.json``: ``sensors`` (id, name, body, at, fraction, samples =
 valid samples, first_sample/last_sample = first/last valid sample on the
 logger's own clock, rows, tilt_deg, misalignment_deg, gravity_cosines,
-rotation, orientation_method, ppm, parquet), ``faults`` (Fault.to_dict: sensor,
+rotation, orientation_method, ppm, clock = reference|estimated|failed|skipped|given|none,
+parquet), ``faults`` (Fault.to_dict: sensor,
 file, offset, kind, first_sample, last_sample, message), ``fault_counts``,
 ``alignment``, ``acquisition``, ``start_beacon_us``, ``sample_rate_hz``.
 """
@@ -118,7 +119,8 @@ def ingest_dump(
         entry = {"id": s, "name": card_dir_name(s), "body": pl.body, "at": list(pl.at), "fraction": pl.fraction,
                  "samples": r.n_valid, "first_sample": None, "last_sample": None, "rows": 0,
                  "tilt_deg": None, "misalignment_deg": None, "gravity_cosines": None, "rotation": None,
-                 "orientation_method": None, "ppm": float(al.ppm.get(s, 0.0)), "parquet": None}
+                 "orientation_method": None, "ppm": float(al.ppm.get(s, 0.0)), "clock": _clock_status(al, s),
+                 "parquet": None}
         if r.n_valid:
             v = np.flatnonzero(r.valid)
             entry["first_sample"] = int(r.first_sample + v[0])
@@ -142,7 +144,8 @@ def ingest_dump(
                     "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
             table = pa.table(cols).replace_schema_metadata(meta)
             p = out / f"{card_dir_name(s)}.parquet"
-            pq.write_table(table, p, compression=compression)
+            # dictionary encoding only costs time on high-cardinality float columns
+            pq.write_table(table, p, compression=compression, use_dictionary=False)
             files[s] = p
             entry["rows"] = int(len(sig["sample"]))
             entry["parquet"] = p.name
@@ -164,6 +167,15 @@ def ingest_dump(
     rp = out / REPORT_NAME
     rp.write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
     return IngestResult(out, rp, files, report, d)
+
+
+def _clock_status(al, s: int) -> str:
+    """How the sensor's ppm came about: reference | estimated | failed | skipped | given | none."""
+    if al.method in ("skipped", "given", "none"):
+        return "reference" if s == al.reference and al.method == "given" else al.method
+    if s == al.reference:
+        return "reference"
+    return "failed" if s in al.failed else "estimated"
 
 
 def _json_default(o):

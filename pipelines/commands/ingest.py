@@ -43,5 +43,6 @@ def register(app: typer.Typer) -> None:
                    f"alignment {al['method']} (reference S{al['reference']:02d})")
         for s in rep["sensors"]:
             tilt = "n/a" if s["tilt_deg"] is None else f"{s['tilt_deg']:.2f}"
-            typer.echo(f"  {s['name']} {s['body']:<7} samples {s['samples']:>10}  tilt {tilt} deg  {s['ppm']:+.2f} ppm")
+            clock = f"{s['ppm']:+.2f} ppm" if s["clock"] in ("estimated", "given") else s["clock"]
+            typer.echo(f"  {s['name']} {s['body']:<7} samples {s['samples']:>10}  tilt {tilt} deg  clock {clock}")
         typer.echo(f"wrote {res.report_path}")

@@ -72,7 +72,34 @@ def test_short_record_alignment_skipped_but_reported(tmp_path):
     d = _drift_dump(tmp_path, 1000, {1: 0.0, 2: 30.0, 3: 0.0})
     al = d.align()
     assert al.method == "skipped" and al.predicted_walk_samples < 0.1 and set(al.ppm.values()) == {0.0}
-    assert d.align(force=True).method == "xcorr" or True  # forcing is allowed (may fail on 1 s of data)
+    with pytest.warns(Warning, match="clock alignment failed"):
+        forced = d.align(force=True)  # 1 s of data: no credible estimate for S02, left uncorrected and reported
+    assert forced.method == "xcorr" and 2 in forced.failed and all(forced.ppm[s] == 0.0 for s in forced.failed)
+
+
+def test_given_rates(tmp_path):
+    d = _drift_dump(tmp_path, 20_000, {1: 0.0, 2: 10.0, 3: -5.0})
+    al = d.align(ppm={2: 10.0, 3: -5.0})
+    assert al.method == "given" and al.ppm == {1: 0.0, 2: 10.0, 3: -5.0}
+    assert d.channels().alignment is al
+
+
+def test_narrowband_responses_with_structural_phase():
+    # two points of a structure: the same stationary excitation through different resonances
+    from scipy import signal as sg
+
+    rng = np.random.default_rng(11)
+    n, fs, ppm = 600_000, 1000.0, 18.0
+    t_true = np.arange(int(n * 1.001)) / fs
+    e = rng.standard_normal(len(t_true))
+    b1, a1 = sg.iirpeak(12.0, 8.0, fs)
+    b2, a2 = sg.iirpeak(31.0, 5.0, fs)
+    x1 = sg.lfilter(b1, a1, e) + 0.6 * sg.lfilter(b2, a2, e)
+    x2 = -0.8 * sg.lfilter(b1, a1, e) + 0.9 * sg.lfilter(b2, a2, e)  # other mode-shape signs
+    ref = x1[:n] + 0.02 * rng.standard_normal(n)
+    oth = np.interp(np.arange(n) / (fs * (1 + ppm * 1e-6)), t_true, x2) + 0.02 * rng.standard_normal(n)
+    est = estimate_drift(ref, oth)
+    assert est is not None and est.ppm == pytest.approx(ppm, abs=1.0)
 
 
 @pytest.mark.parametrize("delta", [0.0, 3e-5, -2.7e-5, 0.013])
@@ -129,3 +156,11 @@ def test_channels_masks_gaps_and_saturation_after_alignment(tmp_path):
     sat = np.flatnonzero(mc.saturated[2])
     assert sat.min() >= 3499 and sat.max() <= 3535 and len(sat) >= 34
     assert mc.n_samples <= 200_000
+
+
+def test_resample_outside_record_is_nan():
+    x = np.ones((2, 10))
+    y, ok = resample_linear(x, 0, 1e-5, 100, 20)
+    assert np.isnan(y).all() and not ok.any()
+    y, ok = resample_linear(np.ones((2, 0)), 0, 0.0, 0, 5)
+    assert y.shape == (2, 5) and np.isnan(y).all()

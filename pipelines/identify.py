@@ -1,0 +1,465 @@
+"""``oma identify``: from a dump folder to modes, model comparison, CSV files and a report.
+
+The steps, each a library call that tests call too:
+
+1. read the dump (:func:`sensors.read_dump`): card faults, orientation from
+   gravity (the battery inclined by the model's phi_R, sign by the manifest's
+   direction), clock alignment;
+2. identify the battery modes on the normal components of the battery
+   sensors (:func:`oma.identify.identify_modes`): streamed Welch spectra, FDD,
+   EFDD damping, transits excluded, forcing lines of the cable flagged from
+   the manifest's cable speed and the model's spatial periods;
+3. identify the cabin: log decrement of the pendular swing in a
+   free-oscillation test, FDD of the cabin sensors otherwise (when the record
+   is long enough for the sub-hertz pendulum);
+4. compute the model's modes at the same sensor points and pair them with the
+   identified ones (:func:`pipelines.comparison.comparison_table`);
+5. write ``modes.csv``, ``shapes.csv``, ``forcing.csv``, ``comparison.csv``,
+   ``summary.json`` and the HTML/PDF report (:mod:`pipelines.identify_report`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from model import ModelParameters, compute_modes, load_parameters
+from oma.identify import IdentificationResult, identify_modes
+from oma.logdec import LogDecrementResult, log_decrement
+from oma.modes import Mode, ModeSet
+from pipelines import __version__
+from pipelines.comparison import comparison_table
+from pipelines.results import modes_frame, shapes_frame, write_json
+from sensors import Dump, DumpError, DumpWarning, Fault, read_dump
+
+__all__ = [
+    "AnalysisError",
+    "IdentifySettings",
+    "CabinResult",
+    "IdentifyOutcome",
+    "battery_inclination_deg",
+    "auto_segment_length",
+    "analyse_dump",
+    "write_outputs",
+    "run_identify",
+]
+
+REPORT_FORMATS = ("html", "pdf")
+
+
+class AnalysisError(RuntimeError):
+    """The dump was read but cannot be analysed (no battery sensor, nothing usable, ...)."""
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """Options of ``oma identify``.
+
+    Attributes
+    ----------
+    band_hz : (float, float), optional
+        Search band of the battery modes (Hz); default 2 Hz to 0.4 x the sample rate.
+    frequencies_hz : tuple of float
+        Manual peak picking at these frequencies (Hz) instead of automatic.
+    params_file : Path, optional
+        Model parameters (TOML) overriding the paper's defaults.
+    segment_length : int, optional
+        Welch segment (samples); default from the record length (:func:`auto_segment_length`).
+    exclude_transits : bool
+        Leave the detected cabin transits out of the modal identification.
+    align : bool
+        Correct the loggers' clock walk.
+    report_formats : tuple of str
+        Any of ``"html"``, ``"pdf"``.
+    n_model_modes : int
+        How many model modes to compare with.
+    """
+
+    band_hz: tuple[float, float] | None = None
+    frequencies_hz: tuple[float, ...] = ()
+    params_file: Path | None = None
+    segment_length: int | None = None
+    exclude_transits: bool = True
+    align: bool = True
+    report_formats: tuple[str, ...] = REPORT_FORMATS
+    n_model_modes: int = 12
+
+    def __post_init__(self) -> None:
+        bad = [f for f in self.report_formats if f not in REPORT_FORMATS]
+        if bad:
+            raise ValueError(f"unknown report format(s) {bad}; choose from {REPORT_FORMATS}")
+        if self.band_hz is not None and not (0 <= self.band_hz[0] < self.band_hz[1]):
+            raise ValueError(f"band must be FMIN < FMAX in Hz, got {self.band_hz}")
+        if any(not f > 0 for f in self.frequencies_hz):
+            raise ValueError(f"manual frequencies must be > 0 Hz, got {self.frequencies_hz}")
+
+
+@dataclass(frozen=True)
+class CabinResult:
+    """Cabin modes: log decrement (free-oscillation test) or FDD (operational).
+
+    Attributes
+    ----------
+    method : str
+        ``"log-decrement"``, ``"fdd"`` or ``"none"``.
+    modes : ModeSet
+        Cabin modes (Hz), shapes over the cabin channels (FDD) or none.
+    decay : LogDecrementResult or None
+    decay_signal : ndarray or None
+        The signal the decrement was measured on (rad/s or m/s^2).
+    channel : str
+        Which channel (e.g. ``"S14.gyro.lateral"``).
+    note : str
+        Why nothing was identified, when so.
+    """
+
+    method: str
+    modes: ModeSet
+    decay: LogDecrementResult | None = None
+    decay_signal: np.ndarray | None = None
+    sample_rate_hz: float = float("nan")
+    channel: str = ""
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class IdentifyOutcome:
+    """Everything ``oma identify`` found (what the files and the report are made of).
+
+    Attributes
+    ----------
+    dump : Dump
+    settings : IdentifySettings
+    parameters : ModelParameters
+        The model used for the comparison (phi_R signed by the acquisition direction).
+    battery : IdentificationResult
+        Battery identification (modes at the battery sensors, normal component).
+    battery_channels : tuple of str
+        Sensor names of the battery channels, in the order of the shapes.
+    cabin : CabinResult
+    model_modes : ModeSet
+        The model's modes at the battery sensors (Hz).
+    comparison : DataFrame
+        ``comparison.csv``.
+    faults : tuple of Fault
+    timings_s : dict
+        Wall time of each step (s).
+    """
+
+    dump: Dump
+    settings: IdentifySettings
+    parameters: ModelParameters
+    battery: IdentificationResult
+    battery_channels: tuple[str, ...]
+    cabin: CabinResult
+    model_modes: ModeSet
+    comparison: pd.DataFrame
+    faults: tuple[Fault, ...]
+    timings_s: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def time_scale_s(self) -> float:
+        return float(self.dump.manifest.scales.time_s)
+
+    @property
+    def length_scale_m(self) -> float:
+        return float(self.dump.manifest.scales.length_m)
+
+
+def battery_inclination_deg(params: ModelParameters, direction: str) -> float:
+    """The battery's inclination (degrees) for the acquisition direction: phi_R < 0 uphill, > 0 downhill."""
+    phi = abs(params.phi_R)
+    return math.degrees(-phi if direction == "uphill" else phi)
+
+
+def auto_segment_length(n_samples: int, sample_rate_hz: float, *, n_transit_gaps: int = 0) -> int:
+    """A Welch segment length (power of two, samples) suited to the record.
+
+    Aims at >= 40 averages over the record (fewer lines but a stable spectral
+    matrix on short records), at most 16384 samples (0.06 Hz at 1 kHz); when
+    transits cut the record into windows, a segment must fit several times in
+    each window.
+    """
+    target = n_samples / 40
+    if n_transit_gaps > 0:
+        target = min(target, n_samples / (n_transit_gaps + 1) / 5)
+    seg = 2 ** int(max(8, math.floor(math.log2(max(target, 256)))))
+    return int(min(seg, 16384, 2 ** int(math.log2(max(n_samples, 512)))))
+
+
+def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParameters:
+    params = load_parameters(settings.params_file) if settings.params_file else ModelParameters()
+    phi = abs(params.phi_R)
+    return params.with_overrides(phi_R=-phi if direction == "uphill" else phi)
+
+
+def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySettings,
+                      progress: Callable[[str], None]):
+    mc = dump.channels("acc", "normal", bodies=["battery"], align=settings.align)
+    if mc.n_channels == 0:
+        raise AnalysisError(f"{dump.path}: no battery sensor with data; the battery modes need at least one")
+    names = tuple(c.name for c in mc.channels)
+    fs = mc.sample_rate_hz
+    band = settings.band_hz or (2.0, 0.4 * fs)
+    acq = dump.manifest.acquisition
+    L = dump.manifest.scales.length_m
+    period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
+    n_gaps = int(mc.n_samples / fs / period_s) if period_s else 0
+    seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, n_transit_gaps=n_gaps)
+    progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
+    kwargs = dict(
+        valid=mc.valid,
+        channel_names=names,
+        band=band,
+        frequencies=list(settings.frequencies_hz) or None,
+        exclude_transits=settings.exclude_transits,
+        cable_speed_m_s=acq.cable_speed_m_s,
+        cabin_spacing_m=acq.cabin_spacing_m,
+        roller_spacing_m=2 * params.d_A * L,
+        wire_pitch_m=params.L_per * L,
+        segment_length=seg,
+    )
+    # the decimated low-frequency pass needs long segments between transits: only on long records
+    if mc.n_samples < 16 * 4 * seg:
+        kwargs["low_frequency_decimate"] = None
+    try:
+        result = identify_modes(mc.data, fs, **kwargs)
+    except ValueError as exc:
+        raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
+    return result, names
+
+
+def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[str], None]) -> CabinResult:
+    cabin_ids = [s for s in dump.sensor_ids if dump.recordings[s].placement.body == "cabin"]
+    if not cabin_ids:
+        return CabinResult("none", ModeSet((), (), "cabin"), note="no cabin sensor in this dump")
+    # the sensor at the centre of mass G if there is one, as in the paper (S14)
+    at_g = [s for s in cabin_ids if "G" in dump.recordings[s].placement.at]
+    sid = (at_g or cabin_ids)[0]
+    if dump.manifest.acquisition.kind == "free-oscillation":
+        progress(f"cabin free decay: log decrement on S{sid:02d}")
+        mc = dump.channels("gyro", "lateral", sensors=[sid], align=False)
+        x = mc.data[0]
+        ok = np.isfinite(x)
+        if ok.sum() < 10 * mc.sample_rate_hz:
+            return CabinResult("none", ModeSet((), (), "cabin"), note=f"S{sid:02d}: fewer than 10 s of data")
+        # the longest contiguous valid run: the decrement needs an unbroken decay
+        start, stop = _longest_run(ok)
+        x = x[start:stop] - np.mean(x[start:stop])
+        try:
+            res = log_decrement(x, mc.sample_rate_hz)
+        except ValueError as exc:
+            return CabinResult("none", ModeSet((), (), "cabin"), note=f"log decrement failed on S{sid:02d}: {exc}")
+        mode = Mode(res.frequency_hz, res.damping_ratio, frequency_std_hz=res.frequency_std_hz,
+                    damping_std=res.damping_std, frequency_method="log-decrement",
+                    damping_method="log-decrement", label="cabin pendulum")
+        return CabinResult("log-decrement", ModeSet((mode,), (), "cabin"), res, x, mc.sample_rate_hz,
+                           mc.channels[0].label)
+    mc = dump.channels("acc", ("normal", "along"), sensors=cabin_ids, align=settings.align)
+    fs = mc.sample_rate_hz
+    duration = mc.n_samples / fs
+    # ~0.2 Hz pendulum: 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them
+    if duration < 160:
+        return CabinResult("none", ModeSet((), (), "cabin"),
+                           note=f"record of {duration:.0f} s too short for the sub-hertz cabin pendulum by FDD "
+                                f"(needs >= 160 s); run a free-oscillation test for the log decrement")
+    progress("identifying cabin modes (FDD, low band)")
+    q = int(max(1, fs // 50))
+    try:
+        res = identify_modes(mc.data, fs, valid=mc.valid, channel_names=mc.names, band=(0.05, 10.0),
+                             exclude_transits=False, decimate=q, segment_length=int(20 * fs / q),
+                             low_frequency_decimate=None)
+    except ValueError as exc:
+        return CabinResult("none", ModeSet((), (), "cabin"), note=f"cabin FDD failed: {exc}")
+    return CabinResult("fdd", res.modes, sample_rate_hz=fs, channel=", ".join(mc.names))
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(m))
+    starts, stops = edges[::2], edges[1::2]
+    k = int(np.argmax(stops - starts))
+    return int(starts[k]), int(stops[k])
+
+
+def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
+                 progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
+    """Run steps 1-4 on a dump folder and return everything found (no files written).
+
+    Raises
+    ------
+    sensors.DumpError
+        The dump cannot be read (names the file and the reason).
+    AnalysisError
+        The dump was read but holds nothing to analyse.
+    """
+    settings = settings or IdentifySettings()
+    progress = progress or (lambda msg: None)
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+    t0 = time.perf_counter()
+    progress(f"reading {dump_path}")
+    from sensors import load_manifest  # the direction is needed before reading (orientation)
+
+    manifest = load_manifest(Path(dump_path) / "campaign.toml")
+    params = _model_parameters(settings, manifest.acquisition.direction)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DumpWarning)
+        dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)})
+        dump.alignment if settings.align else None  # noqa: B018 - run the alignment here, warnings recorded
+    notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
+    timings["read"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    battery, names = _identify_battery(dump, params, settings, progress)
+    timings["identify_battery"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    cabin = _identify_cabin(dump, settings, progress)
+    timings["identify_cabin"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    progress("model eigenanalysis and comparison")
+    locations = [(n, tuple(dump.manifest.sensor(int(n[1:])).at), float(dump.manifest.sensor(int(n[1:])).fraction or 0))
+                 for n in names]
+    model_modes = compute_modes(params).to_modeset(locations, time_scale_s=manifest.scales.time_s,
+                                                   n_modes=settings.n_model_modes)
+    comparison = comparison_table(battery.modes, model_modes, manifest.scales.time_s)
+    timings["model"] = time.perf_counter() - t1
+    return IdentifyOutcome(dump, settings, params, battery, names, cabin, model_modes, comparison,
+                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings))
+
+
+def _forcing_frame(outcome: IdentifyOutcome) -> pd.DataFrame:
+    rows = [{"frequency_hz": f.frequency_hz, "source": f.source, "order": f.order, "evidence": f.evidence}
+            for f in outcome.battery.forcing]
+    return pd.DataFrame(rows, columns=["frequency_hz", "source", "order", "evidence"])
+
+
+def _all_modes(outcome: IdentifyOutcome) -> ModeSet:
+    """Battery modes (shapes at the battery sensors) and cabin modes (no battery shape) in one set."""
+    modes = list(outcome.battery.modes.modes)
+    n = len(outcome.battery_channels)
+    for m in outcome.cabin.modes:
+        label = m.label or "cabin"
+        modes.append(Mode(m.frequency_hz, m.damping_ratio, np.full(n, np.nan), m.frequency_std_hz, m.damping_std,
+                          m.mpc, m.frequency_method or outcome.cabin.method, m.damping_method or outcome.cabin.method,
+                          label if label.startswith("cabin") else f"cabin {label}"))
+    return ModeSet(tuple(modes), outcome.battery_channels, "identified")
+
+
+def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
+    """The ``summary.json`` payload (also the ``--json`` output of the CLI)."""
+    acq = outcome.dump.manifest.acquisition
+    align = outcome.dump.alignment if outcome.settings.align else None
+    return {
+        "tool": {"name": "ropeway-oma", "version": __version__},
+        "dump": str(outcome.dump.path),
+        "acquisition": {"name": acq.name, "kind": acq.kind, "direction": acq.direction,
+                        "cable_speed_m_s": acq.cable_speed_m_s, "cabin_spacing_m": acq.cabin_spacing_m},
+        "scales": {"length_m": outcome.length_scale_m, "time_s": outcome.time_scale_s},
+        "sensors": [
+            {"id": s, "name": f"S{s:02d}", "body": outcome.dump.recordings[s].placement.body,
+             "samples": int(outcome.dump.recordings[s].n_valid),
+             "tilt_deg": outcome.dump.orientation(s).tilt_deg,
+             "clock_ppm": (align.ppm.get(s) if align is not None else None)}
+            for s in outcome.dump.sensor_ids
+        ],
+        "faults": [f.to_dict() for f in outcome.faults],
+        "battery_channels": list(outcome.battery_channels),
+        "n_modes": len(outcome.battery.modes),
+        "modes_hz": [m.frequency_hz for m in outcome.battery.modes],
+        "cabin": {"method": outcome.cabin.method, "modes_hz": [m.frequency_hz for m in outcome.cabin.modes],
+                  "damping": [m.damping_ratio for m in outcome.cabin.modes], "note": outcome.cabin.note},
+        "forcing_hz": [f.frequency_hz for f in outcome.battery.forcing],
+        "transits": [list(t) for t in outcome.battery.transits],
+        "used_fraction": outcome.battery.used_fraction,
+        "n_segments_used": outcome.battery.n_segments_used,
+        "n_segments_skipped": outcome.battery.n_segments_skipped,
+        "n_segments_excluded": outcome.battery.n_segments_excluded,
+        "comparison": outcome.comparison.to_dict(orient="records"),
+        "settings": {k: v for k, v in outcome.battery.settings.items() if _jsonable(v)},
+        "warnings": list(outcome.warnings),
+        "timings_s": outcome.timings_s,
+        "files": {k: str(v) for k, v in files.items()},
+    }
+
+
+def _jsonable(v) -> bool:
+    return isinstance(v, (int, float, str, bool, type(None), list, tuple))
+
+
+def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
+                  progress: Callable[[str], None] | None = None) -> dict[str, Path]:
+    """Write the CSV files, ``summary.json`` and the requested reports; return name -> path."""
+    progress = progress or (lambda msg: None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    all_modes = _all_modes(outcome)
+    frame = modes_frame(all_modes, outcome.time_scale_s)
+    frame.to_csv(out / "modes.csv", index=False)
+    files["modes"] = out / "modes.csv"
+    shapes_frame(outcome.battery.modes).to_csv(out / "shapes.csv", index=False)
+    files["shapes"] = out / "shapes.csv"
+    forcing = _forcing_frame(outcome)
+    forcing.to_csv(out / "forcing.csv", index=False)
+    files["forcing"] = out / "forcing.csv"
+    outcome.comparison.to_csv(out / "comparison.csv", index=False)
+    files["comparison"] = out / "comparison.csv"
+    if outcome.settings.report_formats:
+        from pipelines.identify_report import build_identify_report
+
+        progress("writing the report")
+        rep = build_identify_report(outcome)
+        try:
+            if "html" in outcome.settings.report_formats:
+                files["report_html"] = rep.save_html(out / "report.html")
+            if "pdf" in outcome.settings.report_formats:
+                files["report_pdf"] = rep.save_pdf(out / "report.pdf")
+        finally:
+            rep.close_figures()
+    files["summary"] = out / "summary.json"
+    write_json(out / "summary.json", summary_dict(outcome, files))
+    return files
+
+
+def run_identify(dump_path: str | Path, out_dir: str | Path | None = None,
+                 settings: IdentifySettings | None = None, *,
+                 progress: Callable[[str], None] | None = None) -> tuple[IdentifyOutcome, dict[str, Path]]:
+    """The whole ``oma identify``: analyse the dump and write the results folder.
+
+    ``out_dir`` defaults to ``DUMP/oma-results``.
+    """
+    outcome = analyse_dump(dump_path, settings, progress=progress)
+    files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress)
+    return outcome, files
+
+
+def parse_frequencies(text: str | None) -> tuple[float, ...]:
+    """``"5.1,8.0"`` -> ``(5.1, 8.0)``; raises ValueError naming the bad item."""
+    if not text:
+        return ()
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            out.append(float(item))
+        except ValueError:
+            raise ValueError(f"--freqs: {item!r} is not a frequency in Hz") from None
+    return tuple(out)
+
+
+def dump_error_types() -> Sequence[type[BaseException]]:
+    """Errors that mean 'this dump cannot be analysed' (one clear line, non-zero exit)."""
+    return (DumpError, AnalysisError, FileNotFoundError, NotADirectoryError)

@@ -1,0 +1,193 @@
+"""The report of one ``oma identify`` run: what the paper shows, generated."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from model.kinematics import POINT_NAMES, reference_positions
+from pipelines.comparison import shared_mac_matrix
+from pipelines.figures import (
+    plot_decay_fit,
+    plot_frequency_errors,
+    plot_mac_matrix,
+    plot_mode_shapes,
+    plot_singular_values,
+)
+from pipelines.identify import IdentifyOutcome
+from pipelines.report import Report
+
+__all__ = ["build_identify_report", "paper_bands_hz", "sensor_positions"]
+
+#: the paper's Fig. 9 bands, nondimensional (f t_c)
+PAPER_BANDS_ND = ((0.0, 0.4), (0.4, 1.4))
+
+
+def paper_bands_hz(time_scale_s: float, nyquist_hz: float) -> list[tuple[float, float]]:
+    """The paper's two plotting bands in Hz, clipped to the Nyquist frequency."""
+    out = []
+    for lo, hi in PAPER_BANDS_ND:
+        lo_hz, hi_hz = lo / time_scale_s, min(hi / time_scale_s, nyquist_hz)
+        if hi_hz > lo_hz:
+            out.append((lo_hz, hi_hz))
+    return out
+
+
+def sensor_positions(outcome: IdentifyOutcome) -> tuple[dict, dict]:
+    """(model point -> (x, y), battery sensor -> (x, y)) in the battery frame, lengths / L_b."""
+    ref = reference_positions(outcome.parameters)
+    geometry = {n: tuple(ref[i]) for i, n in enumerate(POINT_NAMES)}
+    sensors = {}
+    for name in outcome.battery_channels:
+        pl = outcome.dump.manifest.sensor(int(name[1:]))
+        pts = [np.asarray(geometry[p]) for p in pl.at]
+        xy = pts[0] if len(pts) == 1 else (1 - pl.fraction) * pts[0] + pl.fraction * pts[1]
+        sensors[name] = tuple(xy)
+    return geometry, sensors
+
+
+def _fmt_pct(x: float) -> float:
+    return 100 * x if np.isfinite(x) else np.nan
+
+
+def build_identify_report(outcome: IdentifyOutcome) -> Report:
+    """Assemble the :class:`Report` of one identification."""
+    dump = outcome.dump
+    acq = dump.manifest.acquisition
+    tc = outcome.time_scale_s
+    bat = outcome.battery
+    rep = Report(f"Modal identification: {acq.name}",
+                 subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}")
+
+    # -- acquisition ---------------------------------------------------------------------
+    rep.add_heading("Acquisition")
+    n_samples = max((r.n_valid for r in dump.recordings.values()), default=0)
+    rep.add_table(pd.DataFrame({
+        "item": ["kind", "direction", "cable speed [m/s]", "cabin spacing [m]", "sensors",
+                 "longest record [s]", "L_b [m]", "t_c [s]"],
+        "value": [acq.kind, acq.direction, acq.cable_speed_m_s, acq.cabin_spacing_m, len(dump.sensor_ids),
+                  f"{n_samples / dump.sample_rate_hz:.1f}", outcome.length_scale_m, tc],
+    }).astype(str), caption="Acquisition summary (campaign.toml)")
+
+    align = dump.alignment if outcome.settings.align else None
+    rows = []
+    for s in dump.sensor_ids:
+        rec = dump.recordings[s]
+        o = dump.orientation(s)
+        rows.append({"sensor": f"S{s:02d}", "body": rec.placement.body, "at": "-".join(rec.placement.at),
+                     "valid samples": int(rec.n_valid), "tilt [deg]": o.tilt_deg,
+                     "misalignment [deg]": o.misalignment_deg,
+                     "clock [ppm]": (align.ppm.get(s, np.nan) if align is not None else np.nan)})
+    rep.add_table(pd.DataFrame(rows), caption="Loggers: valid samples, tilt of the normal axis from the measured "
+                                              "vertical, mounting misalignment, estimated clock error", float_format="{:.3g}")
+
+    rep.add_heading("Card faults")
+    if outcome.faults:
+        rep.add_text(f"{len(outcome.faults)} fault(s) found on the cards. Good data around each fault is kept; "
+                     "missing samples stay missing and the Welch segments touching them are skipped.", warning=True)
+        rep.add_table(pd.DataFrame([{"sensor": f"S{f.sensor:02d}" if f.sensor else "", "file": f.file or "",
+                                     "byte offset": "" if f.offset is None else str(f.offset), "kind": f.kind,
+                                     "samples": "" if f.first_sample is None else f"{f.first_sample}..{f.last_sample}",
+                                     "message": f.message} for f in outcome.faults]).astype(str),
+                      caption="Card faults (sample ranges inclusive)")
+    else:
+        rep.add_text("No card fault found.")
+    for w in outcome.warnings:
+        rep.add_text(w, warning=True)
+
+    # -- spectra -------------------------------------------------------------------------
+    rep.add_heading("Spectral-density matrix: singular values")
+    sp = bat.spectra
+    st = bat.settings
+    rep.add_text(
+        f"Battery channels (normal component): {', '.join(outcome.battery_channels)}. Welch averaging with "
+        f"{st.get('segment_length', '?')}-sample segments ({bat.n_segments_used} used, "
+        f"{bat.n_segments_skipped} skipped for missing samples, {bat.n_segments_excluded} excluded as transits); "
+        f"{len(bat.transits)} cabin transit(s) detected and left out; {100 * bat.used_fraction:.0f} % of the record used."
+    )
+    fs = dump.sample_rate_hz
+    fig = plot_singular_values(sp.frequencies_hz, sp.values, bands_hz=paper_bands_hz(tc, fs / 2),
+                               mode_frequencies_hz=list(bat.modes.frequencies_hz),
+                               forcing=[(f.frequency_hz, f.source) for f in bat.forcing], time_scale_s=tc)
+    rep.add_figure(fig, caption="First singular values of the spectral matrix in the paper's two bands "
+                                "(Fig. 9): identified modes numbered, forcing lines marked by source")
+
+    # -- modes ---------------------------------------------------------------------------
+    rep.add_heading("Identified modes")
+    if len(bat.modes):
+        rep.add_table(pd.DataFrame([{
+            "mode": i, "f [Hz]": m.frequency_hz, "f t_c [-]": m.frequency_hz * tc,
+            "std f [Hz]": m.frequency_std_hz, "damping [%]": _fmt_pct(m.damping_ratio),
+            "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc, "method": m.damping_method,
+        } for i, m in enumerate(bat.modes, start=1)]), caption="Battery modes (EFDD damping; standard deviations "
+                                                                "from independent blocks of the record)")
+    else:
+        rep.add_text("No battery mode was identified.", warning=True)
+    if bat.forcing:
+        rep.add_table(pd.DataFrame([{"f [Hz]": f.frequency_hz, "source": f.source, "order": f.order,
+                                     "evidence": f.evidence} for f in bat.forcing]),
+                      caption="Spectral lines attributed to forcing (not modes)")
+
+    # -- model comparison -----------------------------------------------------------------
+    rep.add_heading("Comparison with the model")
+    comp = outcome.comparison
+    mm = outcome.model_modes
+    rep.add_text(f"The model's {len(mm)} lowest modes at the same sensor points (normal component) are paired one "
+                 "to one with the identified modes on frequency and MAC.")
+    if len(comp):
+        rep.add_table(comp, caption="Paired modes: nondimensional frequencies, model error, MAC")
+        rep.add_figure(plot_frequency_errors(comp), caption="Model frequency error per paired mode")
+    macs, common = shared_mac_matrix(bat.modes, mm)
+    if macs.size and common:
+        rep.add_figure(plot_mac_matrix(macs, [str(i) for i in range(1, len(bat.modes) + 1)],
+                                       [str(j) for j in range(1, len(mm) + 1)]),
+                       caption=f"MAC between identified and model modes on {len(common)} sensors")
+    if len(bat.modes):
+        geometry, positions = sensor_positions(outcome)
+        by_mode = {int(r["mode"]): int(r["model_mode"]) for _, r in comp.iterrows()}
+        ident, model = [], []
+        sub = mm.subset(list(outcome.battery_channels))
+        for i, m in enumerate(bat.modes, start=1):
+            ident.append((f"identified {i}: {m.frequency_hz:.2f} Hz", m.shape))
+            j = by_mode.get(i)
+            model.append(None if j is None else (f"model {j}: {sub[j - 1].frequency_hz:.2f} Hz",
+                                                 _align_sign(sub[j - 1].shape, m.shape)))
+        rep.add_figure(plot_mode_shapes(geometry, positions, ident, model),
+                       caption="Mode shapes (normal component) on the battery geometry, identified beside the paired "
+                               "model mode; grey circles rollers, triangles hinges")
+
+    # -- cabin ---------------------------------------------------------------------------
+    rep.add_heading("Cabin")
+    cab = outcome.cabin
+    if cab.method == "log-decrement" and cab.decay is not None:
+        d = cab.decay
+        rep.add_text(f"Free oscillation test, {cab.channel}: logarithmic decrement over {len(d.peak_times_s)} "
+                     f"peaks: f = {d.frequency_hz:.4f} ± {d.frequency_std_hz:.4f} Hz "
+                     f"(f t_c = {d.frequency_hz * tc:.5f}), damping {100 * d.damping_ratio:.2f} ± "
+                     f"{100 * d.damping_std:.2f} %.")
+        t = np.arange(cab.decay_signal.size) / cab.sample_rate_hz
+        rep.add_figure(plot_decay_fit(t, _band(cab.decay_signal, cab.sample_rate_hz, d.band_hz), d.peak_times_s,
+                                      d.peak_amplitudes, d.frequency_hz, d.damping_ratio),
+                       caption="Cabin free decay, successive peaks and the fitted envelope")
+    elif cab.method == "fdd" and len(cab.modes):
+        rep.add_table(pd.DataFrame([{"f [Hz]": m.frequency_hz, "damping [%]": _fmt_pct(m.damping_ratio),
+                                     "MPC": m.mpc} for m in cab.modes]), caption=f"Cabin modes by FDD ({cab.channel})")
+    else:
+        rep.add_text(cab.note or "No cabin mode identified.")
+
+    rep.add_heading("Settings")
+    rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
+                  caption="Identification settings in effect")
+    return rep
+
+
+def _align_sign(shape: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    return shape if float(np.nansum(shape * ref)) >= 0 else -shape
+
+
+def _band(x: np.ndarray, fs: float, band: tuple[float, float]) -> np.ndarray:
+    from scipy.signal import butter, sosfiltfilt
+
+    lo, hi = band
+    sos = butter(2, [lo, min(hi, 0.45 * fs)], btype="bandpass", fs=fs, output="sos")
+    return sosfiltfilt(sos, x)

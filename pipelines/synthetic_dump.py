@@ -1,0 +1,425 @@
+"""Generated SD-card dumps with known truth, built from the model (sample data, end-to-end tests).
+
+What a generated dump contains, sensor by sensor (the paper's 14-sensor
+layout unless a placement list is given):
+
+* **battery sensors** (normal component along e2): ambient response by exact
+  modal superposition (:func:`oma.synthetic.modal_response`) of the model's
+  lowest modes evaluated at the sensor locations, the frequencies and shapes
+  of a "true" structure (the model with perturbed parameters, so that the
+  default model is *not* exact for it) and the damping ratios identified in
+  the paper's Table 3; plus the cabin transits simulated by the model
+  (:func:`model.transit.simulate_transits`: grip kinematics and cabin load),
+  one every ``cabin_spacing / cable_speed`` seconds; plus the forcing lines
+  of the moving cable (wire pitch L_per and roller spacing 2 d_A, sinusoids at
+  ``V / L``); plus sensor noise. The along and lateral components carry noise
+  only (the planar model has no motion along them at the sensor scale).
+* **tower sensor**: a tenth of the battery's hinge-C response (the hoisting
+  structure hangs from the tower top) and noise.
+* **cabin sensors**: the pendular sway (the paper's measured 0.0027 t_c^-1,
+  8 % damping) along b2 and as angular rate, and the suspension bounce along
+  b1 (sqrt(K_cab/M_cab), 7 %), ambient-driven; a released free decay of the
+  pendulum when the acquisition is a free-oscillation test.
+
+Every logger then sees gravity (+g along the upward vertical, the battery
+inclined by phi_R), a small random tilt from its nominal mounting, its own
+clock error (ppm: the signal is evaluated at the logger's own sample times)
+and int16 quantisation; chosen card faults are injected by the writer.
+The truth (modes, forcing lines, transits, ppm, tilts, faults) is returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from model import ModelParameters, compute_modes
+from model.transit import simulate_transits
+from oma.modes import Mode, ModeSet
+from oma.synthetic import modal_response
+from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
+from sensors.orientation import body_up
+from sensors.synthetic import tilted_rotation
+from sensors.writer import CorruptBlock, FifoGap, Truncate
+
+__all__ = [
+    "TABLE3_DAMPING",
+    "TRUE_CONTACT_FACTORS",
+    "SyntheticDumpSettings",
+    "SyntheticDumpTruth",
+    "make_synthetic_dump",
+    "sensor_locations",
+]
+
+G = 9.80665
+#: damping ratios identified in the paper (Table 3), modes 1-8, as fractions
+TABLE3_DAMPING = (0.05290, 0.03877, 0.04408, 0.04669, 0.04137, 0.03754, 0.03833, 0.02173)
+#: the "true" structure's roller contact stiffnesses, as factors on the model's K_i
+TRUE_CONTACT_FACTORS = (1.12, 0.93, 1.06, 0.90, 1.04, 1.10, 0.95, 1.02)
+#: the cabin pendulum measured in the paper (nondimensional frequency, damping ratio)
+CABIN_PENDULUM_ND = 0.0027
+CABIN_PENDULUM_DAMPING = 0.0819
+SUSPENSION_DAMPING = 0.07
+
+
+@dataclass(frozen=True)
+class SyntheticDumpSettings:
+    """What to generate.
+
+    Attributes
+    ----------
+    duration_s : float
+        Record length (s) on the reference clock.
+    sample_rate_hz : float
+        Nominal logger rate (Hz).
+    kind : str
+        ``"operational"`` or ``"free-oscillation"`` (the manifest's acquisition kind).
+    direction : str
+        ``"uphill"`` (phi_R < 0) or ``"downhill"``.
+    cable_speed_m_s, cabin_spacing_m : float
+        Line speed and cabin spacing; a cabin passes every spacing/speed seconds.
+    length_m, time_s : float
+        The model scales L_b and t_c.
+    n_modes : int
+        How many model modes make the ambient response (<= 8 with Table 3 damping).
+    contact_factors : tuple of float
+        The true structure's K_i as factors on the model's defaults.
+    ambient_rms_m_s2 : float
+        RMS of the ambient normal acceleration on the battery (m/s^2), before noise.
+    noise_ratio : float
+        Sensor noise RMS as a fraction of each channel's structural RMS.
+    transits : bool
+        Add the model's cabin transits.
+    first_transit_s : float
+        Time of the first grip entry (s).
+    wire_pitch_amplitude_m_s2, roller_spacing_amplitude_m_s2 : float
+        Amplitudes of the cable's forcing lines on the battery sensors (m/s^2).
+    ppm_max : float
+        Logger clock errors are drawn uniformly in +-ppm_max.
+    tilt_max_deg : float
+        Mounting tilts are drawn uniformly in [0.5, tilt_max_deg] degrees.
+    faults : bool
+        Inject a bad CRC (S03), a FIFO gap (S07) and a truncation (S14).
+    placements : tuple of SensorPlacement, optional
+        Default: the paper's 14-sensor layout.
+    seed : int
+    """
+
+    duration_s: float = 120.0
+    sample_rate_hz: float = 1000.0
+    kind: str = "operational"
+    direction: str = "uphill"
+    cable_speed_m_s: float = 5.0
+    cabin_spacing_m: float = 102.0
+    length_m: float = 4.13
+    time_s: float = 0.01157
+    n_modes: int = 8
+    contact_factors: tuple[float, ...] = TRUE_CONTACT_FACTORS
+    ambient_rms_m_s2: float = 0.05
+    noise_ratio: float = 0.05
+    transits: bool = True
+    first_transit_s: float = 6.0
+    wire_pitch_amplitude_m_s2: float = 0.02
+    roller_spacing_amplitude_m_s2: float = 0.01
+    ppm_max: float = 30.0
+    tilt_max_deg: float = 3.0
+    faults: bool = True
+    placements: tuple[SensorPlacement, ...] | None = None
+    name: str = "synthetic"
+    seed: int = 2019
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("operational", "free-oscillation"):
+            raise ValueError(f"kind must be 'operational' or 'free-oscillation', got {self.kind!r}")
+        if self.direction not in ("uphill", "downhill"):
+            raise ValueError(f"direction must be 'uphill' or 'downhill', got {self.direction!r}")
+        if not 1 <= self.n_modes <= len(TABLE3_DAMPING):
+            raise ValueError(f"n_modes must be in 1..{len(TABLE3_DAMPING)}, got {self.n_modes}")
+        if len(self.contact_factors) != 8:
+            raise ValueError("contact_factors needs one factor per roller (8)")
+        if self.duration_s <= 0 or self.sample_rate_hz <= 0:
+            raise ValueError("duration_s and sample_rate_hz must be > 0")
+
+    @property
+    def speed_nd(self) -> float:
+        """Cable speed in model units, V t_c / L_b."""
+        return self.cable_speed_m_s * self.time_s / self.length_m
+
+    @property
+    def acc_scale(self) -> float:
+        """m/s^2 per nondimensional acceleration unit, L_b / t_c^2."""
+        return self.length_m / self.time_s**2
+
+
+@dataclass(frozen=True)
+class SyntheticDumpTruth:
+    """What was put into a generated dump.
+
+    Attributes
+    ----------
+    path : Path
+    settings : SyntheticDumpSettings
+    modes : ModeSet
+        True battery modes (Hz, damping fraction), shapes at the battery sensors (normal component).
+    true_parameters : ModelParameters
+        The perturbed structure the modes come from.
+    cabin_modes : ModeSet
+        Pendulum and suspension modes of the cabin (Hz), shapes over the cabin sensors.
+    forcing_hz : tuple of (float, str)
+        Forcing lines (Hz, source).
+    transit_starts_s : tuple of float
+        Grip entry times of the simulated transits (s, reference clock).
+    transit_duration_s : float
+        Time the grip needs to cross the modelled span (s).
+    ppm : dict
+        Clock error of each logger (ppm; positive = fast).
+    tilt_deg : dict
+        Mounting tilt of each logger from its nominal axes (degrees).
+    faults : tuple of (int, str)
+        Injected faults (sensor id, description).
+    """
+
+    path: Path
+    settings: SyntheticDumpSettings
+    modes: ModeSet
+    true_parameters: ModelParameters
+    cabin_modes: ModeSet
+    forcing_hz: tuple[tuple[float, str], ...]
+    transit_starts_s: tuple[float, ...]
+    transit_duration_s: float
+    ppm: dict = field(default_factory=dict)
+    tilt_deg: dict = field(default_factory=dict)
+    faults: tuple[tuple[int, str], ...] = ()
+
+
+def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
+    """Model locations ``(name, at, fraction)`` of the battery sensors of a placement list."""
+    return [(p.name, tuple(p.at), float(p.fraction or 0.0)) for p in placements if p.body == "battery"]
+
+
+def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
+    base = ModelParameters()
+    phi = -abs(base.phi_R) if settings.direction == "uphill" else abs(base.phi_R)
+    return base.with_overrides(
+        phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors))
+    )
+
+
+def _transit_response(params: ModelParameters, settings: SyntheticDumpSettings,
+                      battery: Sequence[SensorPlacement]) -> tuple[np.ndarray, np.ndarray, float]:
+    """One transit and its ring-down at the battery sensors: (normal acc (n_bat, n) m/s^2,
+    lateral angular rate (n_bat, n) rad/s, grip crossing time s), sampled at the logger rate."""
+    tail_s = 4.0
+    rate_nd = settings.sample_rate_hz * settings.time_s
+    sim = simulate_transits(params, n_cabins=1, speed=settings.speed_nd, tail=tail_s / settings.time_s,
+                            sample_rate=rate_nd, wire_force=0.0)
+    acc = np.zeros((len(battery), sim.t.size))
+    rate = np.zeros_like(acc)
+    for k, p in enumerate(battery):
+        names = tuple(p.at)
+        w = (1.0,) if len(names) == 1 else (1.0 - p.fraction, p.fraction)
+        acc[k] = sum(wi * sim[f"acc_{n}"] for wi, n in zip(w, names)) * settings.acc_scale
+        body = _rigid_body_dof(names)
+        if body is not None:
+            rate[k] = np.gradient(sim[body], sim.t) / settings.time_s
+    crossing = (sim.transits[0][1] - sim.transits[0][0]) * settings.time_s
+    return acc, rate, crossing
+
+
+def _rigid_body_dof(names: tuple[str, ...]) -> str | None:
+    """The rotation DOF of the rigid body a sensor sits on (roller pair, stage, battery)."""
+    first = names[0]
+    if first.startswith("P"):
+        return f"theta_A{(int(first[1:]) + 1) // 2}"
+    if first.startswith("A"):
+        return f"theta_B{(int(first[1:]) + 1) // 2}"
+    if first.startswith("B") or first == "C":
+        return "theta_C"
+    return None
+
+
+def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None = None) -> SyntheticDumpTruth:
+    """Write a dump (cards + ``campaign.toml``) to ``path`` and return its truth.
+
+    Deterministic: the same settings (seed included) give the same bytes.
+    """
+    s = settings or SyntheticDumpSettings()
+    path = Path(path)
+    rng = np.random.default_rng(s.seed)
+    placements = tuple(s.placements or paper_layout())
+    battery = [p for p in placements if p.body == "battery"]
+    fs = s.sample_rate_hz
+    n_ref = int(round(s.duration_s * fs))
+    # the reference signal is made a little longer than the record, for the loggers' clock walk
+    pad = int(fs)
+    n_sig = n_ref + 2 * pad
+    t_sig = (np.arange(n_sig) - pad) / fs
+
+    params = _true_parameters(s)
+    truth_modes = _battery_modes(params, s, battery)
+    cabin_ids = [p for p in placements if p.body == "cabin"]
+    pend_hz = CABIN_PENDULUM_ND / s.time_s
+    susp_hz = math.sqrt(params.K_cab / params.M_cab) / (2 * math.pi) / s.time_s
+
+    # body-frame dynamic specific force (normal, along, lateral) and angular rate per sensor
+    dyn = {p.id: np.zeros((3, n_sig)) for p in placements}
+    gyro = {p.id: np.zeros((3, n_sig)) for p in placements}
+
+    forcing: list[tuple[float, str]] = []
+    harmonics = []
+    if s.kind == "operational":
+        wire_hz = s.cable_speed_m_s / (params.L_per * s.length_m)
+        roller_hz = s.cable_speed_m_s / (2 * params.d_A * s.length_m)
+        for f_hz, amp, src in ((wire_hz, s.wire_pitch_amplitude_m_s2, "wire_pitch"),
+                               (roller_hz, s.roller_spacing_amplitude_m_s2, "roller_spacing")):
+            if amp > 0 and f_hz < 0.45 * fs:
+                harmonics.append((f_hz, amp, _unit(rng.normal(size=len(battery)))))
+                forcing.append((f_hz, src))
+
+    if battery:
+        # the tower sees a tenth of hinge C (the hoisting structure hangs from the tower top)
+        amb = modal_response(
+            truth_modes.frequencies_hz, truth_modes.damping_ratios, truth_modes.shapes,
+            sample_rate_hz=fs, duration_s=n_sig / fs, noise_ratio=0.0,
+            channel_names=truth_modes.points, seed=int(rng.integers(2**31)),
+        ).data
+        amb *= s.ambient_rms_m_s2 / max(np.sqrt(np.mean(amb**2)), 1e-30)
+        for f_hz, amp, shape in harmonics:
+            phase = rng.uniform(0, 2 * np.pi)
+            amb += (amp * shape / np.max(np.abs(shape)))[:, None] * np.sin(2 * np.pi * f_hz * t_sig + phase)[None, :]
+        for k, p in enumerate(battery):
+            dyn[p.id][0] += amb[k]
+        c_row = _c_response(params, s, battery, amb)
+        for p in placements:
+            if p.body == "tower":
+                dyn[p.id][0] += 0.1 * c_row
+
+    transit_starts: list[float] = []
+    crossing_s = float("nan")
+    if s.transits and s.kind == "operational" and battery:
+        period = s.cabin_spacing_m / s.cable_speed_m_s
+        tr_acc, tr_rate, crossing_s = _transit_response(params, s, battery)
+        t0 = s.first_transit_s
+        while t0 < s.duration_s - 1.0:
+            transit_starts.append(t0)
+            i0 = int(round(t0 * fs)) + pad
+            i1 = min(i0 + tr_acc.shape[1], n_sig)
+            for k, p in enumerate(battery):
+                dyn[p.id][0, i0:i1] += tr_acc[k, : i1 - i0]
+                gyro[p.id][2, i0:i1] += tr_rate[k, : i1 - i0]
+            t0 += period
+
+    if cabin_ids:
+        _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig)
+
+    # sensor noise on every component, relative to the structural RMS of the normal channel
+    for p in placements:
+        ref = np.sqrt(np.mean(dyn[p.id][0] ** 2)) or s.ambient_rms_m_s2
+        dyn[p.id] += rng.normal(scale=s.noise_ratio * ref, size=dyn[p.id].shape)
+        gyro[p.id] += rng.normal(scale=2e-4, size=gyro[p.id].shape)
+
+    phi_deg = math.degrees(params.phi_R)
+    cards, ppm, tilts = [], {}, {}
+    for p in placements:
+        ppm[p.id] = float(rng.uniform(-s.ppm_max, s.ppm_max))
+        tilts[p.id] = float(rng.uniform(0.5, s.tilt_max_deg))
+        R = tilted_rotation(p.axis_normal, p.axis_along, tilts[p.id], about=_unit(rng.normal(size=3)))
+        incl = phi_deg if p.body == "battery" else 0.0
+        body_acc = dyn[p.id] + G * body_up(incl)[:, None]
+        # the logger's n-th sample is taken at true time n / (fs (1 + ppm))
+        t_log = np.arange(n_ref) / (fs * (1 + ppm[p.id] * 1e-6))
+        acc_s = R.T @ CubicSpline(t_sig, body_acc, axis=1)(t_log)
+        gyro_s = R.T @ CubicSpline(t_sig, gyro[p.id], axis=1)(t_log)
+        temp = 4.0 + 1.5 * np.sin(2 * np.pi * t_log / 3600.0 + p.id) + rng.normal(scale=0.05, size=n_ref)
+        cards.append(CardSpec(p.id, acc_s, gyro_s, temp, options={"faults": []}))
+
+    injected: list[tuple[int, str]] = []
+    if s.faults:
+        injected = _inject_faults(cards, n_ref)
+
+    write_dump(path, cards, placements, name=s.name, kind=s.kind, direction=s.direction,
+               cable_speed_m_s=s.cable_speed_m_s, cabin_spacing_m=s.cabin_spacing_m,
+               length_m=s.length_m, time_s=s.time_s)
+    cabin_modes = _cabin_modes(cabin_ids, pend_hz, susp_hz)
+    return SyntheticDumpTruth(path, s, truth_modes, params, cabin_modes, tuple(forcing), tuple(transit_starts),
+                              crossing_s, ppm, tilts, tuple(injected))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
+                   battery: Sequence[SensorPlacement]) -> ModeSet:
+    if not battery:
+        return ModeSet((), (), "truth")
+    mm = compute_modes(params).to_modeset(sensor_locations(battery), time_scale_s=s.time_s, n_modes=s.n_modes)
+    modes = tuple(replace(m, damping_ratio=TABLE3_DAMPING[i], damping_method="truth", frequency_method="truth")
+                  for i, m in enumerate(mm.modes))
+    return ModeSet(modes, mm.points, "truth")
+
+
+def _c_response(params: ModelParameters, s: SyntheticDumpSettings, battery: Sequence[SensorPlacement],
+                amb: np.ndarray) -> np.ndarray:
+    """Hinge C's normal acceleration, from the battery channels by least squares on the mode shapes."""
+    mc = compute_modes(params).to_modeset([("C", ("C",), 0.0)] + sensor_locations(battery),
+                                          time_scale_s=s.time_s, n_modes=s.n_modes)
+    shapes = mc.shapes  # (n_modes, 1 + n_battery)
+    q, *_ = np.linalg.lstsq(shapes[:, 1:].T, amb, rcond=None)
+    return shapes[:, 0] @ q
+
+
+def _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig) -> None:
+    fs = s.sample_rate_hz
+    amb = modal_response([pend_hz, susp_hz], [CABIN_PENDULUM_DAMPING, SUSPENSION_DAMPING], np.eye(2),
+                         sample_rate_hz=fs, duration_s=n_sig / fs, noise_ratio=0.0,
+                         seed=int(rng.integers(2**31))).data
+    # pendulum: sway acceleration ~0.05 m/s^2 RMS along b2; suspension bounce ~0.03 m/s^2 along b1
+    sway = amb[0] * 0.05 / max(np.std(amb[0]), 1e-30)
+    bounce = amb[1] * 0.03 / max(np.std(amb[1]), 1e-30)
+    w = 2 * np.pi * pend_hz
+    arm = 2.5  # m, pivot to sensor, about half of L_cab L_b
+    if s.kind == "free-oscillation":
+        wd = w * math.sqrt(1 - CABIN_PENDULUM_DAMPING**2)
+        t = np.maximum(t_sig - 2.0, 0.0)
+        theta = np.where(t_sig >= 2.0, 0.05 * np.exp(-CABIN_PENDULUM_DAMPING * w * t) * np.cos(wd * t), 0.0)
+        sway = 0.05 * sway + arm * np.gradient(np.gradient(theta, t_sig), t_sig)
+    else:
+        # narrow-band sway: the pendulum angle is -a / (arm w^2)
+        theta = -sway / (arm * w * w)
+    rate = np.gradient(theta, t_sig)
+    for p in cabin_ids:
+        gain = {"HANGER_TOP": 0.3, "HANGER_BOTTOM": 0.7}.get(p.at[0], 1.0)
+        dyn[p.id][1] += gain * sway
+        dyn[p.id][0] += bounce
+        gyro[p.id][2] += rate
+
+
+def _cabin_modes(cabin_ids, pend_hz: float, susp_hz: float) -> ModeSet:
+    names = tuple(p.name for p in cabin_ids)
+    return ModeSet((Mode(pend_hz, CABIN_PENDULUM_DAMPING, label="cabin pendulum"),
+                    Mode(susp_hz, SUSPENSION_DAMPING, label="cabin suspension")), (), "truth")
+
+
+def _inject_faults(cards: list[CardSpec], n: int) -> list[tuple[int, str]]:
+    by_id = {c.sensor_id: c for c in cards}
+    out = []
+    per_block = 35
+    if 3 in by_id:
+        blk = (n // per_block) // 3
+        by_id[3].options["faults"].append(CorruptBlock(block=blk))
+        out.append((3, f"bad CRC in data block {blk}"))
+    if 7 in by_id:
+        at, lost = n // 2, 400
+        by_id[7].options["faults"].append(FifoGap(sample=at, lost=lost))
+        out.append((7, f"FIFO overflow: samples {at}..{at + lost - 1} lost"))
+    if 14 in by_id:
+        blk = (n // per_block) - int(3.0 * 1000 / per_block)
+        by_id[14].options["faults"].append(Truncate(block=blk, partial_bytes=200))
+        out.append((14, f"battery ran out in data block {blk} (last ~3 s lost)"))
+    return out

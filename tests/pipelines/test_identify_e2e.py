@@ -1,0 +1,161 @@
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from oma.modes import compare_modes
+from pipelines.cli import app
+from pipelines.identify import IdentifySettings, auto_segment_length, run_identify
+from pipelines.results import FORCING_COLUMNS, MODES_COLUMNS, SHAPES_COLUMNS, read_results
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def identified(operational_dump, tmp_path_factory):
+    out = tmp_path_factory.mktemp("results") / "op"
+    outcome, files = run_identify(operational_dump.path, out, IdentifySettings(report_formats=("html",)))
+    return operational_dump, outcome, files
+
+
+def test_every_file_has_the_documented_columns(identified):
+    truth, outcome, files = identified
+    for name, cols in (("modes", MODES_COLUMNS), ("shapes", SHAPES_COLUMNS), ("forcing", FORCING_COLUMNS)):
+        frame = pd.read_csv(files[name])
+        assert set(cols) <= set(frame.columns), name
+    comp = pd.read_csv(files["comparison"])
+    assert {"mode", "model_mode", "frequency_model_nd", "frequency_error_pct", "mac"} <= set(comp.columns)
+    modes = pd.read_csv(files["modes"])
+    np.testing.assert_allclose(modes["frequency_nd"], modes["frequency_hz"] * 0.01157)
+    assert (modes["damping_ratio"].dropna() < 0.5).all()  # a fraction, not percent
+    shapes = pd.read_csv(files["shapes"])
+    assert set(shapes["sensor"]) == {f"S{i:02d}" for i in range(1, 11)}  # the battery sensors
+    res = read_results(files["modes"].parent)
+    assert len(res.mode_set()) == len(modes)
+
+
+def test_identified_modes_are_true_modes(identified):
+    truth, outcome, _ = identified
+    modes = outcome.battery.modes
+    assert len(modes) >= 1
+    pairs = compare_modes(modes, truth.modes, max_frequency_error=0.05)
+    # every identified battery mode is one of the structure's modes (none is a forcing line)
+    assert len(pairs) == len(modes)
+    for p in pairs:
+        assert abs(p.frequency_error_pct) < 3.0, p
+        assert p.mac > 0.9, p
+    forcing_hz = [f for f, _ in truth.forcing_hz]
+    for m in modes:
+        assert min(abs(m.frequency_hz - f) / f for f in forcing_hz) > 0.01
+
+
+def test_faults_are_reported(identified):
+    truth, outcome, files = identified
+    kinds = {(f.sensor, f.kind) for f in outcome.faults}
+    assert {(3, "bad_crc"), (7, "gap"), (14, "truncated")} <= kinds
+    summary = json.loads(files["summary"].read_text())
+    assert len(summary["faults"]) == len(outcome.faults)
+    html = files["report_html"].read_text()
+    assert "bad_crc" in html and "Card faults" in html
+
+
+def test_comparison_pairs_with_the_model(identified):
+    truth, outcome, files = identified
+    comp = outcome.comparison
+    assert len(comp) >= 1
+    # the true structure differs from the model only by the roller contact stiffnesses (<= 12 %)
+    assert (comp["frequency_error_pct"].abs() < 10).all()
+    assert (comp["mac"] > 0.8).all()
+
+
+def test_cli_identify_json_and_errors(operational_dump, tmp_path):
+    res = runner.invoke(app, ["identify", str(operational_dump.path), "--out", str(tmp_path / "r"), "--json",
+                              "--report", "none"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["acquisition"]["name"] == "e2e-operational"
+    assert not (tmp_path / "r" / "report.html").exists()
+    res = runner.invoke(app, ["identify", str(tmp_path / "missing")])
+    assert res.exit_code == 2
+    errors = [line for line in res.output.splitlines() if line.startswith("oma identify:")]
+    assert len(errors) == 1 and "missing" in errors[0]
+    res = runner.invoke(app, ["identify", str(operational_dump.path), "--freqs", "5,abc", "--report", "none",
+                              "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2 and "abc" in res.output
+
+
+def test_free_oscillation_cabin_log_decrement(free_oscillation_dump, tmp_path):
+    truth = free_oscillation_dump
+    outcome, files = run_identify(truth.path, tmp_path / "free", IdentifySettings(report_formats=()))
+    assert outcome.cabin.method == "log-decrement"
+    (mode,) = outcome.cabin.modes
+    pend = truth.cabin_modes[0]
+    assert mode.frequency_hz == pytest.approx(pend.frequency_hz * np.sqrt(1 - pend.damping_ratio**2), rel=0.02)
+    assert mode.damping_ratio == pytest.approx(pend.damping_ratio, rel=0.10)
+    modes = pd.read_csv(files["modes"])
+    assert "log-decrement" in set(modes["damping_method"])
+
+
+def test_auto_segment_length():
+    assert auto_segment_length(3_600_000, 1000.0) == 16384
+    assert auto_segment_length(120_000, 1000.0) == 2048
+    assert auto_segment_length(120_000, 1000.0, n_transit_gaps=6) == 2048
+    assert auto_segment_length(600, 1000.0) == 256
+
+
+def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path):
+    import os
+    import shutil
+    import subprocess
+
+    from pipelines.browser_check import check_html_in_browser, find_chromium
+    from pipelines.identify import write_outputs
+    from dataclasses import replace
+
+    truth, outcome, _ = identified
+    files = write_outputs(replace(outcome, settings=replace(outcome.settings, report_formats=("html", "pdf"))),
+                          tmp_path / "rep")
+    require = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
+    if find_chromium() is None:
+        if require:
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    check = check_html_in_browser(files["report_html"])
+    assert check.ok, check
+    assert check.n_images >= 4  # spectra, errors, MAC, shapes
+    if shutil.which("pdfinfo") is None:
+        pytest.skip("pdfinfo not installed")
+    info = subprocess.run(["pdfinfo", str(files["report_pdf"])], capture_output=True, text=True, check=True).stdout
+    assert int(next(l for l in info.splitlines() if l.startswith("Pages:")).split()[1]) >= 4
+
+
+def test_speeds_natural_frequencies_stay_forcing_moves(tmp_path):
+    """Three acquisitions at three cable speeds: the batch report tells modes from forcing."""
+    from pipelines.batch import batch_report, mode_tracking_table, speed_rows
+    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from sensors import paper_layout
+
+    battery = tuple(p for p in paper_layout() if p.body == "battery")
+    folders = []
+    for i, speed in enumerate((4.0, 5.0, 6.0)):
+        truth = make_synthetic_dump(tmp_path / f"d{i}", SyntheticDumpSettings(
+            duration_s=60.0, cable_speed_m_s=speed, placements=battery, transits=False, faults=False,
+            name=f"v{speed:g}", seed=100 + i))
+        _, files = run_identify(truth.path, tmp_path / f"r{i}", IdentifySettings(report_formats=()))
+        folders.append(files["modes"].parent)
+    from pipelines.results import read_results
+
+    results = [read_results(f) for f in folders]
+    table = mode_tracking_table(results)
+    found_everywhere = table[table["found_in"] == 3]
+    assert len(found_everywhere) >= 1
+    assert (found_everywhere["spread_pct"] < 2.0).all()
+    rows = speed_rows(results)
+    wire = rows[rows["kind"] == "wire_pitch"]
+    assert len(wire) == 3
+    # the wire-pitch line moves with the speed: f / V is the inverse pitch, 1 / (L_per L_b)
+    np.testing.assert_allclose(wire["frequency_hz"] / wire["cable_speed_m_s"], 1 / (0.0236 * 4.13), rtol=0.01)
+    out = batch_report(folders, tmp_path / "batch.html")
+    assert "v4" in out.read_text()
