@@ -77,7 +77,7 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         rows.append({"sensor": f"S{s:02d}", "body": rec.placement.body, "at": "-".join(rec.placement.at),
                      "valid samples": int(rec.n_valid), "tilt [deg]": o.tilt_deg,
                      "misalignment [deg]": o.misalignment_deg,
-                     "clock [ppm]": (align.ppm.get(s, np.nan) if align is not None else np.nan)})
+                     "clock [ppm]": _clock_ppm(align, s)})
     rep.add_table(pd.DataFrame(rows), caption="Loggers: valid samples, tilt of the normal axis from the measured "
                                               "vertical, mounting misalignment, estimated clock error", float_format="{:.3g}")
 
@@ -179,6 +179,13 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
     rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
                   caption="Identification settings in effect")
     return rep
+
+
+def _clock_ppm(align, sensor_id: int) -> float:
+    """The estimated clock error, NaN where none was estimated (alignment off or refused)."""
+    if align is None or sensor_id in getattr(align, "failed", ()):
+        return float("nan")
+    return float(align.ppm.get(sensor_id, np.nan))
 
 
 def _align_sign(shape: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -178,8 +179,9 @@ class Report:
                     fig = b.figure
                     if fig is not None:
                         if b.title:
-                            fig.text(0.5, 0.005, textwrap.fill(f"Figure {n_fig}. {b.title}", 110),
-                                     ha="center", va="bottom", fontsize=8)
+                            # below the axes: bbox_inches="tight" grows the page to include it
+                            fig.text(0.5, -0.02, textwrap.fill(f"Figure {n_fig}. {b.title}", 100),
+                                     ha="center", va="top", fontsize=8)
                         pdf.savefig(fig, bbox_inches="tight")
             page.flush()
         return path
@@ -243,29 +245,55 @@ class _PdfPage:
 
     def table(self, frame: pd.DataFrame, caption: str) -> None:
         if caption:
-            self.write(caption, size=9, weight="bold")
+            self.write(caption, size=9, weight="bold", wrap=100)
         n_cols = max(len(frame.columns), 1)
-        font = 8 if n_cols <= 7 else max(5, 8 - (n_cols - 7) * 0.5)
-        row_h = font / 72 * 1.8
-        chunk = max(1, int((_A4[1] - self._top - self._bottom) / row_h) - 2)
-        for start in range(0, max(len(frame), 1), chunk):
-            part = frame.iloc[start:start + chunk]
-            height = row_h * (len(part) + 1)
+        font = 8 if n_cols <= 7 else max(5.5, 8 - (n_cols - 7) * 0.5)
+        width = _A4[0] - 2 * self._left
+        # column widths follow the longest text (wrapped at a cap), so long messages do not overlap
+        cap = 38
+        texts = [[str(c) for c in frame.columns]] + [[str(v) for v in row] for row in frame.values.tolist()]
+        lens = np.array([[min(len(t), cap) for t in row] for row in texts], float)
+        col_w = np.maximum(lens.max(axis=0), 3.0) + 2.0
+        col_w = col_w / col_w.sum()
+        wrap_at = np.maximum((col_w * width * 72 / (font * 0.6)).astype(int), 4)
+        wrapped = [[textwrap.fill(t, int(w)) for t, w in zip(row, wrap_at)] for row in texts]
+        lines = [max(cell.count("\n") + 1 for cell in row) for row in wrapped]
+        line_h = font / 72 * 1.5
+        header, body, body_lines = wrapped[0], wrapped[1:], lines[1:]
+        start = 0
+        while start < max(len(body), 1):
+            avail = _A4[1] - self._bottom - max(self.y, self._top) - (lines[0] + 0.6) * line_h
+            if self.fig is None or avail < 3 * line_h:
+                self.flush()
+                self._ensure(0)
+                avail = _A4[1] - self._bottom - self._top - (lines[0] + 0.6) * line_h
+            stop, used = start, 0.0
+            while stop < len(body) and used + (body_lines[stop] + 0.6) * line_h <= avail:
+                used += (body_lines[stop] + 0.6) * line_h
+                stop += 1
+            stop = max(stop, start + 1) if body else 0
+            part_lines = [lines[0]] + body_lines[start:stop]
+            heights = [(n + 0.6) * line_h for n in part_lines]
+            height = float(sum(heights))
             self._ensure(height + 0.1)
-            width = _A4[0] - 2 * self._left
             ax = self.fig.add_axes([self._left / _A4[0], 1 - (self.y + height) / _A4[1],
                                     width / _A4[0], height / _A4[1]])
             ax.axis("off")
-            if len(part):
-                tab = ax.table(cellText=part.values.tolist(), colLabels=[str(c) for c in part.columns],
-                               loc="upper left", cellLoc="right", bbox=[0, 0, 1, 1])
+            cells = body[start:stop]
+            if cells:
+                tab = ax.table(cellText=cells, colLabels=header, loc="upper left", cellLoc="right",
+                               colWidths=list(col_w), bbox=[0, 0, 1, 1])
                 tab.auto_set_font_size(False)
                 tab.set_fontsize(font)
-                for (r, _c), cell in tab.get_celld().items():
+                for (r, c), cell in tab.get_celld().items():
                     cell.set_linewidth(0.4)
+                    cell.set_height(heights[r] / height)
                     if r == 0:
                         cell.set_facecolor("#e8e8e8")
             self.y += height + 0.15
+            start = stop
+            if not body:
+                break
 
     def flush(self) -> None:
         if self.fig is not None:
