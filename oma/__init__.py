@@ -15,7 +15,7 @@ modes      Mode, ModeSet, MAC, pairing of two mode sets
 oma never imports sensors/: it works on numpy arrays and a sample rate.
 """
 
-from .efdd import EfddResult, efdd
+from .efdd import EfddResult  # the function stays oma.efdd.efdd (the name would shadow the module)
 from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
 from .forcing import ForcingLine, compare_speeds
 from .identify import IdentificationResult, identify_modes
@@ -25,7 +25,7 @@ from .spectral import SpectralMatrix, spectral_matrix
 from .transits import detect_transits
 
 __all__ = [
-    "EfddResult", "efdd", "Peak", "SingularSpectra", "manual_peaks", "pick_peaks", "singular_spectra",
+    "EfddResult", "Peak", "SingularSpectra", "manual_peaks", "pick_peaks", "singular_spectra",
     "ForcingLine", "compare_speeds", "IdentificationResult", "identify_modes", "LogDecrementResult",
     "log_decrement", "Mode", "ModePair", "ModeSet", "compare_modes", "mac", "mac_matrix",
     "modal_phase_collinearity", "normalise_shape", "SpectralMatrix", "spectral_matrix", "detect_transits",

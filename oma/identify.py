@@ -18,7 +18,9 @@ Low frequencies need finer lines than a 16384-sample segment at 1 kHz gives
 (a SDOF bell must span many lines for EFDD): a cascade of up to three passes on
 the record decimated by ``low_frequency_decimate`` (4, 16, 64 with the default)
 with half-length segments serves the peaks below ``SPLIT_LINES`` (40) lines of
-the previous pass (2.4, 1.2, 0.3 Hz with the defaults at 1 kHz).
+the previous pass (2.4, 1.2, 0.3 Hz with the defaults at 1 kHz). Each level
+decimates the previous level's output (a float32 copy, 1/4 of the samples),
+so the full-rate record is filtered once.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from .efdd import EfddResult, efdd
 from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
 from .modes import Mode, ModeSet, modal_phase_collinearity, normalise_shape
-from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, spectral_matrix
+from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
 from .transits import detect_transits
 
 __all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES"]
@@ -138,6 +140,21 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
     if n < 2:
         return float("nan"), float("nan"), n
     return float(np.std(fr, ddof=1) / np.sqrt(n)), float(np.std(zr, ddof=1) / np.sqrt(n)), n
+
+
+def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.ndarray:
+    """``data`` decimated by ``q`` (streamed anti-alias filter), float32, missing samples as NaN."""
+    chunks, _ = _as_chunks(data, valid, 1 << 18)
+    dec = None
+    outs = []
+    for x, v in chunks:
+        if dec is None:
+            dec = _Decimator(q, x.shape[0])
+        y, bad = dec(x, _bad_samples(x, v))
+        y = y.astype(np.float32)
+        y[:, bad] = np.nan
+        outs.append(y)
+    return np.concatenate(outs, axis=1)
 
 
 def identify_modes(
@@ -274,6 +291,7 @@ def identify_modes(
     level = 0
     D = int(low_frequency_decimate) if low_frequency_decimate else 0
     nseg_b = max(64, segment_length // 2)
+    low_data: tuple[np.ndarray, int] | None = None
     while D > 1 and lo_b < f_split and level < 3:
         level += 1
         qb = q * D**level
@@ -287,7 +305,23 @@ def identify_modes(
             passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
             break
         nbb = nb if (nb and n_seg_b >= 2 * nb) else 0
-        S_b = run_pass(qb, nseg_b, (0.0, min(f_split * 1.2, 0.4 * fs / qb)), nbb)
+        try:
+            # Each level decimates the previous level's output (kept in float32,
+            # missing samples as NaN): the full-rate record is filtered once.
+            src, src_q = (data, 1) if low_data is None else low_data
+            step_q = qb // src_q
+            low_data = (_decimate_record(src, valid if src_q == 1 else None, step_q), qb)
+            excl_b = [(a // qb, -(-b // qb)) for a, b in excl]
+            S_b = spectral_matrix(
+                low_data[0], fs / qb, segment_length=nseg_b, overlap=overlap, detrend=detrend,
+                band=(0.0, min(f_split * 1.2, 0.4 * fs / qb)), exclude=excl_b or None, n_blocks=nbb,
+                precision=precision,
+            )
+        except ValueError as exc:  # e.g. every long segment touches a gap or a transit
+            warnings.append(f"low-frequency pass {level} not possible ({exc}); peaks below {f_split:.3g} Hz use coarser lines")
+            S_last, sp_last, (l0, h0), lab = passes[-1]
+            passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
+            break
         sp_b = singular_spectra(S_b)
         low_list.append(sp_b)
         new_split = max(lo_b, SPLIT_LINES * sp_b.resolution_hz, 3 * sp_b.resolution_hz)
@@ -362,6 +396,11 @@ def identify_modes(
                 label=tag,
             )
             found.append((mode, r, p))
+    if frequencies is not None:
+        lo_all = min(pp[2][0] for pp in passes)
+        missing = [fr for fr in frequencies if not (lo_all <= fr <= hi_b)]
+        if missing:
+            warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: {missing}")
     found.sort(key=lambda t: t[0].frequency_hz)
     modes = ModeSet(tuple(t[0] for t in found), names, "identified")
     settings = dict(

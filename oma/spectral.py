@@ -18,6 +18,12 @@ Defaults for 1 kHz IMU data: 16384-sample segments (16.4 s, 0.061 Hz lines),
 slow thermal drift), single-precision FFT and products accumulated in double
 precision, no decimation, all lines kept. For modes below ~2 Hz, decimate
 (e.g. ``decimate=10``) and keep ``segment_length`` so the lines get finer.
+
+Speed: blocks of segments are transformed in parallel threads and the
+per-line products ``X^H X`` are split over the cores by frequency line, with
+OpenBLAS set to one thread for the duration of the call (process-wide,
+restored afterwards; see :mod:`oma._blas`): threaded BLAS on thousands of tiny
+products was measured 2x slower and erratic on the 2-core machine.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     """Per-channel standard deviation in consecutive windows, shape (n_channels, n_windows).
 
     Computed block by block (memory-mapped arrays are fine); windows holding
-    a NaN give NaN.
+    a NaN or inf give NaN.
     """
     x = np.asarray(data) if not isinstance(data, np.ndarray) else data
     if x.ndim == 1:
@@ -34,7 +34,9 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     for k0 in range(0, n_win, step):
         k1 = min(n_win, k0 + step)
         blk = np.asarray(x[:, k0 * w : k1 * w], dtype=np.float64).reshape(x.shape[0], k1 - k0, w)
-        out[:, k0:k1] = blk.std(axis=-1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            sd = blk.std(axis=-1)
+        out[:, k0:k1] = np.where(np.isfinite(sd), sd, np.nan)
     return out
 
 
@@ -102,11 +104,11 @@ def detect_transits(
     out = []
     for a, b in zip(starts, stops):
         if ev[a:b].any():
-            out.append((max(0, a * w - m), min(n, b * w + m)))
+            out.append((int(max(0, a * w - m)), int(min(n, b * w + m))))
     merged: list[tuple[int, int]] = []
     for a, b in out:
         if merged and a <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+            merged[-1] = (merged[-1][0], int(max(merged[-1][1], b)))
         else:
             merged.append((int(a), int(b)))
     return merged

@@ -85,3 +85,19 @@ def test_damping_half_hz_60_min():
         m = res.modes[p.index_b]
         assert abs(p.frequency_error_pct) < 0.5
         assert abs(m.damping_ratio / z[p.index_a] - 1) < 0.2, (f[p.index_a], m.damping_ratio)
+
+
+def test_adaptive_range_for_two_percent_mode():
+    """+-10 % cuts a 2 % bell at 5 half-widths (damping biased up); the adapted range fixes it (4 records)."""
+    fixed, adapted = [], []
+    for seed in (13, 14, 15, 16):
+        rng = np.random.default_rng(2)
+        rec = modal_response([5.3], [0.02], rng.standard_normal((1, 6)), duration_s=1800, seed=seed)
+        sp = singular_spectra(spectral_matrix(rec.data, FS, band=(0, 20)))
+        p = min(pick_peaks(sp, band=(3, 10)), key=lambda p: abs(p.frequency_hz - 5.3))
+        fixed.append(efdd(sp, p, adaptive_bandwidth=False).damping_ratio / 0.02)
+        adapted.append(efdd(sp, p).damping_ratio / 0.02)
+    # Measured: fixed +-10 % gives 1.08-1.28 x the truth, adapted 0.99-1.05 x.
+    assert np.mean(fixed) > 1.1
+    assert abs(np.mean(adapted) - 1) < 0.06
+    assert np.all(np.abs(np.array(adapted) - 1) < 0.1)

@@ -48,3 +48,25 @@ def test_compare_speeds():
 def test_forcing_line_validates_source():
     with pytest.raises(ValueError):
         ForcingLine(1.0, "wind", 1, "")
+
+
+def test_compare_speeds_on_identification_results():
+    """Two acquisitions at 5 and 6 m/s: roller lines (2 m spacing) move, modes stay."""
+    from oma.identify import identify_modes
+    from oma.synthetic import modal_response
+
+    rng = np.random.default_rng(8)
+    shapes = rng.standard_normal((2, 4))
+    results = []
+    for k, v in enumerate([5.0, 6.0]):
+        rec = modal_response([4.2, 7.7], [0.015, 0.012], shapes, duration_s=400, seed=20 + k,
+                             harmonics=[(v / 2.0, 0.3), (2 * v / 2.0, 0.3)])
+        results.append(identify_modes(rec.data, 1000.0, band=(2.0, 15.0), n_blocks=0))
+    out = compare_speeds(results, [5.0, 6.0], tolerance=0.01)
+    for o in out:
+        if min(abs(o.frequency_hz - 4.2), abs(o.frequency_hz - 7.7)) < 0.05:
+            assert o.kind == "mode", o
+        if min(abs(o.frequency_hz - o.speed_m_s / 2), abs(o.frequency_hz - o.speed_m_s)) < 0.05:
+            # "unmatched" when the line was not detected at the other speed; never "mode".
+            assert o.kind in ("forcing", "unmatched"), o
+    assert sum(o.kind == "forcing" for o in out) >= 2

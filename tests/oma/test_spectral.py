@@ -145,3 +145,33 @@ def test_one_channel_and_constant_channel():
     s = spectral_matrix(x, 100.0, segment_length=256)
     # float32 FFT round-off of a 9.81 offset only.
     assert np.abs(s.matrix[:, 1, 1]).max() < 1e-9 * np.abs(s.matrix[:, 0, 0]).max()
+
+
+def test_memory_does_not_grow_with_record_length():
+    """Peak traced memory for 4x more chunks stays the same (streaming)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(3)
+    chunk = rng.standard_normal((4, 50_000))
+
+    def peak(n_chunks, workers):
+        tracemalloc.start()
+        spectral_matrix((chunk for _ in range(n_chunks)), 1000.0, segment_length=2048, workers=workers)
+        _, pk = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return pk
+
+    # One thread: deterministic peak; an 8x longer record must not need more.
+    small, large = peak(5, 1), peak(40, 1)
+    assert large < 1.1 * small, (small, large)
+    # Threads: transient peaks depend on scheduling (measured up to +25 %), not on length.
+    small, large = peak(5, 2), peak(40, 2)
+    assert large < 1.6 * small, (small, large)
+
+
+def test_blocks_with_iterator_need_block_samples(noise3):
+    with pytest.raises(ValueError, match="block_samples"):
+        spectral_matrix(iter([noise3]), 100.0, segment_length=256, n_blocks=2)
+    s = spectral_matrix(iter([noise3[:, :10000], noise3[:, 10000:]]), 100.0, segment_length=256,
+                        n_blocks=2, block_samples=10000, precision="double")
+    assert s.block_segments.sum() == s.n_segments_used and np.all(s.block_segments > 0)
