@@ -9,6 +9,19 @@ from typing import Optional
 import typer
 
 
+def _model_inclination_deg(dump: Path) -> float:
+    """The model's phi_R (deg), signed by the acquisition direction of the dump's manifest."""
+    from model import ModelParameters
+    from pipelines.identify import battery_inclination_deg
+    from sensors import load_manifest
+
+    manifest = Path(dump) / "campaign.toml"
+    if not manifest.is_file():
+        return 0.0  # read_dump reports the missing manifest with its own message
+    direction = load_manifest(manifest).acquisition.direction
+    return battery_inclination_deg(ModelParameters(), direction)
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``ingest`` command to ``app``."""
 
@@ -16,8 +29,10 @@ def register(app: typer.Typer) -> None:
     def ingest(
         dump: Path = typer.Argument(..., help="Dump folder: campaign.toml + S01..S14 card folders."),
         out: Path = typer.Option(..., "--out", "-o", help="Output folder for Sxx.parquet and ingest_report.json."),
-        battery_inclination_deg: float = typer.Option(
-            0.0, "--battery-inclination-deg", help="phi_R: the battery frame's nominal inclination (deg) for the orientation."),
+        battery_inclination_deg: Optional[float] = typer.Option(
+            None, "--battery-inclination-deg",
+            help="phi_R: the battery frame's nominal inclination (deg) for the orientation "
+                 "[default: the model's phi_R, negative uphill, positive downhill, from campaign.toml]."),
         align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
         reference: Optional[int] = typer.Option(None, "--reference", help="Reference sensor id for the clock alignment."),
         float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
@@ -29,6 +44,8 @@ def register(app: typer.Typer) -> None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DumpWarning)
             try:
+                if battery_inclination_deg is None:
+                    battery_inclination_deg = _model_inclination_deg(dump)
                 res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
                                   reference=reference, float_dtype="float32" if float32 else "float64")
             except DumpError as exc:
