@@ -185,12 +185,12 @@ def auto_segment_length(n_samples: int, sample_rate_hz: float, *, n_transit_gaps
 
     Aims at >= 40 averages over the record (fewer lines but a stable spectral
     matrix on short records), at most 16384 samples (0.06 Hz at 1 kHz); when
-    transits cut the record into windows, a segment must fit several times in
-    each window.
+    transits cut the record into windows, three segments must fit in each
+    window between two transits (a segment touching a transit is excluded).
     """
     target = n_samples / 40
     if n_transit_gaps > 0:
-        target = min(target, n_samples / (n_transit_gaps + 1) / 5)
+        target = min(target, n_samples / (n_transit_gaps + 1) / 3)
     seg = 2 ** int(max(8, math.floor(math.log2(max(target, 256)))))
     return int(min(seg, 16384, 2 ** int(math.log2(max(n_samples, 512)))))
 

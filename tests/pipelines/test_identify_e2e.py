@@ -102,6 +102,7 @@ def test_auto_segment_length():
     assert auto_segment_length(3_600_000, 1000.0) == 16384
     assert auto_segment_length(120_000, 1000.0) == 2048
     assert auto_segment_length(120_000, 1000.0, n_transit_gaps=6) == 2048
+    assert auto_segment_length(1_200_000, 1000.0, n_transit_gaps=58) == 4096
     assert auto_segment_length(600, 1000.0) == 256
 
 
