@@ -160,3 +160,14 @@ def test_speeds_natural_frequencies_stay_forcing_moves(tmp_path):
     np.testing.assert_allclose(wire["frequency_hz"] / wire["cable_speed_m_s"], 1 / (0.0236 * 4.13), rtol=0.01)
     out = batch_report(folders, tmp_path / "batch.html")
     assert "v4" in out.read_text()
+
+
+def test_manual_frequencies(operational_dump, tmp_path):
+    """--freqs: the engineer names the peaks; each requested line gives one mode near it."""
+    truth = operational_dump
+    wanted = tuple(float(f) for f in truth.modes.frequencies_hz[[1, 2, 7]])  # 8.0, 10.1, 23.9 Hz
+    outcome, _ = run_identify(truth.path, tmp_path / "m", IdentifySettings(frequencies_hz=wanted, report_formats=()))
+    got = outcome.battery.modes.frequencies_hz
+    assert len(got) == len(wanted)
+    for f_true, f in zip(wanted, sorted(got)):
+        assert f == pytest.approx(f_true, rel=0.03)
