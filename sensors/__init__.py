@@ -5,7 +5,7 @@ analysis), :func:`load_manifest`, the writer :func:`write_card` /
 :func:`write_dump`, and :func:`sensors.ingest.ingest_dump` (Parquet + report).
 """
 
-from sensors.alignment import Alignment, DriftEstimate, estimate_drift
+from sensors.alignment import Alignment, DriftEstimate, estimate_drift, estimate_drift_spectral
 from sensors.dump import ChannelInfo, Dump, MultiChannel, read_dump
 from sensors.faults import FAULT_KINDS, CardFormatError, DumpError, DumpWarning, Fault, ManifestError
 from sensors.manifest import Acquisition, Campaign, Scales, SensorPlacement, load_manifest, manifest_text, paper_layout, parse_manifest, write_manifest
@@ -16,7 +16,7 @@ from sensors.writer import CardLayout, CardSpec, write_card, write_card_counts, 
 __all__ = [
     "Acquisition", "Alignment", "Campaign", "CardFormatError", "CardLayout", "CardSpec", "ChannelInfo", "DriftEstimate",
     "Dump", "DumpError", "DumpWarning", "FAULT_KINDS", "Fault", "ManifestError", "MultiChannel", "Orientation",
-    "Recording", "Scales", "SensorPlacement", "estimate_drift", "estimate_orientation", "load_manifest",
+    "Recording", "Scales", "SensorPlacement", "estimate_drift", "estimate_drift_spectral", "estimate_orientation", "load_manifest",
     "manifest_text", "nominal_rotation", "paper_layout", "parse_manifest", "read_card", "read_dump", "write_card",
     "write_card_counts", "write_dump", "write_manifest",
 ]

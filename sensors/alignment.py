@@ -13,6 +13,7 @@ resampled sample is valid only if both neighbours are.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Sequence
 
@@ -26,15 +27,53 @@ MAX_PPM = 50.0
 class DriftEstimate:
     """Rate of one logger relative to the reference.
 
-    ``ppm``: (rate_k / rate_ref - 1) * 1e6, i.e. logger k counts ``ppm`` more samples per million.
-    ``offset_samples``: intercept of the lag fit (structural phase + beacon jitter; not applied).
-    ``n_windows``: windows used; ``residual_samples``: rms residual of the lag fit.
+    ``ppm``: (rate_k / rate_ref - 1) * 1e6, i.e. logger k counts ``ppm`` more samples per million
+    (NaN when nothing could be estimated).
+    ``offset_samples``: intercept of the delay fit at reference sample 0 (clock offset plus the
+    structure's own phase/group delay between the two points; not applied).
+    ``n_windows``: windows (xcorr) or blocks (xspectral) used; ``residual_samples``: rms residual
+    of the delay fit (samples).
+    ``ppm_std``: standard error of ``ppm`` (slope of the weighted delay fit, scaled by the
+    residual scatter when that exceeds the predicted one); NaN when not computed.
+    ``method``: ``"xcorr"`` or ``"xspectral"``.
+    ``n_frequencies``: frequency bins used (coherence above the threshold), summed over components.
+    ``coherence``: mean squared coherence over the bins used.
+    ``chi2``: reduced chi-square of the delay fit (1 = scatter as predicted by the coherence).
+    ``refused``: why the estimate was refused ("" = accepted).
+    ``via``: sensor id of the intermediate logger when the rate was obtained as logger -> ``via`` ->
+    reference (composed rates, standard errors added in quadrature); None for a direct estimate.
     """
 
     ppm: float
     offset_samples: float
     n_windows: int
     residual_samples: float
+    ppm_std: float = float("nan")
+    method: str = "xcorr"
+    n_frequencies: int = 0
+    coherence: float = float("nan")
+    chi2: float = float("nan")
+    refused: str = ""
+    via: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        if self.method not in ("xcorr", "xspectral"):
+            raise ValueError(f"unknown drift method {self.method!r}")
+        if self.n_windows < 0 or self.n_frequencies < 0:
+            raise ValueError("n_windows and n_frequencies must be >= 0")
+
+    @property
+    def accepted(self) -> bool:
+        return not self.refused and bool(np.isfinite(self.ppm))
+
+    def to_dict(self) -> dict:
+        def num(v: float) -> Optional[float]:
+            return float(v) if np.isfinite(v) else None
+
+        return {"ppm": num(self.ppm), "ppm_std": num(self.ppm_std), "offset_samples": num(self.offset_samples),
+                "n_windows": int(self.n_windows), "residual_samples": num(self.residual_samples),
+                "method": self.method, "n_frequencies": int(self.n_frequencies), "coherence": num(self.coherence),
+                "chi2": num(self.chi2), "refused": self.refused, "via": self.via}
 
 
 @dataclass(frozen=True)
@@ -44,12 +83,14 @@ class Alignment:
     Attributes
     ----------
     reference : sensor id of the reference logger.
-    method : ``"xcorr"`` (estimated), ``"skipped"`` (predicted walk below threshold: no correction),
+    method : ``"xspectral"`` (estimated by cross-spectral phase slope, the default), ``"xcorr"``
+        (estimated by windowed cross-correlation), ``"skipped"`` (predicted walk below threshold: no correction),
         ``"none"`` (not requested), ``"given"`` (rates supplied by the caller, e.g. a crystal calibration).
     ppm : sensor id -> relative rate in ppm (0 for the reference and when skipped).
     predicted_walk_samples : max_ppm * 1e-6 * record length: the worst-case walk without correction.
-    estimates : sensor id -> DriftEstimate (xcorr only).
-    failed : sensor ids whose estimate failed (too few correlated windows); left uncorrected (ppm 0).
+    estimates : sensor id -> DriftEstimate (estimated methods only), refused ones included
+        (their ``refused`` says why).
+    failed : sensor ids whose estimate failed or was refused; left uncorrected (ppm 0).
     """
 
     reference: int
@@ -60,7 +101,7 @@ class Alignment:
     failed: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.method not in ("xcorr", "skipped", "none", "given"):
+        if self.method not in ("xspectral", "xcorr", "skipped", "none", "given"):
             raise ValueError(f"unknown alignment method {self.method!r}")
 
     def to_dict(self) -> dict:
@@ -70,8 +111,7 @@ class Alignment:
             "ppm": {str(k): float(v) for k, v in self.ppm.items()},
             "predicted_walk_samples": self.predicted_walk_samples,
             "failed": list(self.failed),
-            "estimates": {str(k): {"ppm": e.ppm, "offset_samples": e.offset_samples, "n_windows": e.n_windows,
-                                   "residual_samples": e.residual_samples} for k, e in self.estimates.items()},
+            "estimates": {str(k): e.to_dict() for k, e in self.estimates.items()},
         }
 
 
@@ -224,6 +264,344 @@ def _robust_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
             break
         keep = new
     return float(p[0]), float(p[1])
+
+
+# ---------------------------------------------------------------- cross-spectral phase slope
+
+
+def _as_rows(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x)
+    return x[None, :] if x.ndim == 1 else x
+
+
+class _SegmentSpectra:
+    """Windowed FFTs of matching segments of the two records, the other one shifted by a predicted delay.
+
+    The other logger's segment starts at ``start + round(tau)`` and its spectrum is rotated by the
+    fractional remainder, so ``conj(Xr) Xo`` has phase ``phi(f) - 2 pi f (tau_true - tau_pred)``
+    (``f`` in cycles/sample; the other record lags by ``tau``): the structural phase ``phi`` plus the
+    error of the prediction only.
+    """
+
+    def __init__(self, ref: np.ndarray, oth: np.ndarray, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
+                 gate: Optional[float] = None):
+        self.ref, self.oth = ref, oth
+        # bursts (cabin transits) excite the structure with another spatial distribution than the
+        # ambient, so the cross-spectral phase between modes differs: segments louder than
+        # ``gate`` x the record's median segment level are left out
+        self.gate = gate
+        self.lim_r = self.lim_o = np.inf
+        if gate is not None:
+            self.lim_r = gate * _median_level(ref, nperseg)
+            self.lim_o = gate * _median_level(oth, nperseg)
+        self.fr, self.fo = int(first_ref), int(first_oth)
+        self.nperseg = int(nperseg)
+        self.bins = bins
+        self.f = bins / float(nperseg)  # cycles per sample
+        self.win = signal.windows.hann(nperseg, sym=False)
+        self.ar = np.arange(nperseg)
+
+    def block(self, starts: np.ndarray, tau_pred: np.ndarray):
+        """Sums over the valid segments starting at reference samples ``starts`` with predicted delays
+        ``tau_pred`` (samples, at each segment's centre).
+
+        Returns (G (c, F) complex, Prr (c, F), Poo (c, F), n_segments, mean centre) or None.
+        """
+        L = self.nperseg
+        sh = np.floor(tau_pred + 0.5).astype(np.int64)
+        frac = tau_pred - sh
+        ir = starts - self.fr
+        io = starts + sh - self.fo
+        ok = (ir >= 0) & (ir + L <= self.ref.shape[-1]) & (io >= 0) & (io + L <= self.oth.shape[-1])
+        if not ok.any():
+            return None
+        ir, io, frac, st = ir[ok], io[ok], frac[ok], starts[ok]
+        xr = self.ref[:, ir[:, None] + self.ar]  # (c, J, L)
+        xo = self.oth[:, io[:, None] + self.ar]
+        fin = np.isfinite(xr).all(axis=(0, 2)) & np.isfinite(xo).all(axis=(0, 2))
+        if not fin.any():
+            return None
+        xr, xo, frac, st = xr[:, fin], xo[:, fin], frac[fin], st[fin]
+        xr = xr - xr.mean(axis=-1, keepdims=True)
+        xo = xo - xo.mean(axis=-1, keepdims=True)
+        if self.gate is not None:
+            q = (np.sqrt(np.mean(xr**2, axis=(0, 2))) <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
+            if not q.any():
+                return None
+            xr, xo, frac, st = xr[:, q], xo[:, q], frac[q], st[q]
+        xr = xr * self.win
+        xo = xo * self.win
+        Xr = np.fft.rfft(xr, axis=-1)[..., self.bins]
+        Xo = np.fft.rfft(xo, axis=-1)[..., self.bins]
+        Xo *= np.exp(2j * np.pi * frac[:, None] * self.f[None, :])[None]
+        G = np.sum(np.conj(Xr) * Xo, axis=1)
+        Prr = np.sum(np.abs(Xr) ** 2, axis=1)
+        Poo = np.sum(np.abs(Xo) ** 2, axis=1)
+        return G, Prr, Poo, int(fin.sum()), float(np.mean(st) + L / 2)
+
+
+def _median_level(x: np.ndarray, nperseg: int) -> float:
+    """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples."""
+    n = x.shape[-1] // nperseg
+    if n == 0:
+        return float("inf")
+    c = x[:, : n * nperseg].reshape(x.shape[0], n, nperseg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lev = np.sqrt(np.nanmean(np.nanvar(c, axis=-1), axis=0))
+    lev = lev[np.isfinite(lev)]
+    return float(np.median(lev)) if lev.size else float("inf")
+
+
+def _phase_delay(G: np.ndarray, R: np.ndarray, w: np.ndarray, f: np.ndarray) -> tuple[float, float]:
+    """Weighted least-squares delay (samples) from angle(G conj(R)) = -2 pi f rho over the bins with w > 0;
+    returns (rho, its variance from the weights, which are 1 / phase variance)."""
+    psi = np.angle(G * np.conj(R))
+    x = 2 * np.pi * f[None, :]
+    sxx = float(np.sum(w * x * x))
+    if not sxx > 0:
+        return float("nan"), float("inf")
+    return float(-np.sum(w * x * psi) / sxx), 1.0 / sxx
+
+
+def _wls_line(x: np.ndarray, y: np.ndarray, var: np.ndarray, clip: float = 4.0):
+    """Weighted line fit with iterative clipping of outliers (blocks whose structural phase moved, e.g. bursts).
+
+    Returns (slope, intercept, slope_std, chi2_reduced, rms_residual, keep mask); the standard
+    error is scaled by sqrt(chi2) when the scatter exceeds the predicted one.
+    """
+    keep = np.isfinite(y) & np.isfinite(var) & (var > 0)
+    slope = icpt = se = chi2 = rms = float("nan")
+    for _ in range(6):
+        if keep.sum() < 3:
+            return float("nan"), float("nan"), float("nan"), float("nan"), float("nan"), keep
+        w = 1.0 / var[keep]
+        xs, ys = x[keep], y[keep]
+        sw, sx, sy = w.sum(), (w * xs).sum(), (w * ys).sum()
+        xm, ym = sx / sw, sy / sw
+        sxx = (w * (xs - xm) ** 2).sum()
+        slope = float((w * (xs - xm) * (ys - ym)).sum() / sxx)
+        icpt = float(ym - slope * xm)
+        res_all = y - (slope * x + icpt)
+        chi2 = float((w * res_all[keep] ** 2).sum() / max(1, keep.sum() - 2))
+        se = float(np.sqrt(1.0 / sxx * max(1.0, chi2)))
+        rms = float(np.sqrt(np.mean(res_all[keep] ** 2)))
+        # normalised residuals against a robust scale: one burst must not hide another
+        z = res_all / np.sqrt(var)
+        scale = max(1.0, 1.4826 * float(np.median(np.abs(z[keep]))))
+        new = keep & (np.abs(z) <= clip * scale)
+        if (new == keep).all():
+            break
+        keep = new
+    return slope, icpt, se, chi2, rms, keep
+
+
+def estimate_drift_spectral(
+    reference: np.ndarray,
+    other: np.ndarray,
+    *,
+    first_reference: int = 0,
+    first_other: int = 0,
+    sample_rate_hz: float = 1000.0,
+    block_s: float = 8.0,
+    nperseg: int = 2048,
+    band_hz: tuple[float, Optional[float]] = (0.5, None),
+    min_coherence: float = 0.5,
+    max_ppm: float = MAX_PPM,
+    max_ppm_std: float = 5.0,
+    max_chi2: float = 50.0,
+    max_residual: float = 0.1,
+    min_blocks: int = 4,
+    min_frequencies: int = 3,
+    initial_offset: float = 0.0,
+    gate: Optional[float] = None,
+    regather: int = 1,
+) -> DriftEstimate:
+    """Relative rate of ``other`` w.r.t. ``reference`` from the slope of the cross-spectral phase.
+
+    Between two points of a structure the cross-spectrum has a phase ``phi(f)`` that is constant in
+    time (mode shapes, whatever the mode mixture); a clock walk adds a delay ``tau(n) = a + delta n``,
+    i.e. ``2 pi f tau`` on the phase.  The common span is cut into blocks of ``block_s`` seconds; in
+    each block the Welch cross-spectrum is formed with the other record shifted by the delay
+    predicted so far (integer shift + phase rotation of the remainder), so only the prediction error
+    remains on the phase and it never wraps.  Blocks are tracked in time order against the sum of
+    the previous (aligned) blocks, the prediction line is updated after each; a final pass compares
+    every block with the sum of all the others (leave-one-out).  The per-block delay is the weighted
+    least-squares slope of the phase over the frequencies of high coherence (weights: inverse phase
+    variance ``2 n_seg gamma^2 / (1 - gamma^2)``), and ``delta`` the weighted line fit of the block
+    delays against block centre, with outlier blocks clipped.
+
+    Parameters
+    ----------
+    reference, other : (n,) or (c, n) float, a broadband quantity on each logger's own sample index
+        (e.g. the body-frame normal acceleration; with c rows, row i of each is compared), NaN where
+        missing; column 0 is sample ``first_*``.
+    sample_rate_hz : nominal rate (for ``block_s`` and ``band_hz``).
+    block_s, nperseg : block length (s) and Welch segment length (samples, 50 % overlap, Hann).
+    band_hz : (low, high) frequencies considered, high default: Nyquist.
+    min_coherence : bins whose squared coherence (over the whole aligned record) is below this are not used.
+    max_ppm : estimates beyond this are refused as implausible.
+    max_ppm_std : estimates whose standard error exceeds this (ppm) are refused as not significant.
+    max_chi2, max_residual : estimates whose block delays scatter more than ``max_chi2`` times the
+        predicted variance (reduced chi-square) *and* by more than ``max_residual`` samples rms are refused
+        (very coherent pairs have a tiny predicted scatter: a large chi-square alone is not a poor fit).
+    min_blocks, min_frequencies : fewer usable blocks / coherent bins refuse the estimate.
+    initial_offset : starting guess of the delay at the start of the span (samples, other minus reference).
+    gate : segments whose rms (either record) exceeds ``gate`` x the record's median segment rms are
+        not used (bursts such as cabin transits change the spatial distribution of the excitation,
+        hence the structural phase between modes); None (default) uses every segment.
+    regather : passes over the data with the fitted delay line after the tracking pass.
+
+    Returns
+    -------
+    DriftEstimate with ``method="xspectral"``; ``refused`` is non-empty (and the caller must not
+    apply ``ppm``) when the estimate is not credible.
+    """
+    ref = _as_rows(reference)
+    oth = _as_rows(other)
+    if ref.shape[0] != oth.shape[0]:
+        raise ValueError(f"reference has {ref.shape[0]} rows, other {oth.shape[0]}: they must match")
+    fs = float(sample_rate_hz)
+
+    def refuse(reason: str, **kw) -> DriftEstimate:
+        base = dict(ppm=float("nan"), offset_samples=float("nan"), n_windows=0, residual_samples=float("nan"),
+                    method="xspectral", refused=reason)
+        base.update(kw)
+        return DriftEstimate(**base)
+
+    lo = max(first_reference, first_other)
+    hi = min(first_reference + ref.shape[-1], first_other + oth.shape[-1])
+    L = int(nperseg)
+    B = max(2 * L, int(round(block_s * fs)))
+    if hi - lo < min_blocks * B:
+        return refuse(f"common span {max(0, hi - lo)} samples is shorter than {min_blocks} blocks of {B}")
+    f_hi = 0.5 * fs if band_hz[1] is None else min(float(band_hz[1]), 0.5 * fs)
+    k = np.arange(L // 2 + 1)
+    bins = k[(k * fs / L >= band_hz[0]) & (k * fs / L <= f_hi) & (k > 0)]
+    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate)
+    f = seg.f
+    n_blocks = (hi - lo) // B
+    step = L // 2
+    offs = np.arange(0, B - L + 1, step)
+
+    # -- tracking pass: blocks in time order, each against the sum of the previous aligned ones
+    a_hat, d_hat = float(initial_offset) - 0.0, 0.0
+    sums = np.zeros(5)  # running weighted sums for the prediction line: w, wx, wxx, wy, wxy
+    blocks = []  # (G, Prr, Poo, n_seg, centre, tau_pred_at_centre)
+    R = None
+    Srr = Soo = None
+    rho = []
+    for b in range(n_blocks):
+        starts = lo + b * B + offs
+        centres = starts + L / 2
+        tau_pred = a_hat + d_hat * (centres - lo)
+        out = seg.block(starts, tau_pred)
+        if out is None:
+            continue
+        G, Prr, Poo, nseg, c = out
+        tp = a_hat + d_hat * (c - lo)
+        if R is None:
+            r_k, var_k = 0.0, float("inf")
+            R, Srr, Soo = G.copy(), Prr.copy(), Poo.copy()
+        else:
+            coh = np.abs(R) ** 2 / np.maximum(Srr * Soo, 1e-300)
+            w = _weights(coh, nseg, min_coherence)
+            r_k, var_k = _phase_delay(G, R, w, f)
+            if not np.isfinite(r_k):
+                r_k, var_k = 0.0, float("inf")
+            R = R + G * np.exp(2j * np.pi * f * r_k)[None]
+            Srr, Soo = Srr + Prr, Soo + Poo
+        blocks.append((G, Prr, Poo, nseg, c, tp))
+        rho.append(r_k)
+        # update the prediction line with this block's delay (only credible ones)
+        if np.isfinite(var_k) and abs(r_k) < 0.5 * L:
+            x, y, wb = c - lo, tp + r_k, 1.0 / var_k
+            sums += (wb, wb * x, wb * x * x, wb * y, wb * x * y)
+            # the first block's delay is the origin (its own phase is the reference)
+        elif not np.isfinite(var_k) and len(blocks) == 1:
+            x, y = c - lo, tp
+            wb = 1e6  # the reference block: fixes the origin of the delays
+            sums += (wb, wb * x, wb * x * x, wb * y, wb * x * y)
+        sw, sx, sxx, sy, sxy = sums
+        den = sw * sxx - sx * sx
+        if len(blocks) >= 2 and den > 0:
+            d_new = (sw * sxy - sx * sy) / den
+            if abs(d_new) <= 2 * max_ppm * 1e-6:
+                d_hat = float(d_new)
+                a_hat = float((sy - d_hat * sx) / sw)
+    if len(blocks) < min_blocks:
+        return refuse(f"only {len(blocks)} block(s) with complete data in both records (need {min_blocks})",
+                      n_windows=len(blocks))
+
+    rho = np.array(rho)
+    for it in range(1 + max(0, int(regather))):
+        if it > 0:
+            # the tracking pass gathered the early blocks with a poor prediction: the residual delay
+            # varied inside them, weighted by where the energy sits.  Gather every block again with
+            # the fitted line, so that only a tiny, uniform residual is left.
+            if not np.isfinite(slope) or abs(slope) > 2 * max_ppm * 1e-6:
+                break
+            blocks = []
+            for b in range(n_blocks):
+                starts = lo + b * B + offs
+                out = seg.block(starts, icpt + slope * (starts + L / 2 - lo))
+                if out is not None:
+                    G, Prr, Poo, nsg, c = out
+                    blocks.append((G, Prr, Poo, nsg, c, icpt + slope * (c - lo)))
+            if len(blocks) < min_blocks:
+                break
+            rho = np.zeros(len(blocks))
+        G_all = np.stack([b[0] for b in blocks])  # (K, c, F)
+        P_rr = np.stack([b[1] for b in blocks])
+        P_oo = np.stack([b[2] for b in blocks])
+        nseg = np.array([b[3] for b in blocks], dtype=float)
+        cen = np.array([b[4] for b in blocks]) - lo
+        tp = np.array([b[5] for b in blocks])
+        # -- refinement: every block against the sum of all the others (leave-one-out)
+        for _ in range(3):
+            A = G_all * np.exp(2j * np.pi * rho[:, None, None] * f[None, None, :])
+            Rsum = A.sum(axis=0)
+            coh_all = np.abs(Rsum) ** 2 / np.maximum(P_rr.sum(axis=0) * P_oo.sum(axis=0), 1e-300)
+            use = coh_all >= min_coherence
+            n_freq = int(use.sum())
+            if n_freq < min_frequencies:
+                return refuse(f"only {n_freq} frequency bin(s) with squared coherence >= {min_coherence} "
+                              f"(the two loggers do not see a common motion)", n_windows=len(blocks),
+                              n_frequencies=n_freq, coherence=float(np.mean(coh_all)))
+            var = np.full(len(blocks), np.inf)
+            new = np.empty(len(blocks))
+            for i in range(len(blocks)):
+                # the block's own phase noise dominates: its segment count and the global coherence
+                w = _weights(coh_all, nseg[i], min_coherence)
+                new[i], var[i] = _phase_delay(G_all[i], Rsum - A[i], w, f)
+            rho = np.where(np.isfinite(new), new, rho)
+        tau = tp + rho
+        slope, icpt, se, chi2, rms, keep = _wls_line(cen, tau, var)
+    common = dict(n_windows=int(keep.sum()), n_frequencies=n_freq, coherence=float(np.mean(coh_all[use])),
+                  chi2=chi2, residual_samples=rms)
+    if not np.isfinite(slope):
+        return refuse("delay fit failed (too few blocks after outlier rejection)", offset_samples=float("nan"),
+                      **common)
+    ppm, ppm_std = slope * 1e6, se * 1e6
+    # intercept at reference sample 0
+    offset = icpt - slope * lo
+    est = dict(ppm=float(ppm), ppm_std=float(ppm_std), offset_samples=float(offset), method="xspectral", **common)
+    if keep.sum() < max(min_blocks, 0.5 * len(blocks)):
+        return DriftEstimate(**est, refused=f"only {int(keep.sum())} of {len(blocks)} blocks agree with the delay line")
+    if abs(ppm) > max_ppm:
+        return DriftEstimate(**est, refused=f"implausible rate {ppm:+.1f} ppm (|ppm| > {max_ppm:g})")
+    if not ppm_std <= max_ppm_std:
+        return DriftEstimate(**est, refused=f"not significant: standard error {ppm_std:.2f} ppm > {max_ppm_std:g} ppm")
+    if not (chi2 <= max_chi2 or rms <= max_residual):
+        return DriftEstimate(**est, refused=f"poor fit: block delays scatter {chi2:.1f} x more than predicted "
+                                            f"(rms {rms:.3f} samples)")
+    return DriftEstimate(**est)
+
+
+def _weights(coh: np.ndarray, nseg: float, min_coherence: float) -> np.ndarray:
+    """Inverse phase variance of a Welch cross-spectrum of ``nseg`` segments, 0 below ``min_coherence``."""
+    c = np.clip(coh, 0.0, 0.999)
+    return np.where(coh >= min_coherence, 2.0 * nseg * c / (1.0 - c), 0.0)
 
 
 def clock_map(first: int, delta: float, target_first: int, n_target: int, m: int):

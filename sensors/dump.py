@@ -13,7 +13,7 @@ from typing import Iterable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from sensors.alignment import Alignment, DriftEstimate, estimate_drift, resample_linear
+from sensors.alignment import MAX_PPM, Alignment, DriftEstimate, estimate_drift, estimate_drift_spectral, resample_linear
 from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, ManifestError, summarize_faults
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
@@ -171,17 +171,34 @@ class Dump:
     # ---------------------------------------------------------- alignment
 
     def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
-              n_windows: int = 16, max_ppm: float = 100.0, ppm: Optional[Mapping[int, float]] = None) -> Alignment:
+              n_windows: int = 16, max_ppm: float = MAX_PPM, ppm: Optional[Mapping[int, float]] = None,
+              method: str = "xspectral", block_s: Optional[float] = None, max_ppm_std: float = 5.0,
+              hub: bool = True) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
         ``60 ppm x record length`` is below ``walk_threshold_samples``, unless ``force``.
         With ``ppm`` (sensor id -> rate relative to the reference, ppm; missing ids 0) the
         rates are taken as given (method ``"given"``) instead of estimated.
-        A logger whose estimate fails or is not credible (lag-fit residual > 0.5 sample,
-        |ppm| > max_ppm) is left uncorrected, listed in ``failed`` and warned about.
+
+        ``method="xspectral"`` (default): slope of the cross-spectral phase of the body-frame normal
+        acceleration (:func:`sensors.alignment.estimate_drift_spectral`), in blocks of ``block_s``
+        seconds -- by default a whole number of cabin periods (``cabin_spacing_m / cable_speed_m_s``
+        of the manifest, at least 8 s) for operational acquisitions, so that every block holds the
+        same mixture of transits and ambient; 8 s otherwise.  Each logger is estimated with every
+        segment and, as a second try, with loud segments (transits) left out; the accepted estimate
+        with the smaller standard error is kept.  With ``hub`` every logger is also estimated against
+        the logger best seen by the reference and its rate composed through it when that has the
+        smaller combined standard error (``estimates[id].via``).  ``method="xcorr"``: the older windowed
+        cross-correlation of |a| (:func:`sensors.alignment.estimate_drift`), for broadband excitation.
+
+        A logger whose estimate fails or is not credible (no coherent band, |ppm| > ``max_ppm``,
+        standard error > ``max_ppm_std``, poor fit) is left uncorrected, listed in ``failed``
+        (with the reason in ``estimates[id].refused``) and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
         """
+        if method not in ("xspectral", "xcorr"):
+            raise ValueError(f"method must be 'xspectral' or 'xcorr', got {method!r}")
         ids = [s for s in self.sensor_ids if self.recordings[s].n_valid > 0]
         if not ids:
             raise CardFormatError(f"{self.path}: no valid samples on any card")
@@ -194,34 +211,96 @@ class Dump:
             given[ref] = 0.0
             self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length)
             return self._alignment
-        length = max(self.recordings[s].last_sample + 1 for s in ids)
         walk = PREDICT_PPM * 1e-6 * length
         if walk < walk_threshold_samples and not force:
             self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk)
             return self._alignment
         rr = self.recordings[ref]
-        mag_ref = _magnitude(rr)
         rates: dict[int, float] = {ref: 0.0}
         est: dict[int, DriftEstimate] = {}
         failed = []
+        if method == "xcorr":
+            x_ref = _magnitude(rr)
+        else:
+            x_ref = self._normal_acc(ref)
+            if block_s is None:
+                block_s = self._default_block_s()
+        def spectral(a: int, xa: np.ndarray, b: int, xb: np.ndarray) -> DriftEstimate:
+            # every segment, then loud segments (transits) left out: the accepted one with the smaller error
+            kw = dict(first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
+                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std)
+            tries = [estimate_drift_spectral(xa, xb, **kw), estimate_drift_spectral(xa, xb, gate=2.0, **kw)]
+            ok = [t for t in tries if t.accepted]
+            return min(ok, key=lambda t: t.ppm_std) if ok else tries[0]
+
         for s in self.sensor_ids:
             if s == ref:
                 continue
             r = self.recordings[s]
-            e = estimate_drift(mag_ref, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
-                               n_windows=n_windows, max_ppm=max_ppm) if r.n_valid else None
-            if e is None:
+            if not r.n_valid:
+                e = None
+            elif method == "xcorr":
+                e = estimate_drift(x_ref, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
+                                   n_windows=n_windows, max_ppm=max_ppm)
+            else:
+                e = spectral(ref, x_ref, s, self._normal_acc(s))
+            if e is not None:
+                est[s] = e
+        if method == "xspectral" and hub:
+            # Every direct estimate shares the reference's own noise, so a weakly responding
+            # reference biases them all alike.  Route each logger through the logger that the
+            # reference sees best (smallest error) when that gives the smaller combined error.
+            good = [s for s, e in est.items() if e.accepted]
+            if len(good) >= 2:
+                h = min(good, key=lambda s: est[s].ppm_std)
+                eh = est[h]
+                x_h = self._normal_acc(h)
+                for s in list(est):
+                    if s == h or not self.recordings[s].n_valid:
+                        continue
+                    ek = spectral(h, x_h, s, self._normal_acc(s))
+                    if not ek.accepted:
+                        continue
+                    ppm_c = ((1 + ek.ppm * 1e-6) * (1 + eh.ppm * 1e-6) - 1) * 1e6
+                    std_c = float(np.hypot(ek.ppm_std, eh.ppm_std))
+                    if abs(ppm_c) > max_ppm or std_c > max_ppm_std:
+                        continue
+                    if not est[s].accepted or std_c < est[s].ppm_std:
+                        est[s] = dataclasses.replace(ek, ppm=float(ppm_c), ppm_std=std_c,
+                                                     offset_samples=ek.offset_samples + eh.offset_samples, via=h)
+        for s in self.sensor_ids:
+            if s == ref:
+                continue
+            e = est.get(s)
+            if e is None or not e.accepted:
                 failed.append(s)
                 rates[s] = 0.0
             else:
-                est[s] = e
                 rates[s] = e.ppm
         if failed:
+            why = "; ".join(f"{card_dir_name(s)}: {est[s].refused if s in est else 'no credible estimate'}" for s in failed)
             warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
-                                      f"(no credible estimate against {card_dir_name(ref)}: correlation too weak or lag fit inconsistent): "
-                                      f"left uncorrected (ppm 0)"), stacklevel=2)
-        self._alignment = Alignment(ref, "xcorr", rates, walk, est, tuple(failed))
+                                      f"against {card_dir_name(ref)}: left uncorrected (ppm 0) ({why})"), stacklevel=2)
+        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed))
         return self._alignment
+
+    def _default_block_s(self) -> float:
+        """A whole number of cabin periods (>= 8 s) for operational acquisitions, else 8 s."""
+        acq = self.manifest.acquisition
+        speed, spacing = getattr(acq, "cable_speed_m_s", None), getattr(acq, "cabin_spacing_m", None)
+        if acq.kind == "operational" and speed and spacing and speed > 0 and spacing > 0:
+            period = float(spacing) / float(speed)
+            return period * max(1, int(np.ceil(8.0 / period - 1e-9)))
+        return 8.0
+
+    def _normal_acc(self, sensor_id: int) -> np.ndarray:
+        """(1, n) body-frame normal acceleration (m/s^2) on the logger's own index, NaN where missing."""
+        r = self.recordings[sensor_id]
+        o = self.orientation(sensor_id)
+        out = np.empty((1, r.n_samples))
+        _convert_rows(r, 0, o.rotation[[0]], out)
+        out[:, ~r.valid] = np.nan
+        return out
 
     @property
     def alignment(self) -> Alignment:

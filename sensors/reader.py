@@ -97,8 +97,103 @@ class _FileParse:
     scattered: bool = False
 
 
+#: columns decoded per chunk by the lazy (memory-bounded) accessors: ~17 MB of counts + masks
+CHUNK_SAMPLES = 1 << 20
+
+
+class _BlockTable:
+    """Where every good block of a card lies: file, byte offset, destination column, count, flags.
+
+    Decoding a column range maps the files it touches (read-only, no pre-fault) and copies only
+    those blocks' records; nothing of the card is kept decoded.  Blocks are applied in file order,
+    so an overlapping later block wins, as in a whole-card decode.
+    """
+
+    def __init__(self, paths: Sequence[Path], fidx: np.ndarray, offset: np.ndarray, dest: np.ndarray, n: np.ndarray,
+                 flags: np.ndarray, span: int):
+        self.paths = list(paths)
+        self.fidx = fidx.astype(np.int32)
+        self.offset = offset.astype(np.int64)
+        self.dest = dest.astype(np.int64)
+        self.n = n.astype(np.int64)
+        self.flags = flags.astype(np.int16)
+        self.span = int(span)
+        e = self.dest + self.n
+        self.monotone = bool(np.all(self.dest[1:] >= e[:-1])) if len(self.dest) > 1 else True
+        # coverage (union of [dest, dest + n) clipped to the span): valid count, first / last valid column
+        s0, e0 = np.clip(self.dest, 0, self.span), np.clip(e, 0, self.span)
+        nz = e0 > s0
+        s0, e0 = s0[nz], e0[nz]
+        if s0.size:
+            o = np.argsort(s0, kind="stable")
+            s0, e0 = s0[o], e0[o]
+            prev = np.concatenate(([0], np.maximum.accumulate(e0)[:-1]))
+            self.n_valid = int(np.sum(np.maximum(0, e0 - np.maximum(s0, prev))))
+            self.first_valid, self.last_valid = int(s0[0]), int(e0.max() - 1)
+        else:
+            self.n_valid, self.first_valid, self.last_valid = 0, -1, -1
+        self._cache: tuple = (None, None)  # (file index, records view): the last mapped file
+
+    def _records(self, i: int) -> np.ndarray:
+        if self._cache[0] == i:
+            return self._cache[1]
+        path = self.paths[i]
+        try:
+            with open(path, "rb") as fh:
+                m = mmap.mmap(fh.fileno(), 0, flags=mmap.MAP_SHARED, prot=mmap.PROT_READ)
+        except (OSError, ValueError) as exc:
+            raise CardFormatError(f"{path}: cannot read file: {exc}") from None
+        raw = np.frombuffer(m, dtype=np.uint8)
+        n_sect = raw.size // SECTOR - 1
+        recs = raw[SECTOR : SECTOR * (n_sect + 1)].reshape(n_sect, SECTOR).view(BLOCK_DTYPE)[:, 0]["records"]
+        self._cache = (i, recs)
+        return recs
+
+    def release(self) -> None:
+        """Drop the cached file map."""
+        self._cache = (None, None)
+
+    def decode(self, a: int, b: int, counts: Optional[np.ndarray] = None):
+        """Columns ``a..b-1`` (0 <= a <= b <= span): (counts (b-a, 7) int16, valid, acc_sat, gyro_sat (b-a,) bool)."""
+        m = b - a
+        if counts is None:
+            counts = np.zeros((m, N_FIELDS), dtype=np.int16)
+        else:
+            counts[...] = 0
+        valid = np.zeros(m, dtype=bool)
+        acc_sat = np.zeros(m, dtype=bool)
+        gyro_sat = np.zeros(m, dtype=bool)
+        if m <= 0 or not len(self.dest):
+            return counts, valid, acc_sat, gyro_sat
+        if self.monotone:
+            k0 = max(0, int(np.searchsorted(self.dest, a, side="right")) - 1)
+            k1 = int(np.searchsorted(self.dest, b, side="left"))
+            sel = np.arange(k0, k1)
+            sel = sel[self.dest[sel] + self.n[sel] > a]
+        else:
+            sel = np.flatnonzero((self.dest < b) & (self.dest + self.n > a))
+        if not sel.size:
+            return counts, valid, acc_sat, gyro_sat
+        fi = self.fidx[sel]
+        brk = np.flatnonzero(fi[1:] != fi[:-1]) + 1
+        for lo, hi in zip(np.concatenate(([0], brk)).tolist(), np.concatenate((brk, [sel.size])).tolist()):
+            ks = sel[lo:hi]
+            recs = self._records(int(fi[lo]))
+            bi = (self.offset[ks] - SECTOR) // SECTOR
+            first = self.dest[ks] - a
+            inside = (first >= 0) & (first + self.n[ks] <= m)
+            # the (at most two) blocks cut by the range edges go through the general path
+            for part in (inside, ~inside):
+                if part.any():
+                    j = bi[part]
+                    r = recs[j[0] : j[-1] + 1] if (j.size == 1 or bool(np.all(np.diff(j) == 1))) else recs[j]
+                    _scatter(counts, valid, acc_sat, gyro_sat, first[part], self.n[ks][part], self.flags[ks][part].astype(np.int64),
+                             r, m)
+        return counts, valid, acc_sat, gyro_sat
+
+
 class Recording:
-    """One logger's decoded record, on its own clock.
+    """One logger's record, on its own clock (decoded lazily from the card files, chunk by chunk).
 
     Attributes
     ----------
@@ -107,29 +202,83 @@ class Recording:
     sample_rate_hz : float (nominal, from the headers)
     start_beacon_us : int (majority of the card's headers)
     first_sample : int, sample index of column 0
-    counts : (n, 7) int16 raw counts (ax, ay, az, gx, gy, gz, temperature); zero where invalid
-    valid : (n,) bool, sample present (good block)
-    acc_saturated, gyro_saturated : (n,) bool, block flagged at full scale
+    counts : (n, 7) int16 raw counts (ax, ay, az, gx, gy, gz, temperature); zero where invalid.
+        Decoded in full on first access and then kept: memory-bounded consumers use :meth:`decode`.
+    valid : (n,) bool, sample present (good block) (decoded on first access, like ``counts``)
+    acc_saturated, gyro_saturated : (n,) bool, block flagged at full scale (idem)
     segments : list of (start, stop, CountScales) in column indices, covering the valid data
     files : list of FileInfo
     faults : list of Fault of this card
     """
 
     def __init__(self, sensor_id: int, placement: Optional[SensorPlacement], sample_rate_hz: float, start_beacon_us: int,
-                 first_sample: int, counts: np.ndarray, valid: np.ndarray, acc_saturated: np.ndarray,
-                 gyro_saturated: np.ndarray, segments: list, files: list, faults: list):
+                 first_sample: int, counts: Optional[np.ndarray], valid: Optional[np.ndarray],
+                 acc_saturated: Optional[np.ndarray], gyro_saturated: Optional[np.ndarray], segments: list, files: list,
+                 faults: list, table: Optional[_BlockTable] = None, span: Optional[int] = None):
         self.sensor_id = sensor_id
         self.placement = placement
         self.sample_rate_hz = float(sample_rate_hz)
         self.start_beacon_us = int(start_beacon_us)
         self.first_sample = int(first_sample)
-        self.counts = counts
-        self.valid = valid
-        self.acc_saturated = acc_saturated
-        self.gyro_saturated = gyro_saturated
+        if counts is None and table is None:
+            raise ValueError("a Recording needs counts or a block table")
+        self._counts, self._valid, self._acc_sat, self._gyro_sat = counts, valid, acc_saturated, gyro_saturated
+        self._table = table
+        self._span = int(counts.shape[0]) if counts is not None else int(span if span is not None else table.span)
         self.segments = segments
         self.files = files
         self.faults = faults
+        if counts is not None:
+            v = np.flatnonzero(valid)
+            self._n_valid = int(v.size)
+            self._first_valid, self._last_valid = (int(v[0]), int(v[-1])) if v.size else (-1, -1)
+        else:
+            self._n_valid, self._first_valid, self._last_valid = table.n_valid, table.first_valid, table.last_valid
+
+    # -- full arrays (compatibility; O(card) memory)
+    def _materialise(self) -> None:
+        if self._counts is None:
+            self._counts, self._valid, self._acc_sat, self._gyro_sat = self._table.decode(0, self._span)
+            self._table.release()
+
+    @property
+    def counts(self) -> np.ndarray:
+        self._materialise()
+        return self._counts
+
+    @property
+    def valid(self) -> np.ndarray:
+        self._materialise()
+        return self._valid
+
+    @property
+    def acc_saturated(self) -> np.ndarray:
+        self._materialise()
+        return self._acc_sat
+
+    @property
+    def gyro_saturated(self) -> np.ndarray:
+        self._materialise()
+        return self._gyro_sat
+
+    @property
+    def decoded(self) -> bool:
+        """True when the whole record is held decoded in memory."""
+        return self._counts is not None
+
+    def decode(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Columns ``a..b-1`` (clipped to the record): (counts (m, 7) int16, valid, acc_saturated,
+        gyro_saturated (m,) bool), decoded from the card files unless the record is held decoded."""
+        a, b = max(0, int(a)), min(self._span, int(b))
+        b = max(a, b)
+        if self._counts is not None:
+            return self._counts[a:b], self._valid[a:b], self._acc_sat[a:b], self._gyro_sat[a:b]
+        return self._table.decode(a, b)
+
+    def release(self) -> None:
+        """Unmap the card file kept open by the last :meth:`decode`."""
+        if self._table is not None:
+            self._table.release()
 
     @property
     def name(self) -> str:
@@ -138,7 +287,7 @@ class Recording:
     @property
     def n_samples(self) -> int:
         """Number of columns (first..last sample, including missing ones)."""
-        return int(self.counts.shape[0])
+        return self._span
 
     @property
     def last_sample(self) -> int:
@@ -146,7 +295,17 @@ class Recording:
 
     @property
     def n_valid(self) -> int:
-        return int(np.count_nonzero(self.valid))
+        return self._n_valid
+
+    @property
+    def first_valid(self) -> int:
+        """Column of the first valid sample (-1 if none)."""
+        return self._first_valid
+
+    @property
+    def last_valid(self) -> int:
+        """Column of the last valid sample (-1 if none)."""
+        return self._last_valid
 
     @property
     def saturated(self) -> np.ndarray:
@@ -162,16 +321,24 @@ class Recording:
         stride = max(1, int(stride))
         n_out = -(-self.n_samples // stride)
         out = np.full((cols.stop - cols.start, n_out), np.nan)
-        for a, b, sc in self.segments:
-            a2 = -(-a // stride)  # first output column whose sample is >= a
-            if a2 * stride >= b:
-                continue
-            seg = self.counts[a2 * stride : b : stride, cols].T.astype(np.float64)
-            seg *= getattr(sc, which)
-            if offset:
-                seg += sc.temp_offset
-            out[:, a2 : a2 + seg.shape[1]] = seg
-        out[:, ~self.valid[::stride]] = np.nan
+        step = max(stride, (CHUNK_SAMPLES // stride) * stride)
+        for c0 in range(0, self.n_samples, step):
+            c1 = min(self.n_samples, c0 + step)
+            counts, valid, _, _ = self.decode(c0, c1)
+            for a, b, sc in self.segments:
+                a, b = max(a, c0), min(b, c1)
+                a2 = -(-a // stride)  # first output column whose sample is >= a
+                if a2 * stride >= b:
+                    continue
+                seg = counts[a2 * stride - c0 : b - c0 : stride, cols].T.astype(np.float64)
+                seg *= getattr(sc, which)
+                if offset:
+                    seg += sc.temp_offset
+                out[:, a2 : a2 + seg.shape[1]] = seg
+            o0 = c0 // stride
+            inv = ~valid[::stride]
+            out[:, o0 : o0 + inv.size][:, inv] = np.nan
+        self.release()
         return out
 
     def acc(self, stride: int = 1) -> np.ndarray:
@@ -228,7 +395,7 @@ class _Sink:
 
 
 def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optional[_Sink] = None,
-                mapped: bool = False) -> _FileParse:
+                mapped: bool = False, keep_records: bool = True) -> _FileParse:
     faults: list[Fault] = []
     holes: list = []
 
@@ -341,13 +508,14 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
                       f"{b - a} never-written sector(s) ({fill})"))
     holes.sort(key=lambda h: h[0])
     info = dict(header_ok=trusted, scales=sc, **fields)
+    want_recs = keep_records or sink is not None
     if good.all():
         f64, n_g, fl_g, off_g = firsts.astype(np.int64), n, flags, offsets_all
         recs = blocks["records"]
     else:
         gi = np.flatnonzero(good)
         f64, n_g, fl_g, off_g = firsts[gi].astype(np.int64), n[gi], flags[gi], offsets_all[gi]
-        recs = blocks["records"][gi]
+        recs = blocks["records"][gi] if want_recs else blocks["records"][:0]
     res = result(info, usable=True, trusted=trusted, firsts=f64, ns=n_g, flags=fl_g, offsets=off_g, records=recs)
     if sink is not None and len(f64):
         rel_first = f64 - sink.base
@@ -355,7 +523,9 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
         if bool(np.all(rel_first[1:] >= e[:-1])) and rel_first[0] >= 0 and e[-1] <= sink.span:
             _scatter(sink.counts, sink.valid, sink.acc_sat, sink.gyro_sat, rel_first, n_g, fl_g, recs, sink.span)
             res.scattered = True
-    if mapped and not res.scattered:
+    if not keep_records and not res.scattered:
+        res.records = np.empty((0, RECORDS_PER_BLOCK, N_FIELDS), np.int16)  # decoded later from the block table
+    elif mapped and not res.scattered:
         res.records = np.array(res.records)  # the map goes away with the parse: keep a copy
     elif mapped:
         res.records = res.records[:0].copy()
@@ -374,7 +544,8 @@ def _runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dump_root: Optional[str | os.PathLike] = None,
               placement: Optional[SensorPlacement] = None,
-              sample_range: Optional[tuple[int, int]] = None, threads: int = 2, _direct: bool = True) -> Recording:
+              sample_range: Optional[tuple[int, int]] = None, threads: int = 2, lazy: bool = True,
+              _direct: bool = True) -> Recording:
     """Read one card folder.
 
     Parameters
@@ -385,6 +556,9 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     placement : manifest entry to attach.
     sample_range : optional inclusive (first, last) sample indices to keep (saves memory).
     threads : files parsed concurrently (I/O, zlib and numpy copies release the GIL).
+    lazy : keep only the table of good blocks (file, offset, sample range: ~0.7 byte per sample)
+        and decode the samples from the files on request (:meth:`Recording.decode`, chunk by chunk);
+        False decodes the whole card now (``counts`` etc. held in memory, 17 bytes per sample).
 
     Returns
     -------
@@ -415,20 +589,23 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     # fast path: card arrays sized from the headers, blocks scattered straight from a reused
     # read buffer; anything unusual (blocks outside the predicted span, out-of-sequence blocks)
     # falls back to the general path below, which re-reads the card.
-    sink = _make_sink(numbered) if (_direct and sample_range is None) else None
+    sink = _make_sink(numbered) if (_direct and sample_range is None and not lazy) else None
     order = sorted(numbered)
-    if sink is not None and threads > 1 and len(order) > 1:
+    mapped = sink is not None or lazy
+    if mapped and threads > 1 and len(order) > 1:
         def work(num: int) -> _FileParse:
             p = numbered[num]
-            return _parse_file(p, f"{rel_dir}/{p.name}", num, sensor_id, sink, True)
+            return _parse_file(p, f"{rel_dir}/{p.name}", num, sensor_id, sink, True, keep_records=not lazy)
 
         with ThreadPoolExecutor(max_workers=threads) as ex:
             parses = list(ex.map(work, order))
     else:
-        parses = [_parse_file(numbered[num], f"{rel_dir}/{numbered[num].name}", num, sensor_id, sink, sink is not None)
+        parses = [_parse_file(numbered[num], f"{rel_dir}/{numbered[num].name}", num, sensor_id, sink, mapped,
+                              keep_records=not lazy)
                   for num in order]
     if sink is not None and any(len(fp.firsts) and not fp.scattered for fp in parses):
-        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, _direct=False)
+        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, lazy=False,
+                         _direct=False)
 
     # scales: the first trusted header; damaged headers borrow it
     trusted_scales = next((fp.info.scales for fp in parses if fp.header_scales_trusted and fp.info.scales), None)
@@ -469,7 +646,8 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
                           f"block with sample index {int(first[k])} (n={int(n[k])}) is out of sequence: ignored", None))
     all_first, all_n, all_fidx = first, n, fidx
     if outlier.any() and sink is not None:
-        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, _direct=False)
+        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, lazy=False,
+                         _direct=False)
     if outlier.any():
         sel = ~outlier
         pos, first, n, flags, fidx = pos[sel], first[sel], n[sel], flags[sel], fidx[sel]
@@ -587,28 +765,39 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
         gyro_sat = sink.gyro_sat[lo_rel : lo_rel + span]
         if span < 0.9 * sink.span:  # do not keep a much larger buffer alive
             counts, valid, acc_sat, gyro_sat = counts.copy(), valid.copy(), acc_sat.copy(), gyro_sat.copy()
-    else:
+    elif not lazy:
         counts = np.zeros((span, N_FIELDS), dtype=np.int16)
         valid = np.zeros(span, dtype=bool)
         acc_sat = np.zeros(span, dtype=bool)
         gyro_sat = np.zeros(span, dtype=bool)
+    else:
+        counts = valid = acc_sat = gyro_sat = None
+    tab_f, tab_off, tab_dest, tab_n, tab_flags = [], [], [], [], []
     segments = []
     for i, fp in enumerate(parses):
         sel = np.flatnonzero(keep[fidx == i]) if len(fp.firsts) else np.empty(0, np.int64)
         if sel.size == 0:
             continue
         f_first, f_n, f_flags = fp.firsts[sel] - base, fp.ns[sel], fp.flags[sel]
-        if not fp.scattered:
-            recs = fp.records[sel] if sel.size != len(fp.firsts) else fp.records
-            _scatter(counts, valid, acc_sat, gyro_sat, f_first, f_n, f_flags, recs, span)
         sc = fp.info.scales if fp.header_scales_trusted else (trusted_scales or fp.info.scales)
         if sc is None:
             sc = trusted_scales
+        if lazy:
+            if sc is not None:  # without scales the file's samples are missing: not in the table
+                tab_f.append(np.full(sel.size, i, np.int32))
+                tab_off.append(fp.offsets[sel])
+                tab_dest.append(f_first)
+                tab_n.append(f_n)
+                tab_flags.append(f_flags)
+        elif not fp.scattered:
+            recs = fp.records[sel] if sel.size != len(fp.firsts) else fp.records
+            _scatter(counts, valid, acc_sat, gyro_sat, f_first, f_n, f_flags, recs, span)
         if sc is None:
             faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["acc_scale"], "bad_header", None, None,
                                 "no trustworthy scales on this card: the file's samples are marked missing"))
             lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
-            valid[lo:hi] = False
+            if valid is not None:
+                valid[lo:hi] = False
             continue
         lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
         segments.append((lo, hi, sc))
@@ -617,8 +806,13 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
 
     files = [fp.info for fp in parses]
     faults.sort(key=lambda f: (f.file, -1 if f.offset is None else f.offset, f.kind))
+    table = None
+    if lazy:
+        cat = lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.empty(0, dt)  # noqa: E731
+        table = _BlockTable([numbered[num] for num in order], cat(tab_f, np.int32), cat(tab_off, np.int64),
+                            cat(tab_dest, np.int64), cat(tab_n, np.int64), cat(tab_flags, np.int64), span)
     return Recording(sensor_id, placement, rate, beacon if beacon is not None else 0, base, counts, valid, acc_sat,
-                     gyro_sat, segments, files, faults)
+                     gyro_sat, segments, files, faults, table=table, span=span)
 
 
 def _make_sink(numbered: dict[int, Path]) -> Optional[_Sink]:

@@ -51,7 +51,7 @@ def test_dump_alignment_and_channels_on_common_time_base(tmp_path):
     ppms = {1: 0.0, 2: 22.0, 3: -15.0}
     d = _drift_dump(tmp_path, 300_000, ppms)
     al = d.align()
-    assert al.method == "xcorr" and al.reference == 1
+    assert al.method == "xspectral" and al.reference == 1
     for s in (2, 3):
         assert al.ppm[s] == pytest.approx(ppms[s], abs=0.5)
     mc = d.channels("acc", "normal")
@@ -74,7 +74,7 @@ def test_short_record_alignment_skipped_but_reported(tmp_path):
     assert al.method == "skipped" and al.predicted_walk_samples < 0.1 and set(al.ppm.values()) == {0.0}
     with pytest.warns(Warning, match="clock alignment failed"):
         forced = d.align(force=True)  # 1 s of data: no credible estimate for S02, left uncorrected and reported
-    assert forced.method == "xcorr" and 2 in forced.failed and all(forced.ppm[s] == 0.0 for s in forced.failed)
+    assert forced.method == "xspectral" and 2 in forced.failed and all(forced.ppm[s] == 0.0 for s in forced.failed)
 
 
 def test_given_rates(tmp_path):
@@ -164,3 +164,79 @@ def test_resample_outside_record_is_nan():
     assert np.isnan(y).all() and not ok.any()
     y, ok = resample_linear(np.ones((2, 0)), 0, 0.0, 0, 5)
     assert y.shape == (2, 5) and np.isnan(y).all()
+
+
+# ---------------------------------------------------------------- cross-spectral phase slope on model data
+
+def _relative_ppm(truth, s, ref):
+    return ((1 + truth.ppm[s] * 1e-6) / (1 + truth.ppm[ref] * 1e-6) - 1) * 1e6
+
+
+@pytest.fixture(scope="module")
+def structural_dump_120s(tmp_path_factory):
+    """The sample-data settings (paper layout, 120 s, transits, forcing lines, faults)."""
+    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+
+    truth = make_synthetic_dump(tmp_path_factory.mktemp("xs") / "d120", SyntheticDumpSettings())
+    with pytest.warns(Warning):
+        d = read_dump(truth.path, inclination_deg={"battery": -8.0})
+    return truth, d
+
+
+def test_spectral_alignment_on_structural_data_120s(structural_dump_120s):
+    truth, d = structural_dump_120s
+    with pytest.warns(Warning, match="clock alignment failed for S12, S13, S14"):
+        al = d.align()
+    assert al.method == "xspectral" and al.reference == 1
+    for s in range(2, 12):  # battery S02-S10 and the tower S11
+        e = al.estimates[s]
+        assert e.accepted and s not in al.failed, (s, e)
+        err = al.ppm[s] - _relative_ppm(truth, s, 1)
+        if s <= 10:
+            assert abs(err) <= 2.0 and e.ppm_std < 2.0, (s, err, e)
+        else:  # the tower sees a tenth of hinge C: weaker, but within its reported uncertainty
+            assert abs(err) <= max(2.0, 3 * e.ppm_std) and e.ppm_std < 5.0, (s, err, e)
+    # cabins are on another body: no common motion, refused with the reason, left uncorrected
+    for s in (12, 13, 14):
+        assert s in al.failed and al.ppm[s] == 0.0 and "coherence" in al.estimates[s].refused
+    d2 = al.to_dict()
+    assert d2["estimates"]["12"]["ppm"] is None and d2["estimates"]["2"]["ppm_std"] > 0
+
+
+def test_spectral_alignment_battery_600s(tmp_path):
+    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from sensors import paper_layout
+
+    pls = tuple(p for p in paper_layout() if p.body == "battery")
+    truth = make_synthetic_dump(tmp_path / "d600", SyntheticDumpSettings(duration_s=600.0, placements=pls, transits=False))
+    with pytest.warns(Warning, match="bad_crc"):  # the injected card faults (S03, S07)
+        d = read_dump(truth.path, inclination_deg={"battery": -8.0})
+    al = d.align()
+    assert al.method == "xspectral" and not al.failed
+    errs = np.array([al.ppm[s] - _relative_ppm(truth, s, 1) for s in range(2, 11)])
+    stds = np.array([al.estimates[s].ppm_std for s in range(2, 11)])
+    assert (np.abs(errs) <= 0.5).all() and (stds < 0.5).all(), (errs, stds)
+    assert (np.abs(errs) <= 4 * stds + 0.05).all(), (errs, stds)  # the reported uncertainty is honest
+    assert any(al.estimates[s].via is not None for s in range(2, 11))  # routed through the best-seen logger
+
+
+def test_spectral_estimator_structural_phase_and_refusal():
+    from scipy import signal as sg
+
+    from sensors.alignment import estimate_drift_spectral
+
+    rng = np.random.default_rng(11)
+    n, fs, ppm = 300_000, 1000.0, -23.0
+    t_true = np.arange(int(n * 1.001)) / fs
+    e = rng.standard_normal(len(t_true))
+    b1, a1 = sg.iirpeak(12.0, 8.0, fs)
+    b2, a2 = sg.iirpeak(31.0, 5.0, fs)
+    x1 = sg.lfilter(b1, a1, e) + 0.6 * sg.lfilter(b2, a2, e)
+    x2 = -0.8 * sg.lfilter(b1, a1, e) + 0.9 * sg.lfilter(b2, a2, e)  # other mode-shape signs
+    ref = x1[:n] + 0.02 * rng.standard_normal(n)
+    oth = np.interp(np.arange(n) / (fs * (1 + ppm * 1e-6)), t_true, x2) + 0.02 * rng.standard_normal(n)
+    oth[100_000:100_500] = np.nan  # a gap
+    est = estimate_drift_spectral(ref, oth)
+    assert est.accepted and est.ppm == pytest.approx(ppm, abs=max(0.2, 3 * est.ppm_std)) and est.ppm_std < 0.1
+    bad = estimate_drift_spectral(ref, rng.standard_normal(n))
+    assert not bad.accepted and "coherence" in bad.refused
