@@ -26,16 +26,16 @@ Two biases are handled:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
 import scipy.fft as sfft
-from scipy import signal
+from scipy import optimize, signal
 
 from .fdd import Peak, SingularSpectra, sdof_bell
 
-__all__ = ["EfddResult", "efdd", "lag_window"]
+__all__ = ["EfddResult", "efdd", "lag_window", "modal_filters"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,14 @@ class EfddResult:
     ok : bool
         False when there were too few extrema for a fit (fewer than 4).
     message : str
+    bell : ndarray or None
+        Power spectrum of the bell at ``bell_lines`` (unit^2/Hz).
+    frequency_source : str
+        ``"zero-crossings"`` of the correlation or ``"sdof-fit"`` of the bell
+        (see :func:`efdd`, ``frequency_fit``).
+    fit_damping_ratio : float
+        Damping ratio of that SDOF fit (NaN without a fit); for comparison,
+        ``damping_ratio`` stays the envelope's.
     """
 
     frequency_hz: float
@@ -83,6 +91,9 @@ class EfddResult:
     shape: np.ndarray
     ok: bool
     message: str = ""
+    bell: np.ndarray | None = None
+    frequency_source: str = "zero-crossings"
+    fit_damping_ratio: float = float("nan")
 
 
 @lru_cache(maxsize=16)
@@ -113,6 +124,9 @@ def _efdd_once(
     max_lag_fraction: float = 0.35,
     correct_window: bool = True,
     sqrt: bool = False,
+    filter_vector: np.ndarray | None = None,
+    subtract_floor: bool = True,
+    floor_fraction: float = 0.08,
 ) -> EfddResult:
     """One EFDD pass with a fixed search range (see :func:`efdd`).
 
@@ -144,7 +158,31 @@ def _efdd_once(
     fs = spectra.sample_rate_hz
     lines, which = sdof_bell(spectra, peak.line, peak.vector, mac_threshold=mac_threshold, bandwidth=bandwidth,
                              first_index=peak.singular_index)
-    bell = spectra.values[lines, which]
+    shape_lines, shape_which = lines, which
+    if filter_vector is not None:
+        # Decoupled bell: the power of the modal filter w (w^H u_j = delta_ij
+        # over the neighbouring peaks' vectors u_j) at every line of the range.
+        f = spectra.frequencies_hz
+        f0 = f[peak.line]
+        lines = np.nonzero((f >= f0 * (1 - bandwidth)) & (f <= f0 * (1 + bandwidth)))[0]
+        w = np.asarray(filter_vector)
+        proj = np.abs(np.einsum("fck,c->fk", np.conj(spectra.vectors[lines]), w)) ** 2
+        bell = np.sum(spectra.values[lines] * proj, axis=1)
+        which = np.argmax(proj, axis=1)
+        if subtract_floor and bell.size >= 5:
+            # The filter output has a floor (sensor noise amplified by the
+            # pseudo-inverse, leakage of unpicked modes): a constant in the
+            # bell is a spike at lag 0 of the correlation that steepens the
+            # normalised envelope. Its level: the lower of the two 3-line
+            # averages at the ends of the range (an SDOF tail at +-30 % of a
+            # 5 % mode is ~2 % of the peak, so the bias of this is small).
+            # Only a floor well above such a tail (> 8 % of the peak) is removed.
+            floor = min(float(np.mean(bell[:3])), float(np.mean(bell[-3:])))
+            if floor > floor_fraction * float(np.max(bell)):
+                bell = np.clip(bell - floor, 0.0, None)
+    else:
+        bell = spectra.values[lines, which]
+    power_bell = bell
     if sqrt:
         bell = np.sqrt(bell)
     full = np.zeros(n // 2 + 1)
@@ -160,10 +198,10 @@ def _efdd_once(
         corr = corr[:n_lag]
     lags = np.arange(n_lag) / fs
     # Shape: peak vector, bell lines rotated onto it and weighted by their singular value.
-    vecs = spectra.vectors[lines, :, which]
+    vecs = spectra.vectors[shape_lines, :, shape_which]
     ph = np.sum(np.conj(vecs) * peak.vector[None, :], axis=1)
     rot = vecs * np.exp(1j * np.angle(ph))[:, None]
-    shape = np.sum(rot * spectra.values[lines, which][:, None], axis=0)
+    shape = np.sum(rot * spectra.values[shape_lines, shape_which][:, None], axis=0)
     shape = shape / np.linalg.norm(shape)
 
     # Zero crossings (linear interpolation) and the extremum of |R| between crossings.
@@ -204,7 +242,7 @@ def _efdd_once(
             fd = 1.0 / (2 * np.polyfit(np.arange(tz.size), tz, 1)[0])
         return EfddResult(float(fd), float("nan"), lines, which, lags, corr, empty, empty, float("nan"),
                           int(sel.size), shape, False,
-                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope")
+                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope", power_bell)
     t_fit = ext_t[sel]
     la = np.log(ext_a[sel])
     slope, _ = np.polyfit(t_fit, la, 1)
@@ -218,7 +256,7 @@ def _efdd_once(
     zeta = sigma / np.hypot(sigma, wd)
     ok = bool(np.isfinite(zeta) and zeta > 0)
     return EfddResult(float(fd), float(zeta) if ok else float("nan"), lines, which, lags, corr, t_fit, la,
-                      float(slope), int(sel.size), shape, ok, "" if ok else "non-decaying envelope")
+                      float(slope), int(sel.size), shape, ok, "" if ok else "non-decaying envelope", power_bell)
 
 
 def efdd(
@@ -234,6 +272,9 @@ def efdd(
     max_lag_fraction: float = 0.35,
     correct_window: bool = True,
     sqrt: bool = False,
+    filter_vector: np.ndarray | None = None,
+    frequency_fit: bool = True,
+    min_fit_lines: int = 7,
 ) -> EfddResult:
     """EFDD frequency and damping of one peak.
 
@@ -265,17 +306,130 @@ def efdd(
         Divide the correlation by the Welch window's lag window (see module doc).
     sqrt : bool
         Use the square root of the singular value (the pyOMA2 variant, biased).
+    filter_vector : ndarray, shape (n_channels,), optional
+        Modal filter (:func:`modal_filters`): the bell is then ``w^H G w`` at
+        every line of the range (the mode decoupled from its neighbours)
+        instead of the MAC-selected singular value.
+    frequency_fit : bool
+        The zero crossings of a well-damped mode's correlation are measured
+        early (the envelope falls from 0.85 to 0.3 in about 3 periods at 5 %),
+        where the cut bell distorts them: measured -0.4 to -0.9 % at 5 Hz and
+        5 % (20 min, 8192-16384 lines). With this on, when at least
+        ``min_fit_lines`` contiguous lines lie above 0.3 of the bell maximum,
+        the frequency is instead the damped frequency of an SDOF spectrum
+        fitted to them (-0.1 to -0.3 % on the same records); the damping
+        stays the envelope's.
+    min_fit_lines : int
+        Lines needed for the fit.
 
     Returns
     -------
     EfddResult
     """
     kw = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
-              correct_window=correct_window, sqrt=sqrt)
+              correct_window=correct_window, sqrt=sqrt, filter_vector=filter_vector)
     r = _efdd_once(spectra, peak, bandwidth=bandwidth, **kw)
     if adaptive_bandwidth and r.ok and 10 * r.damping_ratio > bandwidth:
         wide = min(10 * r.damping_ratio, max_bandwidth)
         r2 = _efdd_once(spectra, peak, bandwidth=wide, **kw)
         if r2.ok:
-            return r2
+            r = r2
+    if frequency_fit and r.ok and r.bell is not None:
+        fd, zf = _sdof_fit(spectra.frequencies_hz[r.bell_lines], r.bell, r.frequency_hz, r.damping_ratio,
+                           min_lines=min_fit_lines)
+        if np.isfinite(fd) and abs(fd / r.frequency_hz - 1) < 0.05:
+            r = replace(r, frequency_hz=float(fd), frequency_source="sdof-fit", fit_damping_ratio=float(zf))
     return r
+
+
+def _sdof_fit(f: np.ndarray, g: np.ndarray, f0: float, z0: float, *, min_lines: int = 7,
+              level: float = 0.3) -> tuple[float, float]:
+    """Damped frequency (Hz) and damping ratio of an SDOF acceleration spectrum fitted to the top of a bell.
+
+    NaN, NaN with fewer than ``min_lines`` lines.
+
+    ``S(f) = A f^4 / ((f_n^2 - f^2)^2 + (2 zeta f_n f)^2)`` is fitted in
+    log scale to the contiguous lines above ``level`` times the maximum.
+    """
+    k = int(np.argmax(g))
+    above = g >= level * g[k]
+    lo, hi = k, k
+    while lo > 0 and above[lo - 1]:
+        lo -= 1
+    while hi < g.size - 1 and above[hi + 1]:
+        hi += 1
+    ff, gg = f[lo : hi + 1], g[lo : hi + 1]
+    if ff.size < min_lines or not np.all(gg > 0) or not (0 < z0 < 0.5):
+        return float("nan"), float("nan")
+    lg = np.log(gg)
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        a, fn, z = p
+        return a + 4 * np.log(ff) - np.log((fn**2 - ff**2) ** 2 + (2 * z * fn * ff) ** 2) - lg
+
+    p0 = np.array([lg.max() + 2 * np.log(2 * z0 * f0**2) - 4 * np.log(f0), f0, z0])
+    try:
+        sol = optimize.least_squares(resid, p0, bounds=([-np.inf, 0.9 * f0, 1e-4], [np.inf, 1.1 * f0, 0.5]))
+    except (ValueError, np.linalg.LinAlgError):
+        return float("nan"), float("nan")
+    if not sol.success:
+        return float("nan"), float("nan")
+    _, fn, z = sol.x
+    return float(fn * np.sqrt(1 - z * z)), float(z)
+
+
+def modal_filters(
+    vectors: np.ndarray,
+    frequencies_hz: np.ndarray,
+    *,
+    reach: float = 0.5,
+    max_condition: float = 30.0,
+) -> list[np.ndarray | None]:
+    """Modal-filter vectors that decouple each peak from its neighbours.
+
+    For peak ``j`` with the vectors ``u_i`` of the peaks within
+    ``+-reach * f_j`` (at most ``n_channels`` of them, the nearest), the
+    filter ``w_j`` is the conjugated row ``j`` of the pseudo-inverse of
+    ``[u_i]``: ``w_j^H u_i = delta_ij``. The power ``w_j^H G(f) w_j`` is then
+    the SDOF spectrum of mode ``j`` alone, even where neighbouring, well-damped
+    modes overlap its bell and their shapes are not orthogonal (the singular
+    value of FDD, orthogonal by construction, mixes them).
+
+    Parameters
+    ----------
+    vectors : ndarray, shape (n_peaks, n_channels), complex
+        Peak vectors (modes and forcing lines: a line's energy is removed too).
+    frequencies_hz : ndarray, shape (n_peaks,)
+    reach : float
+        Relative half-width of the neighbourhood.
+    max_condition : float
+        Above this condition number of the local shape matrix the shapes are
+        too collinear to separate: None (the MAC-selected bell is used).
+
+    Returns
+    -------
+    list of ndarray (n_channels,) or None
+        None for a peak without a neighbour (nothing to decouple) or an
+        ill-conditioned neighbourhood.
+    """
+    v = np.asarray(vectors)
+    fr = np.asarray(frequencies_hz, dtype=float)
+    if v.ndim != 2 or v.shape[0] != fr.size:
+        raise ValueError(f"vectors must be (n_peaks, n_channels) with one frequency each, got {v.shape} and {fr.shape}")
+    m, n_ch = v.shape
+    out: list[np.ndarray | None] = []
+    for j in range(m):
+        near = np.nonzero(np.abs(fr - fr[j]) <= reach * fr[j])[0]
+        if near.size > n_ch:
+            near = near[np.argsort(np.abs(fr[near] - fr[j]), kind="stable")[:n_ch]]
+        if near.size < 2:
+            out.append(None)
+            continue
+        u = v[near].T / np.linalg.norm(v[near], axis=1)[None, :]
+        sv = np.linalg.svd(u, compute_uv=False)
+        if not sv[-1] > 0 or sv[0] / sv[-1] > max_condition:
+            out.append(None)
+            continue
+        pinv = np.linalg.pinv(u)
+        out.append(np.conj(pinv[int(np.nonzero(near == j)[0][0])]))
+    return out

@@ -18,7 +18,7 @@ from scipy.signal import find_peaks
 from ._blas import single_thread_blas
 from .spectral import SpectralMatrix
 
-__all__ = ["SingularSpectra", "Peak", "singular_spectra", "pick_peaks", "manual_peaks", "vector_mac", "sdof_bell"]
+__all__ = ["SingularSpectra", "Peak", "singular_spectra", "pick_peaks", "branch_power", "manual_peaks", "vector_mac", "sdof_bell"]
 
 
 @dataclass(frozen=True)
@@ -198,11 +198,13 @@ def sdof_bell(
     mac_threshold: float = 0.8,
     bandwidth: float = 0.1,
     first_index: int = 0,
+    n_values: int = 2,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Contiguous lines around ``line`` whose singular vector matches ``vector``.
 
-    At each line the first or second singular vector, whichever has the
-    larger MAC with ``vector``, is taken; the walk away from ``line`` stops at
+    At each line the singular vector among the first ``n_values`` with the
+    larger MAC with ``vector`` is taken (in a cluster of overlapping modes a
+    mode's branch moves from one singular value to the next across its bell); the walk away from ``line`` stops at
     the first line where that MAC is below ``mac_threshold`` or outside
     ``+-bandwidth`` (relative) of the frequency of ``line``.
 
@@ -210,28 +212,44 @@ def sdof_bell(
     -------
     lines : ndarray of int, sorted
     which : ndarray of int
-        Singular index (0 or 1) used at each line.
+        Singular index (0 .. n_values - 1) used at each line.
     """
     f = spectra.frequencies_hz
     vecs = spectra.vectors
     n_f, n_ch = spectra.values.shape
-    k_max = min(2, n_ch)
+    k_max = max(1, min(int(n_values), n_ch))
     f0 = f[line]
-    lo, hi = f0 * (1 - bandwidth), f0 * (1 + bandwidth)
-    lines = [line]
-    which = [first_index]
-    for direction in (-1, 1):
-        i = line + direction
-        while 0 <= i < n_f and lo <= f[i] <= hi:
-            macs = vector_mac(vector[None, :], vecs[i, :, :k_max].T)
-            k = int(np.argmax(macs))
-            if macs[k] < mac_threshold:
-                break
-            lines.append(i)
-            which.append(k)
-            i += direction
-    order = np.argsort(lines)
-    return np.asarray(lines)[order], np.asarray(which)[order]
+    i_lo = int(np.searchsorted(f, f0 * (1 - bandwidth)))
+    i_hi = int(np.searchsorted(f, f0 * (1 + bandwidth), side="right"))
+    i_lo, i_hi = min(i_lo, line), max(i_hi, line + 1)
+    # MAC of every line of the range at once (unit singular vectors).
+    u = np.asarray(vector)
+    un = np.real(np.vdot(u, u))
+    proj = np.abs(np.einsum("fck,c->fk", np.conj(vecs[i_lo:i_hi, :, :k_max]), u)) ** 2
+    macs = proj / un if un > 0 else np.zeros_like(proj)
+    best = np.argmax(macs, axis=1)
+    ok = macs[np.arange(best.size), best] >= mac_threshold
+    c = line - i_lo
+    ok[c] = True
+    bad_left = np.nonzero(~ok[:c])[0]
+    start = int(bad_left[-1]) + 1 if bad_left.size else 0
+    bad_right = np.nonzero(~ok[c + 1 :])[0]
+    stop = c + 1 + int(bad_right[0]) if bad_right.size else ok.size
+    which = best[start:stop].copy()
+    which[c - start] = first_index
+    return np.arange(i_lo + start, i_lo + stop), which
+
+
+def branch_power(spectra: SingularSpectra, lines: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """Power of the shape ``vector`` at ``lines``: ``u^H G u`` for unit ``u`` (unit^2/Hz).
+
+    ``G = sum_k s_k v_k v_k^H``, so ``u^H G u = sum_k s_k |v_k^H u|^2``: the
+    enhanced (FSDD-like) spectrum of one shape, continuous across the
+    singular values whatever their order.
+    """
+    u = vector / np.linalg.norm(vector)
+    proj = np.abs(np.einsum("fck,c->fk", np.conj(spectra.vectors[lines]), u)) ** 2
+    return np.sum(spectra.values[lines] * proj, axis=1)
 
 
 def pick_peaks(
@@ -244,22 +262,36 @@ def pick_peaks(
     min_second_ratio: float | None = None,
     distinct_mac: float = 0.8,
     max_peaks: int | None = None,
+    n_values: int = 4,
+    branch_tolerance_db: float = 0.5,
+    max_condition: float = 30.0,
 ) -> list[Peak]:
-    """Automatic peak picking on the first two singular spectra.
+    """Automatic peak picking on the first ``n_values`` singular spectra.
 
-    Candidates are the local maxima of the first and second singular values.
+    Candidates are the local maxima of the first ``n_values`` singular values.
     Each candidate is followed along its *modal branch*: the lines around it
-    whose first or second singular vector (the better match) keeps a MAC of
-    at least ``mac_threshold`` with the candidate's vector (a resonance keeps
-    one shape over its bell, a noise bump does not, and when two closely
-    spaced modes cross, the branch follows each mode from one singular value
-    to the other). A candidate is a peak when it is the maximum of its
-    branch, the branch extends on both sides, and the branch prominence
-    (peak minus the higher of the two branch minima, in dB) is at least
-    ``prominence_db``. Candidates on the second singular value must exceed
-    ``min_second_ratio`` times the first (the statistical floor of a rank-one
-    estimate). A candidate whose shape matches an already accepted peak
+    where one of the first ``n_values`` singular vectors (the best match)
+    keeps a MAC of at least ``mac_threshold`` with the candidate's vector (a
+    resonance keeps one shape over its bell, a noise bump does not; in a
+    cluster of overlapping, well-damped modes each mode's branch moves from
+    one singular value to another across its bell, so the first two singular
+    values are not enough). The branch must extend on both sides of the
+    candidate. A candidate whose shape matches an already accepted peak
     (MAC >= ``distinct_mac``) inside that peak's branch is the same mode.
+
+    The height of a candidate is then measured on the power of its shape,
+    ``w^H G w`` (:func:`branch_power`), not on a singular value: where two
+    modes of equal power cross, their singular vectors mix and the tracked
+    singular value stays high, the power of one shape does not. ``w`` passes
+    the candidate's shape and nulls the shapes of the (stronger) peaks
+    already accepted within ``+-bandwidth`` (candidates are taken in
+    decreasing order): a spurious mixture of their shapes keeps no bell of
+    its own and is rejected. The candidate must be the maximum of that power
+    over its branch (within ``branch_tolerance_db``) and its topographic
+    prominence within ``+-bandwidth`` (peak minus the higher of the two
+    minima before the power rises above the peak) at least ``prominence_db``.
+    Candidates on singular value ``k > 0`` must exceed ``min_second_ratio``
+    times the first (the statistical floor of a rank-one estimate).
 
     Parameters
     ----------
@@ -279,6 +311,14 @@ def pick_peaks(
         Shapes with MAC below this are distinct modes.
     max_peaks : int, optional
         Keep the most prominent ones only.
+    n_values : int
+        Singular values searched and tracked (capped at the number of channels).
+    branch_tolerance_db : float
+        A candidate more than this below the top of its branch is a shoulder.
+    max_condition : float
+        Largest condition number of the candidate's shape with the accepted
+        peaks' shapes within ``+-bandwidth`` (above it the candidate is a
+        combination of them and is rejected).
 
     Returns
     -------
@@ -290,6 +330,7 @@ def pick_peaks(
     n_f, n_ch = vals.shape
     if n_f < 3:
         raise ValueError(f"peak picking needs at least 3 frequency lines, got {n_f}")
+    n_k = max(1, min(int(n_values), n_ch))
     k_seg = max(spectra.n_segments, 1)
     if prominence_db is None:
         prominence_db = max(3.0, 5 * 4.34 / np.sqrt(k_seg))
@@ -300,14 +341,15 @@ def pick_peaks(
     top = np.max(vals[:, 0])
     if not top > 0:
         return []
-    db = 10 * np.log10(np.maximum(vals, top * 1e-30))
+    floor = top * 1e-30
+    db = 10 * np.log10(np.maximum(vals, floor))
     cands = []
-    for k in range(min(2, n_ch)):
+    for k in range(n_k):
         idx, _ = find_peaks(db[:, k], prominence=0.3)
         for i in idx:
             if not inband[i]:
                 continue
-            if k == 1 and vals[i, 1] < min_second_ratio * vals[i, 0]:
+            if k >= 1 and vals[i, k] < min_second_ratio * vals[i, 0]:
                 continue
             cands.append((db[i, k], int(i), k))
     cands.sort(reverse=True)
@@ -315,30 +357,63 @@ def pick_peaks(
     branches: list[np.ndarray] = []
     for value_db, i, k in cands:
         u = spectra.vectors[i, :, k]
-        lines, which = sdof_bell(spectra, i, u, mac_threshold=mac_threshold, bandwidth=bandwidth, first_index=k)
+        lines, which = sdof_bell(spectra, i, u, mac_threshold=mac_threshold, bandwidth=bandwidth, first_index=k,
+                                 n_values=n_k)
         if lines[0] == i or lines[-1] == i:
             continue  # shape not stable on both sides
-        bv = db[lines, which]
-        pos = int(np.nonzero(lines == i)[0][0])
-        if np.max(bv) > value_db + 1e-9:
-            continue  # a shoulder of a larger peak of the same shape
-        # The base on each side includes the first line past the branch, where
-        # another shape takes over (a line split over two bins has a short branch).
-        left = np.min(bv[:pos])
-        if lines[0] > 0:
-            left = min(left, db[lines[0] - 1, 0])
-        right = np.min(bv[pos + 1 :])
-        if lines[-1] < n_f - 1:
-            right = min(right, db[lines[-1] + 1, 0])
-        prom = value_db - max(left, right)
-        if prom < prominence_db:
-            continue
+        # The power of the candidate's shape (u^H G u) over +-bandwidth: in a
+        # cluster the tracked singular value stays high where two modes of
+        # equal power cross (their singular vectors mix), the power of one
+        # shape does not. Topographic prominence of that curve.
         same = False
         for p, br in zip(peaks, branches):
             if (br[0] <= i <= br[-1] or lines[0] <= p.line <= lines[-1]) and vector_mac(u, p.vector) >= distinct_mac:
                 same = True
                 break
         if same:
+            continue
+        # Deflation: the candidate's power is measured through a filter that
+        # passes its shape and nulls the stronger peaks already accepted
+        # nearby; a mixture of their shapes (a spurious peak where two modes
+        # cross) has nothing left, a distinct mode keeps its own bell.
+        w = u
+        near = [p.vector for p in peaks if abs(p.frequency_hz - f[i]) <= bandwidth * f[i]]
+        if near:
+            um = np.column_stack([u] + near)
+            um = um / np.linalg.norm(um, axis=0)[None, :]
+            sv = np.linalg.svd(um, compute_uv=False)
+            if not sv[-1] > 0 or sv[0] / sv[-1] > max_condition:
+                continue  # (nearly) a combination of accepted shapes
+            w = np.conj(np.linalg.pinv(um)[0])
+        w_lo = int(np.searchsorted(f, f[i] * (1 - bandwidth)))
+        w_hi = int(np.searchsorted(f, f[i] * (1 + bandwidth), side="right")) - 1
+        pw_c = 10 * np.log10(max(float(branch_power(spectra, np.array([i]), w)[0]), floor))
+        pw_b = 10 * np.log10(np.maximum(branch_power(spectra, lines, w), floor))
+        top_b = float(np.max(pw_b))
+        if top_b > pw_c + branch_tolerance_db:
+            continue  # a shoulder of a larger peak of the same shape
+        ref = max(pw_c, top_b)
+        # Walk outwards in chunks (most candidates are noise and stop early).
+        sides = []
+        for step, end in ((-1, w_lo), (1, w_hi)):
+            low = pw_c
+            j0 = i + step
+            while (j0 - end) * step <= 0:
+                j1 = j0 + step * 31
+                j1 = max(j1, end) if step < 0 else min(j1, end)
+                seg = np.arange(j0, j1 + step, step)
+                pwj = 10 * np.log10(np.maximum(branch_power(spectra, seg, w), floor))
+                over = np.nonzero(pwj > ref)[0]
+                if over.size:
+                    if over[0] > 0:
+                        low = min(low, float(np.min(pwj[: over[0]])))
+                    break
+                low = min(low, float(np.min(pwj)))
+                j0 = j1 + step
+            sides.append(low)
+        left, right = sides
+        prom = pw_c - max(left, right)
+        if prom < prominence_db:
             continue
         nm = _neighbour_mac(spectra.vectors, i, k)
         peaks.append(Peak(float(f[i]), i, k, float(vals[i, k]), float(prom), nm, u.copy()))

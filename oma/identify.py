@@ -30,17 +30,26 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .efdd import EfddResult, efdd
+from .efdd import EfddResult, efdd, modal_filters
 from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
 from .modes import Mode, ModeSet, modal_phase_collinearity, normalise_shape
 from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
 from .transits import detect_transits
 
-__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES"]
+__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS"]
 
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
+
+#: Transit detection of :func:`identify_modes`: short windows locate the onset
+#: and follow the ring-down (the event lasts while the level is above
+#: ``release`` times the ambient one); 0.5 s before the onset (one window) and,
+#: after the level is back, 2 s = 3 time constants 3 / (zeta w) of a 5 Hz, 5 %
+#: mode (the lowest, most damped roller-battery mode of the paper) for the
+#: residual ring-down. The 2 s windows and 2 s margins on both sides of
+#: :func:`oma.transits.detect_transits` kept ~10 s per 2.3-s transit.
+TRANSIT_DEFAULTS: dict[str, float] = {"window_s": 0.5, "margin_s": 0.5, "post_margin_s": 2.0}
 
 
 @dataclass(frozen=True)
@@ -112,8 +121,10 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
     if S.block_matrices is None:
         return float("nan"), float("nan"), 0
     f = sp.frequencies_hz
-    lo = int(np.searchsorted(f, peak.frequency_hz * 0.85))
-    hi = int(np.searchsorted(f, peak.frequency_hz * 1.15)) + 1
+    # The decoupled bell may span up to +-30 % (adaptive EFDD range).
+    reach = 0.32 if kw.get("filter_vector") is not None else 0.15
+    lo = int(np.searchsorted(f, peak.frequency_hz * (1 - reach)))
+    hi = int(np.searchsorted(f, peak.frequency_hz * (1 + reach))) + 1
     lo = max(0, min(lo, peak.line - 2))
     hi = min(f.size, max(hi, peak.line + 3))
     fr, zr = [], []
@@ -128,7 +139,7 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
             segment_length=sp.segment_length, window=sp.window, n_segments=int(S.block_segments[b]),
         )
         i = peak.line - lo
-        kmax = min(2, bs.values.shape[1])
+        kmax = min(4, bs.values.shape[1])
         macs = vector_mac(peak.vector[None, :], bs.vectors[i, :, :kmax].T)
         k = int(np.argmax(macs))
         bp = replace(peak, line=i, singular_index=k, value=float(bs.values[i, k]), vector=bs.vectors[i, :, k].copy())
@@ -182,6 +193,8 @@ def identify_modes(
     speed_tolerance: float = 0.01,
     transit_options: dict[str, Any] | None = None,
     precision: str = "single",
+    decouple: bool = True,
+    min_mpc: float = 0.8,
 ) -> IdentificationResult:
     """Identify the modes of an ambient record by FDD/EFDD, separating forcing lines.
 
@@ -221,7 +234,17 @@ def identify_modes(
     speed_tolerance : float
         Relative tolerance of a match with a speed line.
     transit_options : dict, optional
-        Keywords for :func:`oma.transits.detect_transits`.
+        Keywords for :func:`oma.transits.detect_transits`, over
+        :data:`TRANSIT_DEFAULTS` (0.5 s windows, 0.5 s before, 2 s after).
+    decouple : bool
+        Decouple each mode's EFDD bell from its neighbours with a modal filter
+        (:func:`oma.efdd.modal_filters`; default True).
+    min_mpc : float
+        Automatic picks whose shape has a modal phase collinearity below this
+        are not reported (noise-floor bumps have random complex vectors).
+        Automatic picks whose EFDD finds no decay are not reported either, and
+        those whose damping is below 5 % of one line (``0.05 df / f``) are
+        forcing lines.
 
     Returns
     -------
@@ -255,7 +278,7 @@ def identify_modes(
     warnings: list[str] = []
     transits: list[tuple[int, int]] = []
     if exclude_transits:
-        transits = detect_transits(data, fs, **(transit_options or {}))
+        transits = detect_transits(data, fs, **{**TRANSIT_DEFAULTS, **(transit_options or {})})
     excl = list(transits) + [tuple(map(int, e)) for e in (exclude or [])]
 
     def run_pass(qq: int, nseg: int, lines_band: tuple[float, float] | None, nb: int) -> SpectralMatrix:
@@ -347,6 +370,7 @@ def identify_modes(
     all_peaks: list[Peak] = []
     forcing: list[ForcingLine] = []
     found: list[tuple[Mode, EfddResult, Peak]] = []
+    pending: list[tuple[SpectralMatrix, SingularSpectra, str, Peak, float, Any]] = []
     for S, sp, (plo, phi), label in passes:
         if plo >= phi:
             continue
@@ -370,32 +394,76 @@ def identify_modes(
             if frequencies is None and np.isfinite(sk) and sk < thr:
                 forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"spectral kurtosis {sk:.2f} < {thr:.2f} (sinusoidal)", sk))
                 continue
-            r = efdd(sp, p, **efdd_kw)
-            if frequencies is None and not r.ok and np.isfinite(sk) and sk < -0.3:
-                forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"line narrower than the resolution (no SDOF decay) and spectral kurtosis {sk:.2f}", sk))
+            pending.append((S, sp, label, p, sk, m))
+    # Modal filters over every picked peak (modes and forcing lines, all
+    # passes: a shape is a shape at any resolution), so each mode's EFDD bell
+    # is decoupled from its overlapping neighbours.
+    filters: list = [None] * len(pending)
+    if decouple and pending:
+        vecs = np.array([q[3].vector for q in pending] + [q.vector for q in all_peaks if not any(q is t[3] for t in pending)])
+        frs = np.array([q[3].frequency_hz for q in pending] + [q.frequency_hz for q in all_peaks if not any(q is t[3] for t in pending)])
+        filters = modal_filters(vecs, frs)
+        # One refinement: G(f_j) w_j = sum_i phi_i g_i (phi_i^H w_j) ~ phi_j g_j,
+        # the shape of mode j free of its neighbours (the singular vector at a
+        # peak is a mixture when the neighbours' shapes are not orthogonal).
+        for j, (S, sp, label, p, sk, _m) in enumerate(pending):
+            if filters[j] is None:
                 continue
-            if not r.ok:
-                warnings.append(f"EFDD failed at {p.frequency_hz:.4f} Hz: {r.message}")
-            f_std, z_std, _ = _block_estimates(S, sp, p, efdd_kw)
-            try:
-                shape = normalise_shape(r.shape)
-                mpc = modal_phase_collinearity(r.shape)
-            except ValueError:
-                shape = np.full(n_ch, np.nan)
-                mpc = float("nan")
-            tag = ("sv1" if p.singular_index == 0 else "sv2") + (f" {label}" if label else "")
-            mode = Mode(
-                frequency_hz=float(r.frequency_hz if r.ok else p.frequency_hz),
-                damping_ratio=float(r.damping_ratio),
-                shape=shape,
-                frequency_std_hz=f_std,
-                damping_std=z_std,
-                mpc=mpc,
-                frequency_method="efdd" if r.ok else "fdd-peak",
-                damping_method="efdd",
-                label=tag,
-            )
-            found.append((mode, r, p))
+            ln = np.arange(max(0, p.line - 1), min(sp.values.shape[0], p.line + 2))
+            g = np.einsum("fck,fk,fdk,d->c", sp.vectors[ln], sp.values[ln], np.conj(sp.vectors[ln]), filters[j])
+            if np.linalg.norm(g) > 0:
+                vecs[j] = g / np.linalg.norm(g)
+        filters = modal_filters(vecs, frs)[: len(pending)]
+    for (S, sp, label, p, sk, m), w_f in zip(pending, filters):
+        r = efdd(sp, p, filter_vector=w_f, **efdd_kw)
+        if not r.ok and w_f is not None:
+            # e.g. a bell of a few coarse lines: the MAC-selected FDD bell.
+            w_f = None
+            r = efdd(sp, p, **efdd_kw)
+        # A sinusoid's correlation only decays by the (corrected) lag window:
+        # its "damping" is far below what one line can resolve. A structural
+        # mode that narrow could not be measured at this resolution anyway.
+        z_floor = 0.05 * sp.resolution_hz / p.frequency_hz
+        if frequencies is None and r.ok and r.damping_ratio < z_floor:
+            src, order = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
+            forcing.append(ForcingLine(p.frequency_hz, src, order, f"EFDD damping {100 * r.damping_ratio:.3f} % below "
+                                       f"{100 * z_floor:.3f} % (a line narrower than the resolution); spectral kurtosis {sk:.2f}", sk))
+            continue
+        if frequencies is None and not r.ok and np.isfinite(sk) and sk < -0.3:
+            forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"line narrower than the resolution (no SDOF decay) and spectral kurtosis {sk:.2f}", sk))
+            continue
+        if not r.ok and frequencies is None:
+            # A resonance has a decaying correlation; a peak without one is a
+            # statistical bump of the estimate (or a fault), not a mode.
+            warnings.append(f"peak at {p.frequency_hz:.4f} Hz not reported as a mode: EFDD found no SDOF decay ({r.message})")
+            continue
+        if not r.ok:
+            warnings.append(f"EFDD failed at {p.frequency_hz:.4f} Hz: {r.message}")
+        f_std, z_std, _ = _block_estimates(S, sp, p, dict(efdd_kw, filter_vector=w_f))
+        try:
+            shape = normalise_shape(r.shape)
+            mpc = modal_phase_collinearity(r.shape)
+        except ValueError:
+            shape = np.full(n_ch, np.nan)
+            mpc = float("nan")
+        if frequencies is None and n_ch > 1 and np.isfinite(mpc) and mpc < min_mpc:
+            # A lightly damped structure has (nearly) real normal modes; a
+            # bump of the noise floor has a random complex vector.
+            warnings.append(f"peak at {p.frequency_hz:.4f} Hz not reported as a mode: MPC {mpc:.2f} < {min_mpc:.2f}")
+            continue
+        tag = f"sv{p.singular_index + 1}" + (f" {label}" if label else "")
+        mode = Mode(
+            frequency_hz=float(r.frequency_hz if r.ok else p.frequency_hz),
+            damping_ratio=float(r.damping_ratio),
+            shape=shape,
+            frequency_std_hz=f_std,
+            damping_std=z_std,
+            mpc=mpc,
+            frequency_method="efdd" if r.ok else "fdd-peak",
+            damping_method="efdd",
+            label=tag,
+        )
+        found.append((mode, r, p))
     if frequencies is not None:
         lo_all = min(pp[2][0] for pp in passes)
         missing = [fr for fr in frequencies if not (lo_all <= fr <= hi_b)]

@@ -49,6 +49,7 @@ def detect_transits(
     threshold: float = 5.0,
     release: float = 1.5,
     margin_s: float = 2.0,
+    post_margin_s: float | None = None,
 ) -> list[tuple[int, int]]:
     """Sample intervals ``[start, stop)`` of transit-like events.
 
@@ -67,7 +68,12 @@ def detect_transits(
     release : float
         Extend the event while the ratio stays above ``release``.
     margin_s : float
-        Padding added on each side (s).
+        Padding added before each event (s), and after it when
+        ``post_margin_s`` is None.
+    post_margin_s : float, optional
+        Padding after each event (s): the residual ring-down once the window
+        ratio is below ``release``, e.g. 3 time constants ``3 / (zeta w)`` of
+        the lowest mode (about 2 s at 5 Hz and 5 %).
 
     Returns
     -------
@@ -100,11 +106,12 @@ def detect_transits(
     stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
     w = int(round(window_s * sample_rate_hz))
     m = int(round(margin_s * sample_rate_hz))
+    m_post = m if post_margin_s is None else int(round(post_margin_s * sample_rate_hz))
     n = np.shape(data)[-1]
     out = []
     for a, b in zip(starts, stops):
         if ev[a:b].any():
-            out.append((int(max(0, a * w - m)), int(min(n, b * w + m))))
+            out.append((int(max(0, a * w - m)), int(min(n, b * w + m_post))))
     merged: list[tuple[int, int]] = []
     for a, b in out:
         if merged and a <= merged[-1][1]:

@@ -1,0 +1,120 @@
+"""The roller-battery truth of the paper (Table 3): 8 modes, 4-5 % damping, a cluster of 4 at 13-16 Hz.
+
+The shapes are the model's at the 10 battery sensors (largest off-diagonal
+MAC 0.49 between modes 1 and 8, the rest < 0.22).
+"""
+
+import numpy as np
+import pytest
+
+from oma.efdd import efdd
+from oma.fdd import pick_peaks, singular_spectra
+from oma.identify import identify_modes
+from oma.modes import compare_modes, mac_matrix
+from oma.spectral import spectral_matrix
+from oma.synthetic import modal_response
+from oma.transits import detect_transits
+
+FS = 1000.0
+FREQS = [5.16, 8.00, 10.12, 13.23, 14.00, 15.30, 16.00, 23.92]
+ZETAS = [0.0529, 0.0388, 0.0441, 0.0467, 0.0414, 0.0375, 0.0383, 0.0217]
+
+
+#: The model's battery shapes at S01..S10 (pipelines.synthetic_dump._battery_modes, 4 decimals;
+#: copied so that the oma tests need neither model/ nor sensors/).
+SHAPES = np.array([
+    [+0.3022, +0.3960, +0.4146, +0.3398, -0.1010, -0.2412, +0.3491, +0.3772, +0.3632, -0.0023],
+    [-0.3579, -0.3760, +0.0751, +0.2581, +0.5357, +0.4459, -0.3670, +0.1666, -0.1002, +0.0043],
+    [-0.3569, -0.2718, +0.4156, +0.4505, -0.2062, -0.3012, -0.3143, +0.4330, +0.0594, +0.0048],
+    [+0.4458, -0.1185, -0.4992, +0.1657, +0.6517, -0.1770, +0.1636, -0.1667, -0.0016, +0.0006],
+    [-0.4622, +0.5493, +0.1679, -0.4857, +0.3259, +0.2893, +0.0435, -0.1589, -0.0577, +0.0105],
+    [+0.1827, -0.5216, +0.5678, -0.1934, -0.1801, +0.4883, -0.1695, +0.1872, +0.0089, -0.0009],
+    [-0.0475, +0.2681, -0.3545, +0.4771, -0.5170, +0.5310, +0.1103, +0.0613, +0.0858, +0.0100],
+    [+0.3316, +0.3228, +0.3204, +0.2981, +0.3357, +0.3016, +0.3272, +0.3093, +0.3182, +0.2944],
+])
+
+
+def _shapes() -> np.ndarray:
+    return SHAPES
+
+
+def _check(rec, res, min_found, f_tol_pct, z_tol, mac_min):
+    pairs = compare_modes(rec.truth, res.modes, max_frequency_error=0.03)
+    # No spurious mode: every reported mode pairs with a true one within 3 %.
+    assert len(pairs) == len(res.modes), (res.modes.frequencies_hz, [p.index_a for p in pairs])
+    assert len(pairs) >= min_found, res.modes.frequencies_hz
+    for p in pairs:
+        m = res.modes[p.index_b]
+        assert abs(p.frequency_error_pct) < f_tol_pct, (FREQS[p.index_a], m.frequency_hz)
+        assert abs(m.damping_ratio / ZETAS[p.index_a] - 1) < z_tol, (FREQS[p.index_a], m.damping_ratio)
+        assert p.mac >= mac_min, (FREQS[p.index_a], p.mac)
+    return pairs
+
+
+def test_shapes_like_the_model():
+    m = mac_matrix(_shapes(), _shapes())
+    off = m[~np.eye(len(FREQS), dtype=bool)]
+    assert 0.45 < m[0, 7] < 0.55 and np.sort(off)[-3] < 0.23
+
+
+@pytest.fixture(scope="module")
+def battery_20min():
+    return modal_response(FREQS, ZETAS, _shapes(), duration_s=1200, noise_ratio=0.05, seed=1)
+
+
+@pytest.mark.parametrize("seg", [8192, 16384])
+def test_roller_battery_20_min(battery_20min, seg):
+    """All 8 modes (the 13-16 Hz cluster included) at 20 minutes."""
+    res = identify_modes(battery_20min.data, FS, band=(2, 60), exclude_transits=False, segment_length=seg)
+    # Measured (seed 1): |df| <= 0.23 %, damping within 13 %, MAC >= 0.979.
+    _check(battery_20min, res, min_found=8, f_tol_pct=0.5, z_tol=0.2, mac_min=0.97)
+
+
+def test_roller_battery_5_min_short_segments():
+    """5 minutes, 4096-sample segments: most of the modes, none spurious."""
+    rec = modal_response(FREQS, ZETAS, _shapes(), duration_s=300, noise_ratio=0.05, seed=2)
+    res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=4096, n_blocks=0)
+    _check(rec, res, min_found=6, f_tol_pct=2.0, z_tol=0.5, mac_min=0.9)
+
+
+def test_decoupling_improves_the_cluster(battery_20min):
+    """The modal-filter bell beats the MAC-selected FDD bell on the overlapping modes."""
+    kw = dict(band=(2, 60), exclude_transits=False, segment_length=16384, n_blocks=0)
+    on = identify_modes(battery_20min.data, FS, **kw)
+    off = identify_modes(battery_20min.data, FS, decouple=False, **kw)
+
+    def err(res):
+        pairs = compare_modes(battery_20min.truth, res.modes, max_frequency_error=0.03)
+        return np.mean([abs(res.modes[p.index_b].damping_ratio / ZETAS[p.index_a] - 1) for p in pairs])
+
+    assert err(on) < err(off)
+
+
+def test_transit_margins_short():
+    """A 2.3-s burst every 20 s: short onset window and a ring-down post margin keep most of the record."""
+    starts = [6.0 + 20.4 * k for k in range(5)]
+    rec = modal_response(FREQS[:3], ZETAS[:3], _shapes()[:3], duration_s=110, seed=4,
+                         transits=[(s, 2.3, 30.0) for s in starts])
+    tr = detect_transits(rec.data, FS, window_s=0.5, margin_s=0.5, post_margin_s=2.0)
+    assert len(tr) == len(starts)
+    for (a, b), (ta, tb) in zip(tr, rec.transits):
+        assert a <= ta and b >= tb + 1.5 * FS  # the ring-down (1/(zeta w) ~ 0.6 s) is kept out
+    excluded = sum(b - a for a, b in tr) / rec.data.shape[1]
+    old = detect_transits(rec.data, FS)
+    excluded_old = sum(b - a for a, b in old) / rec.data.shape[1]
+    assert excluded < 0.45 and excluded < excluded_old - 0.1, (excluded, excluded_old)
+
+
+def test_frequency_of_a_five_percent_mode():
+    """The SDOF fit of the bell removes most of the zero-crossing bias of a 5 %-damped mode."""
+    rng = np.random.default_rng(0)
+    rec = modal_response([5.16], [0.0529], rng.standard_normal((1, 6)), duration_s=1200, seed=0)
+    sp = singular_spectra(spectral_matrix(rec.data, FS, segment_length=16384, band=(0, 40)))
+    p = min(pick_peaks(sp, band=(2, 30)), key=lambda p: abs(p.frequency_hz - 5.16))
+    fit = efdd(sp, p)
+    zc = efdd(sp, p, frequency_fit=False)
+    f_d = 5.16 * np.sqrt(1 - 0.0529**2)
+    assert fit.frequency_source == "sdof-fit" and zc.frequency_source == "zero-crossings"
+    assert abs(fit.frequency_hz / f_d - 1) < 0.003
+    assert abs(fit.frequency_hz / f_d - 1) < abs(zc.frequency_hz / f_d - 1)
+    assert abs(fit.damping_ratio / 0.0529 - 1) < 0.1
