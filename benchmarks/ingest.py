@@ -4,10 +4,12 @@
 
 Stages (each in a fresh subprocess, so peak RSS is per stage):
   raw      read every file's bytes (readinto a reusable buffer), twice: both passes are *warm
-           page cache* (the dump was just written / read; dropping the cache needs root)
+           page cache* (the dump was just written / read)
+  cold     with --cold (root): ``sync; echo 3 > /proc/sys/vm/drop_caches`` before a raw read and
+           before a read_dump, i.e. both from the disk (drops the page cache of the whole machine)
   crc      CRC-32 per 512-byte sector on one 64 MiB file: zlib loop, numpy table, whole-run zlib
-  read     sensors.read_dump (decode, CRC, faults, assemble int16 counts): MB/s of card bytes,
-           tracemalloc peak and ru_maxrss
+  read     sensors.read_dump (headers, CRC of every sector, block tables, faults; samples are
+           decoded later, on request): MB/s of card bytes, tracemalloc peak and ru_maxrss
   channels Dump.channels("acc", "normal") for all sensors (orientation + alignment + resampling)
   parquet  sensors.ingest.ingest_dump -> Parquet + report (optional, --parquet)
 """
@@ -74,6 +76,41 @@ def stage_raw(dump: Path) -> dict:
     return out
 
 
+def drop_caches() -> bool:
+    """Drop the page cache (root only; affects the whole machine). True if it worked."""
+    try:
+        os.sync()
+        with open("/proc/sys/vm/drop_caches", "w") as fh:
+            fh.write("3\n")
+        return True
+    except OSError:
+        return False
+
+
+def stage_cold(dump: Path, threads: int) -> dict:
+    from sensors import read_dump
+
+    files = _files(dump)
+    total = sum(f.stat().st_size for f in files)
+    out = {"bytes": total}
+    if not drop_caches():
+        return {"bytes": total, "error": "cannot drop the page cache (needs root and a writable /proc/sys/vm/drop_caches)"}
+    buf = bytearray(max(f.stat().st_size for f in files))
+    mv = memoryview(buf)
+    t = time.perf_counter()
+    for f in files:
+        with open(f, "rb", buffering=0) as fh:
+            fh.readinto(mv)
+    out["raw_cold_MB_s"] = total / (time.perf_counter() - t) / 1e6
+    drop_caches()
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        read_dump(dump, threads=threads)
+    out["read_cold_MB_s"] = total / (time.perf_counter() - t) / 1e6
+    return out
+
+
 def stage_crc(dump: Path) -> dict:
     from sensors import crc
 
@@ -110,7 +147,7 @@ def stage_read(dump: Path, trace: bool, threads: int) -> dict:
         out["tracemalloc_peak_MB"] = peak / 1e6
         out["tracemalloc_retained_MB"] = cur / 1e6
     out["ru_maxrss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
-    out["retained_counts_MB"] = sum(r.counts.nbytes for r in d.recordings.values()) / 1e6
+    out["retained_tables_MB"] = sum(r._table.nbytes for r in d.recordings.values() if r._table is not None) / 1e6
     out["largest_file_MB"] = max(f.stat().st_size for f in _files(dump)) / 1e6
     return out
 
@@ -160,6 +197,7 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=Path("/work/bench-data"))
     ap.add_argument("--regen", action="store_true", help="regenerate the dump even if present")
     ap.add_argument("--parquet", action="store_true", help="also time ingest_dump to Parquet")
+    ap.add_argument("--cold", action="store_true", help="also measure cold-cache reads (root: drops the page cache)")
     ap.add_argument("--tracemalloc", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--repeats", type=int, default=3, help="fresh-process repeats of the raw and read stages")
     ap.add_argument("--threads", type=int, default=2, help=argparse.SUPPRESS)
@@ -169,6 +207,8 @@ def main() -> None:
     if args.stage:
         fn = {"raw": lambda: stage_raw(dump), "crc": lambda: stage_crc(dump),
               "read": lambda: stage_read(dump, args.tracemalloc, args.threads), "channels": lambda: stage_channels(dump),
+              "cold": lambda: stage_cold(dump, args.threads),
+              "generate": lambda: (generate(dump, args.size_gb), {"generated": str(dump)})[1],
               "parquet": lambda: stage_parquet(dump, args.data_dir / f"out-{args.size_gb:g}GB", "float64"),
               "parquet32": lambda: stage_parquet(dump, args.data_dir / f"out-{args.size_gb:g}GB", "float32")}[args.stage]
         print(json.dumps(fn()))
@@ -176,7 +216,9 @@ def main() -> None:
     if args.regen or not (dump / "campaign.toml").exists():
         print(f"generating {dump} ...", flush=True)
         t = time.perf_counter()
-        generate(dump, args.size_gb)
+        # in a subprocess: Linux keeps ru_maxrss across fork + exec, so a big parent would inflate
+        # every stage's peak-memory figure
+        _sub("generate", args)
         print(f"  generated in {time.perf_counter() - t:.1f} s")
     total = sum(f.stat().st_size for f in _files(dump))
     print(f"dump {dump}: {len(_files(dump))} files, {total / 1e6:.1f} MB, {os.cpu_count()} CPUs")
@@ -199,7 +241,7 @@ def main() -> None:
         last = reads[th][-1]
         print(f"read_dump threads={th}: median {np.median(mb):.0f} MB/s (range {min(mb):.0f}..{max(mb):.0f}), "
               f"{np.median(pct):.0f}% of raw read (range {min(pct):.0f}..{max(pct):.0f}%); ru_maxrss "
-              f"{max(r['ru_maxrss_MB'] for r in reads[th]):.0f} MB, retained counts {last['retained_counts_MB']:.0f} MB"
+              f"{max(r['ru_maxrss_MB'] for r in reads[th]):.0f} MB, retained block tables {last['retained_tables_MB']:.0f} MB"
               )
     raw, rd = raws, reads
     tm = _sub("read", args, 2, trace=True)
@@ -210,11 +252,20 @@ def main() -> None:
     print(f"align {ch['align_s']:.2f} s, channels('acc','normal') {ch['channels_s']:.2f} s -> {ch['shape']}, "
           f"ru_maxrss {ch['ru_maxrss_MB']:.0f} MB")
     result = {"raw": raw, "crc": crc, "read": rd, "memory": tm, "channels": ch}
+    if args.cold:
+        cold = _sub("cold", args)
+        if "error" in cold:
+            print(f"cold cache: {cold['error']}")
+        else:
+            print(f"cold cache (page cache dropped before each): raw read {cold['raw_cold_MB_s']:.0f} MB/s, "
+                  f"read_dump {cold['read_cold_MB_s']:.0f} MB/s ({100 * cold['read_cold_MB_s'] / cold['raw_cold_MB_s']:.0f}% of raw)")
+        result["cold"] = cold
     if args.parquet:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
             print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, {pq_['MB_s']:.0f} MB/s of card bytes, "
-                  f"output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB")
+                  f"output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
+                  f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")
             result[st] = pq_
     print(json.dumps(result))
 

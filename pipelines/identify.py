@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -80,6 +80,14 @@ class IdentifySettings:
         Any of ``"html"``, ``"pdf"``.
     n_model_modes : int
         How many model modes to compare with.
+    max_mode_frequency_nd : float
+        Without ``band_hz``, peaks above ``f t_c`` = this are not reported as battery
+        modes (listed apart): the paper's battery modes lie in [0, 0.4], the band
+        above holds the cable's wire-pitch lines (searched all the same, so that
+        forcing lines are flagged).
+    min_mpc : float
+        Smallest modal phase collinearity of a reported mode: a proportionally
+        damped structure has nearly real shapes, a transit artefact does not.
     """
 
     band_hz: tuple[float, float] | None = None
@@ -90,6 +98,8 @@ class IdentifySettings:
     align: bool = True
     report_formats: tuple[str, ...] = REPORT_FORMATS
     n_model_modes: int = 12
+    max_mode_frequency_nd: float = 0.45
+    min_mpc: float = 0.9
 
     def __post_init__(self) -> None:
         bad = [f for f in self.report_formats if f not in REPORT_FORMATS]
@@ -151,6 +161,9 @@ class IdentifyOutcome:
     faults : tuple of Fault
     timings_s : dict
         Wall time of each step (s).
+    warnings : tuple of str
+    above_band : tuple of Mode
+        Peaks identified above the battery mode band (not in ``battery.modes``).
     """
 
     dump: Dump
@@ -164,6 +177,7 @@ class IdentifyOutcome:
     faults: tuple[Fault, ...]
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    above_band: tuple[Mode, ...] = ()
 
     @property
     def time_scale_s(self) -> float:
@@ -180,17 +194,18 @@ def battery_inclination_deg(params: ModelParameters, direction: str) -> float:
     return math.degrees(-phi if direction == "uphill" else phi)
 
 
-def auto_segment_length(n_samples: int, sample_rate_hz: float, *, n_transit_gaps: int = 0) -> int:
+def auto_segment_length(n_samples: int, sample_rate_hz: float, *, transit_period_s: float | None = None) -> int:
     """A Welch segment length (power of two, samples) suited to the record.
 
     Aims at >= 40 averages over the record (fewer lines but a stable spectral
-    matrix on short records), at most 16384 samples (0.06 Hz at 1 kHz); when
-    transits cut the record into windows, three segments must fit in each
-    window between two transits (a segment touching a transit is excluded).
+    matrix on short records), at most 16384 samples (0.06 Hz at 1 kHz). When
+    cabins pass every ``transit_period_s`` seconds, a segment is at most 0.45
+    of that period, so that two half-overlapping segments fit between two
+    transits once the transit and its ring-down are left out.
     """
     target = n_samples / 40
-    if n_transit_gaps > 0:
-        target = min(target, n_samples / (n_transit_gaps + 1) / 3)
+    if transit_period_s:
+        target = min(target, 0.45 * transit_period_s * sample_rate_hz)
     seg = 2 ** int(max(8, math.floor(math.log2(max(target, 256)))))
     return int(min(seg, 16384, 2 ** int(math.log2(max(n_samples, 512)))))
 
@@ -212,8 +227,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     acq = dump.manifest.acquisition
     L = dump.manifest.scales.length_m
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
-    n_gaps = int(mc.n_samples / fs / period_s) if period_s else 0
-    seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, n_transit_gaps=n_gaps)
+    seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=period_s)
     progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
     kwargs = dict(
         valid=mc.valid,
@@ -226,6 +240,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         roller_spacing_m=2 * params.d_A * L,
         wire_pitch_m=params.L_per * L,
         segment_length=seg,
+        min_mpc=settings.min_mpc,
     )
     # the decimated low-frequency pass needs long segments between transits: only on long records
     if mc.n_samples < 16 * 4 * seg:
@@ -234,7 +249,17 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         result = identify_modes(mc.data, fs, **kwargs)
     except ValueError as exc:
         raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
-    return result, names
+    above: tuple[Mode, ...] = ()
+    if settings.band_hz is None:
+        f_max = settings.max_mode_frequency_nd / dump.manifest.scales.time_s
+        keep = [i for i, m in enumerate(result.modes) if m.frequency_hz <= f_max]
+        above = tuple(m for i, m in enumerate(result.modes) if i not in keep)
+        if above:
+            result = replace(result, modes=ModeSet(tuple(result.modes[i] for i in keep), result.modes.points,
+                                                   result.modes.source),
+                             efdd=tuple(result.efdd[i] for i in keep) if len(result.efdd) == len(result.modes)
+                             else result.efdd)
+    return result, names, above
 
 
 def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[str], None]) -> CabinResult:
@@ -319,7 +344,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["read"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    battery, names = _identify_battery(dump, params, settings, progress)
+    battery, names, above = _identify_battery(dump, params, settings, progress)
     timings["identify_battery"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -335,7 +360,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     comparison = comparison_table(battery.modes, model_modes, manifest.scales.time_s)
     timings["model"] = time.perf_counter() - t1
     return IdentifyOutcome(dump, settings, params, battery, names, cabin, model_modes, comparison,
-                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings))
+                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above)
 
 
 def _forcing_frame(outcome: IdentifyOutcome) -> pd.DataFrame:
@@ -380,6 +405,7 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
         "cabin": {"method": outcome.cabin.method, "modes_hz": [m.frequency_hz for m in outcome.cabin.modes],
                   "damping": [m.damping_ratio for m in outcome.cabin.modes], "note": outcome.cabin.note},
         "forcing_hz": [f.frequency_hz for f in outcome.battery.forcing],
+        "above_mode_band_hz": [m.frequency_hz for m in outcome.above_band],
         "transits": [list(t) for t in outcome.battery.transits],
         "used_fraction": outcome.battery.used_fraction,
         "n_segments_used": outcome.battery.n_segments_used,

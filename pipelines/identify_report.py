@@ -123,6 +123,12 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
                                                                 "from independent blocks of the record)")
     else:
         rep.add_text("No battery mode was identified.", warning=True)
+    if outcome.above_band:
+        f_max = outcome.settings.max_mode_frequency_nd / tc
+        rep.add_text(f"{len(outcome.above_band)} peak(s) above the battery mode band (f t_c > "
+                     f"{outcome.settings.max_mode_frequency_nd:g}, {f_max:.1f} Hz) are not reported as battery modes: "
+                     + ", ".join(f"{m.frequency_hz:.2f} Hz ({100 * m.damping_ratio:.2f} %)" for m in outcome.above_band)
+                     + ". Give --band to search another band.")
     if bat.forcing:
         rep.add_table(pd.DataFrame([{"f [Hz]": f.frequency_hz, "source": f.source, "order": f.order,
                                      "evidence": f.evidence} for f in bat.forcing]),

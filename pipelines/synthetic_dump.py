@@ -299,6 +299,9 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
             if p.body == "tower":
                 dyn[p.id][0] += 0.1 * c_row
 
+    # sensor noise is set against the ambient level, before the transits: a transit must not raise the noise floor
+    ambient_rms = {p.id: float(np.sqrt(np.mean(dyn[p.id][0] ** 2))) for p in placements}
+
     transit_starts: list[float] = []
     crossing_s = float("nan")
     if s.transits and s.kind == "operational" and battery:
@@ -317,9 +320,11 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     if cabin_ids:
         _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig)
 
-    # sensor noise on every component, relative to the structural RMS of the normal channel
+    # sensor noise on every component, relative to the ambient RMS of the normal channel
     for p in placements:
-        ref = np.sqrt(np.mean(dyn[p.id][0] ** 2)) or s.ambient_rms_m_s2
+        # the cabin's own motion is added after the transits and carries none of them
+        ref = float(np.sqrt(np.mean(dyn[p.id][0] ** 2))) if p.body == "cabin" else ambient_rms[p.id]
+        ref = ref or s.ambient_rms_m_s2
         dyn[p.id] += rng.normal(scale=s.noise_ratio * ref, size=dyn[p.id].shape)
         gyro[p.id] += rng.normal(scale=2e-4, size=gyro[p.id].shape)
 

@@ -18,7 +18,7 @@ from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, Manif
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
-from sensors.reader import Recording, read_card
+from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
 #: orientation uses at least this many samples of a record (every k-th sample of long records)
 ORIENTATION_SAMPLES = 500_000
@@ -186,8 +186,7 @@ class Dump:
         seconds -- by default a whole number of cabin periods (``cabin_spacing_m / cable_speed_m_s``
         of the manifest, at least 8 s) for operational acquisitions, so that every block holds the
         same mixture of transits and ambient; 8 s otherwise.  Each logger is estimated with every
-        segment and, as a second try, with loud segments (transits) left out; the accepted estimate
-        with the smaller standard error is kept.  With ``hub`` every logger is also estimated against
+        segment and, if that is refused, with loud segments (transits) left out.  With ``hub`` every logger is also estimated against
         the logger best seen by the reference and its rate composed through it when that has the
         smaller combined standard error (``estimates[id].via``).  ``method="xcorr"``: the older windowed
         cross-correlation of |a| (:func:`sensors.alignment.estimate_drift`), for broadband excitation.
@@ -229,9 +228,11 @@ class Dump:
             # every segment, then loud segments (transits) left out: the accepted one with the smaller error
             kw = dict(first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
                       sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std)
-            tries = [estimate_drift_spectral(xa, xb, **kw), estimate_drift_spectral(xa, xb, gate=2.0, **kw)]
-            ok = [t for t in tries if t.accepted]
-            return min(ok, key=lambda t: t.ppm_std) if ok else tries[0]
+            first = estimate_drift_spectral(xa, xb, **kw)
+            if first.accepted:
+                return first
+            second = estimate_drift_spectral(xa, xb, gate=2.0, **kw)
+            return second if second.accepted else first
 
         for s in self.sensor_ids:
             if s == ref:
@@ -258,6 +259,8 @@ class Dump:
                 for s in list(est):
                     if s == h or not self.recordings[s].n_valid:
                         continue
+                    if est[s].accepted and est[s].ppm_std <= 2 * eh.ppm_std:
+                        continue  # routing cannot do much better
                     ek = spectral(h, x_h, s, self._normal_acc(s))
                     if not ek.accepted:
                         continue
@@ -297,9 +300,16 @@ class Dump:
         """(1, n) body-frame normal acceleration (m/s^2) on the logger's own index, NaN where missing."""
         r = self.recordings[sensor_id]
         o = self.orientation(sensor_id)
-        out = np.empty((1, r.n_samples))
-        _convert_rows(r, 0, o.rotation[[0]], out)
-        out[:, ~r.valid] = np.nan
+        out = np.empty((1, r.n_samples), dtype=np.float32)  # float32 halves the memory of long records
+        buf = np.empty((1, min(CHUNK_SAMPLES, r.n_samples)))
+        for c0 in range(0, r.n_samples, CHUNK_SAMPLES):
+            c1 = min(r.n_samples, c0 + CHUNK_SAMPLES)
+            counts, valid, _, _ = r.decode(c0, c1)
+            b = buf[:, : c1 - c0]
+            _convert_rows(r, 0, o.rotation[[0]], b, counts, c0)
+            b[:, ~valid] = np.nan
+            out[:, c0:c1] = b
+        r.release()
         return out
 
     @property
@@ -314,11 +324,10 @@ class Dump:
         for s in ids:
             r = self.recordings[s]
             d = self.alignment.ppm.get(s, 0.0) * 1e-6 if align else 0.0
-            v = np.flatnonzero(r.valid)
-            if v.size == 0:
+            if r.n_valid == 0:
                 continue
-            los.append(int(np.ceil((r.first_sample + v[0]) / (1 + d))))
-            his.append(int(np.floor((r.first_sample + v[-1]) / (1 + d))))
+            los.append(int(np.ceil((r.first_sample + r.first_valid) / (1 + d))))
+            his.append(int(np.floor((r.first_sample + r.last_valid) / (1 + d))))
         if not los:
             return 0, 0
         lo, hi = (min(los), max(his)) if span == "union" else (max(los), min(his))
@@ -334,7 +343,7 @@ class Dump:
 
     def body_signals(self, sensor_id: int, *, align: bool = True, first_sample: Optional[int] = None,
                      n_samples: Optional[int] = None, quantities: Sequence[str] = QUANTITIES,
-                     components: Sequence[str] = COMPONENTS) -> dict[str, np.ndarray]:
+                     components: Sequence[str] = COMPONENTS, chunk_samples: int = CHUNK_SAMPLES) -> dict[str, np.ndarray]:
         """One logger's signals in its body frame, on the reference time base.
 
         Parameters
@@ -344,6 +353,7 @@ class Dump:
         first_sample, n_samples : reference sample range (default: the logger's own span).
         quantities : subset of ("acc", "gyro", "temperature") to compute.
         components : body components (rows of ``acc`` / ``gyro``), subset of (normal, along, lateral).
+        chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding).
 
         Returns
         -------
@@ -365,15 +375,33 @@ class Dump:
             k = None if q == "temperature" else len(ci)
             layout[q] = (n_rows, k)
             n_rows += 1 if k is None else k
-        stack = np.empty((n_rows, r.n_samples))
-        for q, (i, k) in layout.items():
-            if k is None:
-                _convert_rows(r, 6, None, stack[i : i + 1])
-            else:
-                _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k])
-        # saturation flags follow the interpolation: set if either neighbour is flagged
-        y, ok, acc_sat, gyro_sat = resample_linear(stack, r.first_sample, d, first_sample, n_samples, valid=r.valid,
-                                                   extra=(r.acc_saturated, r.gyro_saturated))
+        y = np.empty((n_rows, n_samples))
+        ok = np.zeros(n_samples, dtype=bool)
+        acc_sat = np.zeros(n_samples, dtype=bool)
+        gyro_sat = np.zeros(n_samples, dtype=bool)
+        # chunk by chunk of the output: only the logger columns a chunk needs are decoded, so memory
+        # is O(output + one chunk) whatever the record length
+        for j0 in range(0, n_samples, chunk_samples):
+            j1 = min(n_samples, j0 + chunk_samples)
+            n0, n1 = first_sample + j0, first_sample + j1 - 1  # reference samples of the chunk
+            p0 = int(np.floor(min(n0, n0 * (1 + d)))) - r.first_sample - 2
+            p1 = int(np.ceil(max(n1, n1 * (1 + d)))) - r.first_sample + 3
+            p0, p1 = max(0, p0), min(r.n_samples, p1)
+            if p1 <= p0:
+                y[:, j0:j1] = np.nan
+                continue
+            counts, valid, a_sat, g_sat = r.decode(p0, p1)
+            stack = np.empty((n_rows, p1 - p0))
+            for q, (i, k) in layout.items():
+                if k is None:
+                    _convert_rows(r, 6, None, stack[i : i + 1], counts, p0)
+                else:
+                    _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k], counts, p0)
+            # saturation flags follow the interpolation: set if either neighbour is flagged
+            yc, okc, asc, gsc = resample_linear(stack, r.first_sample + p0, d, n0, j1 - j0, valid=valid,
+                                                extra=(a_sat, g_sat))
+            y[:, j0:j1], ok[j0:j1], acc_sat[j0:j1], gyro_sat[j0:j1] = yc, okc, asc, gsc
+        r.release()
         out = {"sample": np.arange(first_sample, first_sample + n_samples, dtype=np.int64), "valid": ok,
                "acc_saturated": acc_sat, "gyro_saturated": gyro_sat}
         for q, (i, k) in layout.items():
@@ -447,30 +475,45 @@ class Dump:
         return MultiChannel(data, valid, sat, self.sample_rate_hz, lo, start, tuple(infos), alignment)
 
 
-def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.ndarray) -> np.ndarray:
-    """Counts -> SI straight from the int16 array into ``out`` (k, n): ``rot @ (scale * counts[:, col:col+3]).T``
-    per scale segment, or the temperature row when ``rot`` is None.  Columns outside every
-    segment are set to 0; invalid columns are left as computed and masked by the caller."""
+def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.ndarray,
+                  counts: Optional[np.ndarray] = None, c0: int = 0) -> np.ndarray:
+    """Counts -> SI straight from the int16 array into ``out`` (k, m): ``rot @ (scale * counts[:, col:col+3]).T``
+    per scale segment, or the temperature row when ``rot`` is None.  ``counts`` holds columns
+    ``c0 .. c0+m-1`` (default: the whole record).  Columns outside every segment are set to 0;
+    invalid columns are left as computed and masked by the caller."""
+    if counts is None:
+        counts, c0 = r.counts, 0
+    m = counts.shape[0]
     out[...] = 0.0
     for a, b, sc in r.segments:
+        a, b = max(a - c0, 0), min(b - c0, m)
+        if b <= a:
+            continue
         if rot is None:
-            np.multiply(r.counts[a:b, 6], sc.temp, out=out[0, a:b])
+            np.multiply(counts[a:b, 6], sc.temp, out=out[0, a:b])
             out[0, a:b] += sc.temp_offset
         else:
             scale = sc.acc if col == 0 else sc.gyro
             # float32 for the int16 -> float step halves the memory traffic; exact to 2**-24 relative
-            c = r.counts[a:b, col : col + 3].astype(np.float32)
+            c = counts[a:b, col : col + 3].astype(np.float32)
             out[:, a:b] = (rot * scale) @ c.T
     return out
 
 
 def _magnitude(r: Recording) -> np.ndarray:
-    """|a| in m/s^2 (float32 is plenty for cross-correlation), NaN where missing."""
+    """|a| in m/s^2 (float32 is plenty for cross-correlation), NaN where missing; decoded chunk by chunk."""
     out = np.full(r.n_samples, np.nan, dtype=np.float32)
-    for a, b, sc in r.segments:
-        c = r.counts[a:b, 0:3].astype(np.float32)
-        out[a:b] = np.sqrt(np.einsum("ij,ij->i", c, c)) * np.float32(sc.acc)
-    out[~r.valid] = np.nan
+    for c0 in range(0, r.n_samples, CHUNK_SAMPLES):
+        c1 = min(r.n_samples, c0 + CHUNK_SAMPLES)
+        counts, valid, _, _ = r.decode(c0, c1)
+        for a, b, sc in r.segments:
+            a, b = max(a, c0), min(b, c1)
+            if b <= a:
+                continue
+            c = counts[a - c0 : b - c0, 0:3].astype(np.float32)
+            out[a:b] = np.sqrt(np.einsum("ij,ij->i", c, c)) * np.float32(sc.acc)
+        out[c0:c1][~valid] = np.nan
+    r.release()
     return out
 
 

@@ -74,6 +74,7 @@ def ingest_dump(
     reference: Optional[int] = None,
     compression: str = "snappy",
     float_dtype: str = "float64",
+    chunk_rows: int = 1 << 20,
 ) -> IngestResult:
     """Decode a dump and write one Parquet file per sensor plus ``ingest_report.json``.
 
@@ -87,6 +88,7 @@ def ingest_dump(
     compression : Parquet compression codec.
     float_dtype : ``"float64"`` (default) or ``"float32"`` for the signal columns (half the
         size; the counts are int16, so float32 loses nothing measurable).
+    chunk_rows : rows decoded and written per Parquet row group (memory O(chunk_rows), not O(record)).
 
     Returns
     -------
@@ -122,34 +124,37 @@ def ingest_dump(
                  "orientation_method": None, "ppm": float(al.ppm.get(s, 0.0)), "clock": _clock_status(al, s),
                  "parquet": None}
         if r.n_valid:
-            v = np.flatnonzero(r.valid)
-            entry["first_sample"] = int(r.first_sample + v[0])
-            entry["last_sample"] = int(r.first_sample + v[-1])
+            entry["first_sample"] = int(r.first_sample + r.first_valid)
+            entry["last_sample"] = int(r.first_sample + r.last_valid)
             o = d.orientation(s)
             entry.update(tilt_deg=o.tilt_deg, misalignment_deg=o.misalignment_deg,
                          gravity_cosines=np.asarray(o.gravity_cosines).tolist(), rotation=np.asarray(o.rotation).tolist(),
                          orientation_method=o.method)
-            sig = d.body_signals(s, align=align)
-            cols = {"sample": sig["sample"], "time_s": sig["sample"] / d.sample_rate_hz}
-            for q in ("acc", "gyro"):
-                for i, c in enumerate(COMPONENTS):
-                    cols[f"{q}_{c}"] = sig[q][i].astype(float_dtype, copy=False)
-            cols["temperature"] = sig["temperature"].astype(float_dtype, copy=False)
-            cols["valid"] = sig["valid"]
-            cols["saturated"] = sig["acc_saturated"] | sig["gyro_saturated"]
-            cols["acc_saturated"] = sig["acc_saturated"]
-            cols["gyro_saturated"] = sig["gyro_saturated"]
             meta = {"sensor_id": str(s), "body": pl.body, "at": json.dumps(list(pl.at)), "fraction": repr(pl.fraction),
                     "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(entry["ppm"]),
                     "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
-            table = pa.table(cols).replace_schema_metadata(meta)
             p = out / f"{card_dir_name(s)}.parquet"
-            # dictionary encoding only costs time on high-cardinality float columns
-            pq.write_table(table, p, compression=compression, use_dictionary=False)
+            lo, hi = d._span([s], align, "union")
+            rows = 0
+            writer = None
+            try:
+                # one row group per chunk: memory O(chunk) whatever the record length
+                for c0 in range(lo, max(hi, lo + 1), chunk_rows):
+                    c1 = min(hi, c0 + chunk_rows)
+                    sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0)
+                    table = pa.table(_columns(sig, d.sample_rate_hz, float_dtype)).replace_schema_metadata(meta)
+                    if writer is None:
+                        # dictionary encoding only costs time on high-cardinality float columns
+                        writer = pq.ParquetWriter(p, table.schema, compression=compression, use_dictionary=False)
+                    writer.write_table(table)
+                    rows += table.num_rows
+                    del sig, table
+            finally:
+                if writer is not None:
+                    writer.close()
             files[s] = p
-            entry["rows"] = int(len(sig["sample"]))
+            entry["rows"] = rows
             entry["parquet"] = p.name
-            del sig, cols, table
         sensors.append(entry)
     counts = Counter(f.kind for f in d.faults)
     report = {
@@ -167,6 +172,19 @@ def ingest_dump(
     rp = out / REPORT_NAME
     rp.write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
     return IngestResult(out, rp, files, report, d)
+
+
+def _columns(sig: dict, rate: float, float_dtype: str) -> dict:
+    cols = {"sample": sig["sample"], "time_s": sig["sample"] / rate}
+    for q in ("acc", "gyro"):
+        for i, c in enumerate(COMPONENTS):
+            cols[f"{q}_{c}"] = sig[q][i].astype(float_dtype, copy=False)
+    cols["temperature"] = sig["temperature"].astype(float_dtype, copy=False)
+    cols["valid"] = sig["valid"]
+    cols["saturated"] = sig["acc_saturated"] | sig["gyro_saturated"]
+    cols["acc_saturated"] = sig["acc_saturated"]
+    cols["gyro_saturated"] = sig["gyro_saturated"]
+    return cols
 
 
 def _clock_status(al, s: int) -> str:

@@ -1,11 +1,16 @@
 """Reading a dump: card files -> per-sensor recordings + located faults.
 
-Parsing is vectorised per file: the file is read once, viewed as an array of
-512-byte block records (:data:`sensors.format.BLOCK_DTYPE`), CRC-checked in C
-(:func:`sensors.crc.sector_crc_ok`) and scattered into the card's sample
-array by contiguous runs.  Memory: the retained recordings hold the raw int16
-counts (14 bytes per sample, ~0.96 x the card bytes); the transient overhead is
-one file buffer plus one card's worth of block records.
+Parsing is vectorised per file: the file is memory-mapped, viewed as an array
+of 512-byte block records (:data:`sensors.format.BLOCK_DTYPE`) and CRC-checked
+in C over the mapped buffer (:func:`sensors.crc.sector_crc_ok`, no copy).  By
+default (``lazy=True``) a recording keeps only a run-length table of its good
+blocks (file, block index, sample index: a few kB per card) and decodes samples
+from the files on request, chunk by chunk (:meth:`Recording.decode`); the
+consumers in :mod:`sensors.dump` and :mod:`sensors.ingest` work chunk-wise, so
+memory is O(one chunk + their output) whatever the record length.  The
+``counts`` / ``valid`` / saturation arrays of a recording still exist for
+compatibility: they decode the whole card on first access (17 bytes per sample).
+``lazy=False`` decodes the whole card while reading (the former behaviour).
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_mani
 #: a card spanning more than this many hours of samples is refused (memory bound, the battery lasts ~18 h)
 MAX_SPAN_HOURS = 30.0
 _POS_SHIFT = 1 << 40  # position key = file number * 2**40 + byte offset
+_LEAD_DTYPE = np.dtype([("first_sample", "<u8"), ("n", "<u2"), ("flags", "<u2")])
 
 
 @dataclass(frozen=True)
@@ -102,26 +108,40 @@ CHUNK_SAMPLES = 1 << 20
 
 
 class _BlockTable:
-    """Where every good block of a card lies: file, byte offset, destination column, count, flags.
+    """Where the good blocks of a card lie, as runs of consecutive full blocks.
 
-    Decoding a column range maps the files it touches (read-only, no pre-fault) and copies only
-    those blocks' records; nothing of the card is kept decoded.  Blocks are applied in file order,
-    so an overlapping later block wins, as in a whole-card decode.
+    A run is ``(file, first block index in the file, number of blocks, destination column of its
+    first sample, count of its last block)``: blocks that follow each other in the file and in
+    sample index, all full except possibly the last.  A normal card is a handful of runs per file,
+    so the table is a few kB whatever the record length; flagged (saturated) blocks are listed
+    apart.  Decoding a column range maps the file(s) it touches (read-only, no pre-fault) and
+    copies only those blocks' records; nothing of the card is kept decoded.  Runs are applied in
+    file order, so an overlapping later block wins, as in a whole-card decode.
     """
 
     def __init__(self, paths: Sequence[Path], fidx: np.ndarray, offset: np.ndarray, dest: np.ndarray, n: np.ndarray,
                  flags: np.ndarray, span: int):
         self.paths = list(paths)
-        self.fidx = fidx.astype(np.int32)
-        self.offset = offset.astype(np.int64)
-        self.dest = dest.astype(np.int64)
-        self.n = n.astype(np.int64)
-        self.flags = flags.astype(np.int16)
         self.span = int(span)
-        e = self.dest + self.n
-        self.monotone = bool(np.all(self.dest[1:] >= e[:-1])) if len(self.dest) > 1 else True
-        # coverage (union of [dest, dest + n) clipped to the span): valid count, first / last valid column
-        s0, e0 = np.clip(self.dest, 0, self.span), np.clip(e, 0, self.span)
+        fidx, dest, n, flags = fidx.astype(np.int64), dest.astype(np.int64), n.astype(np.int64), flags.astype(np.int64)
+        bi = (offset.astype(np.int64) - SECTOR) // SECTOR
+        # a run continues while file, block index and sample index continue and the previous block is full
+        cont = np.zeros(len(dest), dtype=bool)
+        if len(dest) > 1:
+            cont[1:] = ((fidx[1:] == fidx[:-1]) & (bi[1:] == bi[:-1] + 1) & (dest[1:] == dest[:-1] + n[:-1])
+                        & (n[:-1] == RECORDS_PER_BLOCK))
+        start = np.flatnonzero(~cont)
+        stop = np.concatenate((start[1:], [len(dest)]))
+        self.r_fidx = fidx[start].astype(np.int32)
+        self.r_bi0 = bi[start]
+        self.r_nblk = (stop - start).astype(np.int64)
+        self.r_dest0 = dest[start]
+        self.r_end = dest[stop - 1] + n[stop - 1] if len(dest) else np.empty(0, np.int64)  # exclusive
+        sat = np.flatnonzero(flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED))
+        self.s_dest, self.s_n, self.s_flags = dest[sat], n[sat], flags[sat]
+        self.monotone = bool(np.all(self.r_dest0[1:] >= self.r_end[:-1])) if len(start) > 1 else True
+        # coverage (union of the runs clipped to the span): valid count, first / last valid column
+        s0, e0 = np.clip(self.r_dest0, 0, self.span), np.clip(self.r_end, 0, self.span)
         nz = e0 > s0
         s0, e0 = s0[nz], e0[nz]
         if s0.size:
@@ -133,6 +153,11 @@ class _BlockTable:
         else:
             self.n_valid, self.first_valid, self.last_valid = 0, -1, -1
         self._cache: tuple = (None, None)  # (file index, records view): the last mapped file
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.r_fidx, self.r_bi0, self.r_nblk, self.r_dest0, self.r_end,
+                                      self.s_dest, self.s_n, self.s_flags))
 
     def _records(self, i: int) -> np.ndarray:
         if self._cache[0] == i:
@@ -163,32 +188,43 @@ class _BlockTable:
         valid = np.zeros(m, dtype=bool)
         acc_sat = np.zeros(m, dtype=bool)
         gyro_sat = np.zeros(m, dtype=bool)
-        if m <= 0 or not len(self.dest):
+        if m <= 0 or not len(self.r_dest0):
             return counts, valid, acc_sat, gyro_sat
         if self.monotone:
-            k0 = max(0, int(np.searchsorted(self.dest, a, side="right")) - 1)
-            k1 = int(np.searchsorted(self.dest, b, side="left"))
-            sel = np.arange(k0, k1)
-            sel = sel[self.dest[sel] + self.n[sel] > a]
+            k0 = max(0, int(np.searchsorted(self.r_dest0, a, side="right")) - 1)
+            sel = np.arange(k0, int(np.searchsorted(self.r_dest0, b, side="left")))
+            sel = sel[self.r_end[sel] > a]
         else:
-            sel = np.flatnonzero((self.dest < b) & (self.dest + self.n > a))
-        if not sel.size:
-            return counts, valid, acc_sat, gyro_sat
-        fi = self.fidx[sel]
-        brk = np.flatnonzero(fi[1:] != fi[:-1]) + 1
-        for lo, hi in zip(np.concatenate(([0], brk)).tolist(), np.concatenate((brk, [sel.size])).tolist()):
-            ks = sel[lo:hi]
-            recs = self._records(int(fi[lo]))
-            bi = (self.offset[ks] - SECTOR) // SECTOR
-            first = self.dest[ks] - a
-            inside = (first >= 0) & (first + self.n[ks] <= m)
+            sel = np.flatnonzero((self.r_dest0 < b) & (self.r_end > a))
+        R = RECORDS_PER_BLOCK
+        for k in sel.tolist():
+            d0, nb, e = int(self.r_dest0[k]), int(self.r_nblk[k]), int(self.r_end[k])
+            j0 = max(0, (a - d0) // R)
+            j1 = min(nb, -(-(b - d0) // R))
+            if j1 <= j0:
+                continue
+            recs = self._records(int(self.r_fidx[k]))[self.r_bi0[k] + j0 : self.r_bi0[k] + j1]
+            first = d0 + R * np.arange(j0, j1, dtype=np.int64) - a
+            nn = np.full(j1 - j0, R, dtype=np.int64)
+            if j1 == nb:
+                nn[-1] = e - (d0 + R * (nb - 1))
+            inside = (first >= 0) & (first + nn <= m)
             # the (at most two) blocks cut by the range edges go through the general path
-            for part in (inside, ~inside):
-                if part.any():
-                    j = bi[part]
-                    r = recs[j[0] : j[-1] + 1] if (j.size == 1 or bool(np.all(np.diff(j) == 1))) else recs[j]
-                    _scatter(counts, valid, acc_sat, gyro_sat, first[part], self.n[ks][part], self.flags[ks][part].astype(np.int64),
-                             r, m)
+            if inside.all():
+                _scatter(counts, valid, acc_sat, gyro_sat, first, nn, np.zeros(len(nn), np.int64), recs, m)
+            else:
+                for part in (inside, ~inside):
+                    if part.any():
+                        _scatter(counts, valid, acc_sat, gyro_sat, first[part], nn[part],
+                                 np.zeros(int(part.sum()), np.int64), recs[part], m)
+        if self.s_dest.size:
+            hit = np.flatnonzero((self.s_dest < b) & (self.s_dest + self.s_n > a))
+            for i in hit.tolist():
+                lo, hi = max(0, int(self.s_dest[i]) - a), min(m, int(self.s_dest[i] + self.s_n[i]) - a)
+                if self.s_flags[i] & FLAG_ACC_SATURATED:
+                    acc_sat[lo:hi] = True
+                if self.s_flags[i] & FLAG_GYRO_SATURATED:
+                    gyro_sat[lo:hi] = True
         return counts, valid, acc_sat, gyro_sat
 
 
@@ -468,7 +504,9 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
         return result(info, usable=True, trusted=trusted)
     sectors = data[SECTOR : SECTOR * (n_sect + 1)].reshape(n_sect, SECTOR)
     blocks = sectors.view(BLOCK_DTYPE)[:, 0]
-    n = blocks["n"].astype(np.int64)
+    # the 12 leading bytes of every block in one strided pass (first_sample, n, flags share a cache line)
+    lead = np.ascontiguousarray(sectors[:, :12]).view(_LEAD_DTYPE)[:, 0]
+    n = lead["n"].astype(np.int64)
     # never-written sectors: uniform 0x00 / 0xFF (their n field is 0 or 0xFFFF: cheap pre-filter)
     cand = np.flatnonzero((n == 0) | (n == 0xFFFF))
     unwritten = np.zeros(n_sect, dtype=bool)
@@ -483,8 +521,8 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
     elif written.any():
         idx = np.flatnonzero(written)
         crc_good[idx] = sector_crc_ok(sectors[idx])
-    firsts = blocks["first_sample"].astype(np.uint64)
-    flags = blocks["flags"].astype(np.int64)
+    firsts = lead["first_sample"]
+    flags = lead["flags"].astype(np.int64)
     plausible = (n >= 1) & (n <= RECORDS_PER_BLOCK) & (firsts < np.uint64(1 << 40))
     good = crc_good & plausible
     bad_content = crc_good & ~plausible
@@ -809,7 +847,7 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     table = None
     if lazy:
         cat = lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.empty(0, dt)  # noqa: E731
-        table = _BlockTable([numbered[num] for num in order], cat(tab_f, np.int32), cat(tab_off, np.int64),
+        table = _BlockTable([numbered[num] for num in order], cat(tab_f, np.int64), cat(tab_off, np.int64),
                             cat(tab_dest, np.int64), cat(tab_n, np.int64), cat(tab_flags, np.int64), span)
     return Recording(sensor_id, placement, rate, beacon if beacon is not None else 0, base, counts, valid, acc_sat,
                      gyro_sat, segments, files, faults, table=table, span=span)

@@ -101,8 +101,9 @@ def test_free_oscillation_cabin_log_decrement(free_oscillation_dump, tmp_path):
 def test_auto_segment_length():
     assert auto_segment_length(3_600_000, 1000.0) == 16384
     assert auto_segment_length(120_000, 1000.0) == 2048
-    assert auto_segment_length(120_000, 1000.0, n_transit_gaps=6) == 2048
-    assert auto_segment_length(1_200_000, 1000.0, n_transit_gaps=58) == 4096
+    assert auto_segment_length(120_000, 1000.0, transit_period_s=20.4) == 2048
+    assert auto_segment_length(1_200_000, 1000.0, transit_period_s=20.4) == 8192
+    assert auto_segment_length(1_200_000, 1000.0, transit_period_s=10.0) == 4096
     assert auto_segment_length(600, 1000.0) == 256
 
 

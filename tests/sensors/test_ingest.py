@@ -80,3 +80,19 @@ def test_ingest_library_function(small_dump, tmp_path):
     assert sorted(r.parquet_files) == [1, 2, 3, 4] and r.report["alignment"]["method"] == "none"
     t = pq.read_table(r.parquet_files[1])
     assert str(t.schema.field("acc_normal").type) == "float" and t.column_names == COLUMNS
+
+
+def test_ingest_chunked_row_groups_match_one_chunk(small_dump, tmp_path):
+    with pytest.warns(Warning):
+        a = ingest_dump(small_dump, tmp_path / "a", chunk_rows=1 << 20)
+    with pytest.warns(Warning):
+        b = ingest_dump(small_dump, tmp_path / "b", chunk_rows=3_001)
+    for s in (1, 2, 3, 4):
+        ta, tb = pq.read_table(a.parquet_files[s]), pq.read_table(b.parquet_files[s])
+        assert pq.ParquetFile(b.parquet_files[s]).metadata.num_row_groups > 1
+        assert ta.schema.metadata == tb.schema.metadata
+        for c in COLUMNS:
+            x, y = ta[c].to_numpy(), tb[c].to_numpy()
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (s, c)
+    # nothing of the cards is held decoded: only block tables + on-request chunks
+    assert not any(r.decoded for r in b.dump.recordings.values())
