@@ -45,7 +45,7 @@ def test_identified_modes_are_true_modes(identified):
     assert len(pairs) == len(modes)
     for p in pairs:
         assert abs(p.frequency_error_pct) < 3.0, p
-        assert p.mac > 0.9, p
+        assert p.mac > 0.98, p
     forcing_hz = [f for f, _ in truth.forcing_hz]
     for m in modes:
         assert min(abs(m.frequency_hz - f) / f for f in forcing_hz) > 0.01
@@ -172,3 +172,29 @@ def test_manual_frequencies(operational_dump, tmp_path):
     assert len(got) == len(wanted)
     for f_true, f in zip(wanted, sorted(got)):
         assert f == pytest.approx(f_true, rel=0.03)
+
+
+def test_sample_data_result(tmp_path):
+    """The README's first command on the committed sample dump gives what the README promises."""
+    from pathlib import Path
+
+    from oma.modes import Mode, ModeSet
+
+    sample = Path(__file__).resolve().parents[2] / "sample_data" / "tower5-uphill"
+    truth = json.loads((sample / "truth.json").read_text())
+    true_set = ModeSet(tuple(Mode(m["frequency_hz"], m["damping_ratio"], np.asarray(s))
+                             for m, s in zip(truth["battery_modes"], truth["battery_shapes"]["shapes"])),
+                       tuple(truth["battery_shapes"]["sensors"]), "truth")
+    res = runner.invoke(app, ["identify", str(sample), "--out", str(tmp_path), "--quiet"])
+    assert res.exit_code == 0, res.output
+    results = read_results(tmp_path)
+    found = results.mode_set()
+    battery = ModeSet(tuple(m for m in found if np.all(np.isfinite(m.shape))), found.points, "identified")
+    assert len(battery) >= 3  # 120 s with transits: 8.0, 10.1 and 23.9 Hz (the 13-16 Hz cluster needs longer records)
+    pairs = compare_modes(battery, true_set, max_frequency_error=0.03)
+    assert len(pairs) == len(battery)
+    for p in pairs:
+        assert abs(p.frequency_error_pct) < 1.5 and p.mac > 0.99, p
+    assert "wire_pitch" in set(results.forcing["source"])
+    assert {f["kind"] for f in results.summary["faults"]} == {"bad_crc", "gap", "truncated"}
+    assert len(results.comparison) == len(battery)
