@@ -119,7 +119,7 @@ def stage_crc(dump: Path) -> dict:
     sec = raw[512 : 512 + (raw.size // 512 - 1) * 512].reshape(-1, 512)
     out = {"sectors": int(len(sec))}
     for name, fn, sub in (("zlib_loop", crc.sector_crc_ok_loop, None), ("numpy_table", crc.sector_crc_ok_table, 20000),
-                          ("zlib_run_bisect", crc.sector_crc_ok, None)):
+                          ("run_bisect_default", crc.sector_crc_ok, None)):
         s = sec if sub is None else sec[:sub]
         t = time.perf_counter()
         ok = fn(s)
@@ -223,7 +223,7 @@ def main() -> None:
     total = sum(f.stat().st_size for f in _files(dump))
     print(f"dump {dump}: {len(_files(dump))} files, {total / 1e6:.1f} MB, {os.cpu_count()} CPUs")
     crc = _sub("crc", args)
-    for k in ("zlib_loop", "numpy_table", "zlib_run_bisect"):
+    for k in ("zlib_loop", "numpy_table", "run_bisect_default"):
         print(f"CRC {k:16s}: {crc[k]['us_per_sector']:.3f} us/sector, {crc[k]['MB_s']:.0f} MB/s "
               f"({crc[k]['sectors_timed']} sectors)")
     # interleave raw and decode runs so that both see the same (shared, noisy) machine

@@ -8,7 +8,7 @@ little-endian CRC-32 of bytes 0..507:
   (~0.4 us/sector on the development machine);
 - :func:`sector_crc_ok_table`: a table-driven CRC processed column-wise in
   numpy (508 table-lookup steps over all sectors at once);
-- :func:`sector_crc_ok` (the default): one ``zlib.crc32`` call over a whole run
+- :func:`sector_crc_ok` (the default): one CRC-32 call (ISA-L's when installed, else zlib's) over a whole run
   of sectors, compared with the value that a run of that many *valid* sectors
   must have, bisecting only the runs that fail.  CRC-32 is affine over GF(2):
   the CRC of a concatenation depends only on the CRCs of the parts and their
@@ -25,6 +25,11 @@ little-endian CRC-32 of bytes 0..507:
 from __future__ import annotations
 
 import zlib
+
+try:  # ISA-L's CRC-32 is the same function as zlib's, about 6x faster (SIMD); zlib is the fallback
+    from isal.isal_zlib import crc32 as _fast_crc32
+except ImportError:  # pragma: no cover - isal is a dependency, but the reader must not need it
+    _fast_crc32 = zlib.crc32
 from functools import lru_cache
 
 import numpy as np
@@ -122,11 +127,11 @@ def _expected_run_crc(n: int) -> int:
     half = n // 2
     # crc(A + B) is crc(B) continued from crc(A); doubling keeps the cost O(log n) calls
     # of growing size, dominated by the last one.  Cached: chunk sizes repeat.
-    return zlib.crc32(_VALID_SECTOR * (n - half), _expected_run_crc(half))
+    return _fast_crc32(_VALID_SECTOR * (n - half), _expected_run_crc(half))
 
 
 def _run_ok(mv: memoryview, start: int, stop: int) -> bool:
-    return zlib.crc32(mv[start * SECTOR : stop * SECTOR]) == _expected_run_crc(stop - start)
+    return _fast_crc32(mv[start * SECTOR : stop * SECTOR]) == _expected_run_crc(stop - start)
 
 
 def sector_crc_ok(sectors: np.ndarray) -> np.ndarray:
