@@ -37,7 +37,7 @@ from oma.modes import Mode, ModeSet
 from pipelines import __version__
 from pipelines.comparison import comparison_table
 from pipelines.results import modes_frame, shapes_frame, write_json
-from sensors import Dump, DumpError, DumpWarning, Fault, read_dump
+from sensors import Dump, DumpError, DumpWarning, Fault, load_manifest, read_dump
 
 __all__ = [
     "AnalysisError",
@@ -164,6 +164,8 @@ class IdentifyOutcome:
     warnings : tuple of str
     above_band : tuple of Mode
         Peaks identified above the battery mode band (not in ``battery.modes``).
+    battery_locations : tuple of (sensor, model points, fraction)
+        Where each battery channel sits on the model, in the order of ``battery_channels``.
     """
 
     dump: Dump
@@ -178,6 +180,7 @@ class IdentifyOutcome:
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     above_band: tuple[Mode, ...] = ()
+    battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
 
     @property
     def time_scale_s(self) -> float:
@@ -259,7 +262,8 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
                                                    result.modes.source),
                              efdd=tuple(result.efdd[i] for i in keep) if len(result.efdd) == len(result.modes)
                              else result.efdd)
-    return result, names, above
+    locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
+    return result, locations, above
 
 
 def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[str], None]) -> CabinResult:
@@ -332,19 +336,20 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     notes: list[str] = []
     t0 = time.perf_counter()
     progress(f"reading {dump_path}")
-    from sensors import load_manifest  # the direction is needed before reading (orientation)
-
+    # the acquisition direction signs phi_R, which the orientation needs while reading
     manifest = load_manifest(Path(dump_path) / "campaign.toml")
     params = _model_parameters(settings, manifest.acquisition.direction)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
         dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)})
-        dump.alignment if settings.align else None  # noqa: B018 - run the alignment here, warnings recorded
+        if settings.align:
+            _ = dump.alignment  # estimated here, so that its warnings are recorded with the others
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    battery, names, above = _identify_battery(dump, params, settings, progress)
+    battery, locations, above = _identify_battery(dump, params, settings, progress)
+    names = tuple(loc[0] for loc in locations)
     timings["identify_battery"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -353,14 +358,12 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
     t1 = time.perf_counter()
     progress("model eigenanalysis and comparison")
-    locations = [(n, tuple(dump.manifest.sensor(int(n[1:])).at), float(dump.manifest.sensor(int(n[1:])).fraction or 0))
-                 for n in names]
     model_modes = compute_modes(params).to_modeset(locations, time_scale_s=manifest.scales.time_s,
                                                    n_modes=settings.n_model_modes)
     comparison = comparison_table(battery.modes, model_modes, manifest.scales.time_s)
     timings["model"] = time.perf_counter() - t1
     return IdentifyOutcome(dump, settings, params, battery, names, cabin, model_modes, comparison,
-                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above)
+                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above, locations)
 
 
 def _forcing_frame(outcome: IdentifyOutcome) -> pd.DataFrame:

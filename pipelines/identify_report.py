@@ -38,10 +38,9 @@ def sensor_positions(outcome: IdentifyOutcome) -> tuple[dict, dict]:
     ref = reference_positions(outcome.parameters)
     geometry = {n: tuple(ref[i]) for i, n in enumerate(POINT_NAMES)}
     sensors = {}
-    for name in outcome.battery_channels:
-        pl = outcome.dump.manifest.sensor(int(name[1:]))
-        pts = [np.asarray(geometry[p]) for p in pl.at]
-        xy = pts[0] if len(pts) == 1 else (1 - pl.fraction) * pts[0] + pl.fraction * pts[1]
+    for name, at, fraction in outcome.battery_locations:
+        pts = [np.asarray(geometry[p]) for p in at]
+        xy = pts[0] if len(pts) == 1 else (1 - fraction) * pts[0] + fraction * pts[1]
         sensors[name] = tuple(xy)
     return geometry, sensors
 
