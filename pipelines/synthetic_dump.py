@@ -43,8 +43,7 @@ from model.transit import simulate_transits
 from oma.modes import Mode, ModeSet
 from oma.synthetic import modal_response
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
-from sensors.orientation import body_up
-from sensors.synthetic import tilted_rotation
+from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
 
 __all__ = [
@@ -56,7 +55,6 @@ __all__ = [
     "sensor_locations",
 ]
 
-G = 9.80665
 #: damping ratios identified in the paper (Table 3), modes 1-8, as fractions
 TABLE3_DAMPING = (0.05290, 0.03877, 0.04408, 0.04669, 0.04137, 0.03754, 0.03833, 0.02173)
 #: the "true" structure's roller contact stiffnesses, as factors on the model's K_i
@@ -333,13 +331,15 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     for p in placements:
         ppm[p.id] = float(rng.uniform(-s.ppm_max, s.ppm_max))
         tilts[p.id] = float(rng.uniform(0.5, s.tilt_max_deg))
-        R = tilted_rotation(p.axis_normal, p.axis_along, tilts[p.id], about=_unit(rng.normal(size=3)))
+        mounting = dict(tilt_deg=tilts[p.id], tilt_about=tuple(_unit(rng.normal(size=3))))
         incl = phi_deg if p.body == "battery" else 0.0
-        body_acc = dyn[p.id] + G * body_up(incl)[:, None]
-        # the logger's n-th sample is taken at true time n / (fs (1 + ppm))
+        # the logger's n-th sample is taken at true time n / (fs (1 + ppm)); cubic, not linear,
+        # interpolation so that the clock walk does not filter the signal
         t_log = np.arange(n_ref) / (fs * (1 + ppm[p.id] * 1e-6))
-        acc_s = R.T @ CubicSpline(t_sig, body_acc, axis=1)(t_log)
-        gyro_s = R.T @ CubicSpline(t_sig, gyro[p.id], axis=1)(t_log)
+        acc_s = body_to_sensor(CubicSpline(t_sig, dyn[p.id], axis=1)(t_log), p.axis_normal, p.axis_along,
+                               inclination_deg=incl, **mounting)
+        gyro_s = body_to_sensor(CubicSpline(t_sig, gyro[p.id], axis=1)(t_log), p.axis_normal, p.axis_along,
+                                add_gravity=False, **mounting)
         temp = 4.0 + 1.5 * np.sin(2 * np.pi * t_log / 3600.0 + p.id) + rng.normal(scale=0.05, size=n_ref)
         cards.append(CardSpec(p.id, acc_s, gyro_s, temp, options={"faults": []}))
 
