@@ -198,3 +198,17 @@ def test_sample_data_result(tmp_path):
     assert "wire_pitch" in set(results.forcing["source"])
     assert {f["kind"] for f in results.summary["faults"]} == {"bad_crc", "gap", "truncated"}
     assert len(results.comparison) == len(battery)
+
+
+def test_operational_cabin_modes_by_fdd(tmp_path):
+    """Long enough operational records: the cabin channels get their own FDD (suspension bounce found)."""
+    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from sensors import paper_layout
+
+    placements = tuple(p for p in paper_layout() if p.body in ("cabin", "battery"))
+    truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
+        duration_s=200.0, placements=placements, faults=False, transits=False, seed=3))
+    outcome, _ = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=()))
+    assert outcome.cabin.method == "fdd"
+    suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
+    assert any(abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02 for m in outcome.cabin.modes)
