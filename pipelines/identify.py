@@ -295,7 +295,8 @@ def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[
     mc = dump.channels("acc", ("normal", "along"), sensors=cabin_ids, align=settings.align)
     fs = mc.sample_rate_hz
     duration = mc.n_samples / fs
-    # ~0.2 Hz pendulum: 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them
+    # 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them: the 3-4 Hz suspension bounce;
+    # the ~0.2 Hz pendulum is not reliably found this way (a free-oscillation test gives it by log decrement)
     if duration < 160:
         return CabinResult("none", ModeSet((), (), "cabin"),
                            note=f"record of {duration:.0f} s too short for the sub-hertz cabin pendulum by FDD "
