@@ -193,6 +193,7 @@ def identify_modes(
     speed_tolerance: float = 0.01,
     transit_options: dict[str, Any] | None = None,
     precision: str = "single",
+    segment_placement: str = "grid",
     decouple: bool = True,
     min_mpc: float = 0.8,
 ) -> IdentificationResult:
@@ -225,6 +226,8 @@ def identify_modes(
         Consecutive blocks for the standard deviations (0 disables).
     segment_length, overlap, detrend, decimate, precision
         Welch settings of the main pass (see :func:`oma.spectral.spectral_matrix`).
+    segment_placement : {"grid", "stretch"}
+        ``placement`` of :func:`oma.spectral.spectral_matrix`, for every pass.
     low_frequency_decimate : int or None
         Decimation of the low-frequency pass (None disables it).
     mac_threshold : float
@@ -285,6 +288,7 @@ def identify_modes(
         return spectral_matrix(
             data, fs, valid=valid, segment_length=nseg, overlap=overlap, detrend=detrend,
             band=lines_band, decimate=qq, exclude=excl or None, n_blocks=nb, precision=precision,
+            placement=segment_placement,
         )
 
     fs_a = fs / q
@@ -338,7 +342,7 @@ def identify_modes(
             S_b = spectral_matrix(
                 low_data[0], fs / qb, segment_length=nseg_b, overlap=overlap, detrend=detrend,
                 band=(0.0, min(f_split * 1.2, 0.4 * fs / qb)), exclude=excl_b or None, n_blocks=nbb,
-                precision=precision,
+                precision=precision, placement=segment_placement,
             )
         except ValueError as exc:  # e.g. every long segment touches a gap or a transit
             warnings.append(f"low-frequency pass {level} not possible ({exc}); peaks below {f_split:.3g} Hz use coarser lines")

@@ -7,7 +7,9 @@ Fourier transformed and accumulated block by block as a batched matrix product
 ``X^H X`` per frequency line. Segments that touch a missing sample (NaN or
 ``valid == False``) are skipped and counted, never filled; segments that touch
 an ``exclude`` interval (e.g. a cabin transit) are left out and counted
-separately.
+separately. With ``placement="stretch"`` each valid stretch between gaps gets
+its own hop grid instead of the record-wide one (more segments between
+frequent transits; identical when there is no gap).
 
 The estimate equals :func:`scipy.signal.csd` (``scaling="density"``,
 ``average="mean"``, one-sided): ``matrix[f, i, j] = csd(x_i, x_j)[f]`` in
@@ -44,6 +46,10 @@ __all__ = ["SpectralMatrix", "spectral_matrix", "DEFAULT_SEGMENT_LENGTH"]
 DEFAULT_SEGMENT_LENGTH = 16384
 
 _DETRENDS = ("constant", "linear", "none")
+
+# A valid stretch whose hop grid leaves a tail before the next gap gets one more
+# segment, right-aligned on the gap, if it overlaps the previous one by at most this.
+_MAX_TAIL_OVERLAP = 0.75
 
 
 @dataclass(frozen=True)
@@ -238,6 +244,7 @@ def spectral_matrix(
     band: tuple[float, float] | None = None,
     decimate: int | None = None,
     exclude: Sequence[tuple[int, int]] | None = None,
+    placement: str = "grid",
     n_blocks: int = 0,
     block_samples: int | None = None,
     precision: str = "single",
@@ -273,6 +280,23 @@ def spectral_matrix(
         time after a missing sample is marked missing too).
     exclude : sequence of (int, int), optional
         Input-sample intervals ``[start, stop)`` to leave out (e.g. transits).
+    placement : {"grid", "stretch"}
+        Where segments go. ``"grid"`` (default): one hop grid over the whole
+        record (as :func:`scipy.signal.csd`), dropping every segment that
+        touches a missing sample or an excluded interval. ``"stretch"``: each
+        valid stretch (run of samples between missing samples and excluded
+        intervals) gets its own hop grid from its first sample,
+        ``floor((L - N) / hop) + 1`` segments, plus one segment right-aligned
+        on the gap that ends the stretch when the grid leaves a tail and that
+        segment overlaps the previous one by at most 75 %; a stretch ending at
+        the record end gets no extra segment, so without gaps both placements
+        are identical. With gaps every ~20 s (cabin transits) this uses more
+        of the record, but every segment then sits at the same phase of the
+        transit cycle (see the oma3 report: on the 20-minute end-to-end dump
+        it did not improve the 13-16 Hz cluster).
+        The counts ``n_segments_skipped`` / ``n_segments_excluded`` always
+        refer to the positions of the record-wide grid that touch a missing
+        sample / an excluded interval.
     n_blocks : int
         If > 0, also return the estimate of each of ``n_blocks`` consecutive
         parts of the record (needs the record length: arrays, or
@@ -316,6 +340,9 @@ def spectral_matrix(
         raise ValueError(f"detrend must be one of {_DETRENDS}, got {detrend!r}")
     if precision not in ("single", "double"):
         raise ValueError(f"precision must be 'single' or 'double', got {precision!r}")
+    if placement not in ("grid", "stretch"):
+        raise ValueError(f"placement must be 'grid' or 'stretch', got {placement!r}")
+    by_stretch = placement == "stretch"
     win = signal.get_window(window, nseg).astype(np.float64)
     freqs_all = sfft.rfftfreq(nseg, 1.0 / fs)
     if band is not None:
@@ -373,7 +400,11 @@ def spectral_matrix(
     buf = None
     buf_bad = None
     g0 = 0  # global (analysed-rate) index of buf[:, 0]
-    s_next = 0  # next segment start (analysed rate)
+    grid_next = 0  # next start of the record-wide grid, for the counts (analysed rate)
+    scan = 0  # samples before this have been classified (analysed rate)
+    stretch_start: int | None = None  # first sample of the current valid stretch (None: in a gap)
+    s_next = 0  # next segment start in the current stretch (analysed rate)
+    last_start: int | None = None  # last segment start in the current stretch
 
     # Detrending is done in the frequency domain: FFT(w (x - a - b t)) =
     # FFT(w x) - a FFT(w) - b FFT(w t), with the least-squares a, b of each
@@ -504,31 +535,76 @@ def spectral_matrix(
                 buf = np.concatenate([buf, np.asarray(x, dtype=buf.dtype)], axis=1)
                 buf_bad = np.concatenate([buf_bad, bad])
             end = g0 + buf.shape[1]
-            if s_next + nseg > end:
-                if buf is x:
-                    buf = x.copy()  # a reader may reuse its chunk buffer
-                continue
-            n_new = (end - nseg - s_next) // step + 1
-            starts = s_next + step * np.arange(n_new, dtype=np.int64)
-            cs = np.concatenate([[0], np.cumsum(buf_bad, dtype=np.int64)])
-            nbad = cs[starts - g0 + nseg] - cs[starts - g0]
-            if excl.shape[0]:
-                hit = ((starts[:, None] < excl[None, :, 1]) & (starts[:, None] + nseg > excl[None, :, 0])).any(axis=1)
-            else:
-                hit = np.zeros(starts.size, dtype=bool)
-            n_excluded += int(hit.sum())
-            skip = (nbad > 0) & ~hit
-            n_skipped += int(skip.sum())
-            ok = starts[~hit & ~skip]
-            if ok.size:
-                process(ok)
-            s_next = int(starts[-1]) + step
-            drop = s_next - g0
+            # Counts: positions of the fixed record-wide hop grid (as scipy's)
+            # that touch an excluded interval or a missing sample.
+            if grid_next + nseg <= end:
+                n_new = (end - nseg - grid_next) // step + 1
+                gs = grid_next + step * np.arange(n_new, dtype=np.int64)
+                cs = np.concatenate([[0], np.cumsum(buf_bad, dtype=np.int64)])
+                nbad = cs[gs - g0 + nseg] - cs[gs - g0]
+                if excl.shape[0]:
+                    hit = ((gs[:, None] < excl[None, :, 1]) & (gs[:, None] + nseg > excl[None, :, 0])).any(axis=1)
+                else:
+                    hit = np.zeros(gs.size, dtype=bool)
+                n_excluded += int(hit.sum())
+                n_skipped += int(((nbad > 0) & ~hit).sum())
+                grid_next = int(gs[-1]) + step
+                if not by_stretch:
+                    ok = gs[~hit & (nbad == 0)]
+                    if ok.size:
+                        process(ok)
+            # Placement: each valid stretch (between missing samples and
+            # excluded intervals) gets its own hop grid from its first sample,
+            # plus one segment right-aligned on a gap when the grid leaves a
+            # tail; without any gap this is exactly the record-wide grid.
+            if not by_stretch:
+                scan = end
+            blocked = buf_bad
+            if by_stretch and excl.shape[0]:
+                blocked = buf_bad.copy()
+                for a, b in excl[(excl[:, 0] < end) & (excl[:, 1] > g0)]:
+                    blocked[max(a, g0) - g0 : min(b, end) - g0] = True
+            new_starts = []
+            pos = scan
+            if by_stretch:
+                blk_at = np.flatnonzero(blocked) + g0
+                free_at = np.flatnonzero(~blocked) + g0
+            while by_stretch and pos < end:
+                if stretch_start is None:
+                    i = int(np.searchsorted(free_at, pos))
+                    if i == free_at.size:
+                        break
+                    stretch_start = int(free_at[i])
+                    s_next = stretch_start
+                    last_start = None
+                    pos = stretch_start
+                i = int(np.searchsorted(blk_at, pos))
+                stop = end if i == blk_at.size else int(blk_at[i])
+                if s_next + nseg <= stop:
+                    k = (stop - nseg - s_next) // step + 1
+                    new_starts.append(s_next + step * np.arange(k, dtype=np.int64))
+                    last_start = int(new_starts[-1][-1])
+                    s_next = last_start + step
+                if i == blk_at.size:
+                    break
+                if last_start is not None and stop - nseg > last_start and (
+                    last_start + 2 * nseg - stop <= _MAX_TAIL_OVERLAP * nseg
+                ):
+                    new_starts.append(np.array([stop - nseg], dtype=np.int64))
+                stretch_start = None
+                pos = stop
+            scan = end
+            if new_starts:
+                process(np.concatenate(new_starts))
+            keep = grid_next
+            if by_stretch and stretch_start is not None:
+                keep = min(keep, last_start if last_start is not None else stretch_start)
+            keep = max(min(keep, end), g0)
             # Own the (short) leftover: a reader may reuse its chunk buffer, and a
             # view would keep the whole chunk alive.
-            buf = buf[:, drop:].copy()
-            buf_bad = buf_bad[drop:].copy()
-            g0 = s_next
+            buf = buf[:, keep - g0 :].copy()
+            buf_bad = buf_bad[keep - g0 :].copy()
+            g0 = keep
     finally:
         if pool is not None:
             pool.shutdown()
