@@ -42,3 +42,15 @@ def test_run_check_catches_identical_damage_in_many_sectors():
 def test_shape_checked():
     with pytest.raises(ValueError):
         crc.sector_crc_ok(np.zeros((3, 511), np.uint8))
+
+
+def test_default_check_with_the_zlib_fallback(monkeypatch):
+    """Without isal the reader falls back to zlib's CRC-32 and finds the same bad sectors."""
+    assert crc._fast_crc32(b"ropeway", 7) == zlib.crc32(b"ropeway", 7)
+    monkeypatch.setattr(crc, "_fast_crc32", zlib.crc32)
+    crc._expected_run_crc.cache_clear()
+    try:
+        s, truth = _sectors(3000, 5, seed=4)
+        assert np.array_equal(crc.sector_crc_ok(s), truth)
+    finally:
+        crc._expected_run_crc.cache_clear()
