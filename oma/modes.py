@@ -7,7 +7,7 @@ pairs and compares them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -245,7 +245,7 @@ class ModeSet:
         for m in self.modes:
             shape = m.shape[idx]
             nrm = np.linalg.norm(shape)
-            modes.append(_replace_shape(m, shape / nrm if nrm > 0 else shape))
+            modes.append(replace(m, shape=shape / nrm if nrm > 0 else shape))
         return ModeSet(tuple(modes), tuple(points), self.source)
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -289,12 +289,6 @@ class ModeSet:
                 )
             )
         return cls(tuple(modes), points, source)
-
-
-def _replace_shape(mode: Mode, shape: np.ndarray) -> Mode:
-    from dataclasses import replace
-
-    return replace(mode, shape=shape)
 
 
 @dataclass(frozen=True)

@@ -84,12 +84,11 @@ def test_given_rates(tmp_path):
     assert d.channels().alignment is al
 
 
-def test_narrowband_responses_with_structural_phase():
-    # two points of a structure: the same stationary excitation through different resonances
+def _two_point_responses(rng, n, fs, ppm):
+    """Two points of a structure: one stationary excitation through two resonances with other
+    mode-shape signs; the second logger's clock runs ``ppm`` fast."""
     from scipy import signal as sg
 
-    rng = np.random.default_rng(11)
-    n, fs, ppm = 600_000, 1000.0, 18.0
     t_true = np.arange(int(n * 1.001)) / fs
     e = rng.standard_normal(len(t_true))
     b1, a1 = sg.iirpeak(12.0, 8.0, fs)
@@ -98,6 +97,14 @@ def test_narrowband_responses_with_structural_phase():
     x2 = -0.8 * sg.lfilter(b1, a1, e) + 0.9 * sg.lfilter(b2, a2, e)  # other mode-shape signs
     ref = x1[:n] + 0.02 * rng.standard_normal(n)
     oth = np.interp(np.arange(n) / (fs * (1 + ppm * 1e-6)), t_true, x2) + 0.02 * rng.standard_normal(n)
+    return ref, oth
+
+
+def test_narrowband_responses_with_structural_phase():
+    # two points of a structure: the same stationary excitation through different resonances
+    rng = np.random.default_rng(11)
+    n, fs, ppm = 600_000, 1000.0, 18.0
+    ref, oth = _two_point_responses(rng, n, fs, ppm)
     est = estimate_drift(ref, oth)
     assert est is not None and est.ppm == pytest.approx(ppm, abs=1.0)
 
@@ -221,20 +228,11 @@ def test_spectral_alignment_battery_600s(tmp_path):
 
 
 def test_spectral_estimator_structural_phase_and_refusal():
-    from scipy import signal as sg
-
     from sensors.alignment import estimate_drift_spectral
 
     rng = np.random.default_rng(11)
     n, fs, ppm = 300_000, 1000.0, -23.0
-    t_true = np.arange(int(n * 1.001)) / fs
-    e = rng.standard_normal(len(t_true))
-    b1, a1 = sg.iirpeak(12.0, 8.0, fs)
-    b2, a2 = sg.iirpeak(31.0, 5.0, fs)
-    x1 = sg.lfilter(b1, a1, e) + 0.6 * sg.lfilter(b2, a2, e)
-    x2 = -0.8 * sg.lfilter(b1, a1, e) + 0.9 * sg.lfilter(b2, a2, e)  # other mode-shape signs
-    ref = x1[:n] + 0.02 * rng.standard_normal(n)
-    oth = np.interp(np.arange(n) / (fs * (1 + ppm * 1e-6)), t_true, x2) + 0.02 * rng.standard_normal(n)
+    ref, oth = _two_point_responses(rng, n, fs, ppm)
     oth[100_000:100_500] = np.nan  # a gap
     est = estimate_drift_spectral(ref, oth)
     assert est.accepted and est.ppm == pytest.approx(ppm, abs=max(0.2, 3 * est.ppm_std)) and est.ppm_std < 0.1
