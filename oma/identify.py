@@ -35,9 +35,13 @@ from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spect
 from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
 from .modes import Mode, ModeSet, modal_phase_collinearity, normalise_shape
 from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
+from .ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
 from .transits import detect_transits
 
-__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS"]
+__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS"]
+
+#: ``method`` of :func:`identify_modes`.
+METHODS = ("efdd", "ssi-cov")
 
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
@@ -84,6 +88,10 @@ class IdentificationResult:
     settings : dict
         Every parameter in effect (for reports).
     warnings : tuple of str
+    ssi : SsiPoles or None
+        The stabilisation diagram when ``method="ssi-cov"``.
+    ssi_estimates : tuple of (SsiEstimate or None)
+        One per mode, in the order of ``modes`` (None: EFDD kept for that mode).
     """
 
     modes: ModeSet
@@ -100,8 +108,12 @@ class IdentificationResult:
     efdd: tuple[EfddResult, ...]
     settings: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    ssi: SsiPoles | None = None
+    ssi_estimates: tuple[SsiEstimate | None, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.ssi_estimates and len(self.ssi_estimates) != len(self.modes):
+            raise ValueError("one SSI estimate (or None) per mode is required")
         if len(self.efdd) != len(self.modes):
             raise ValueError("one EFDD result per mode is required")
         if not 0.0 <= self.used_fraction <= 1.0:
@@ -196,6 +208,9 @@ def identify_modes(
     segment_placement: str = "grid",
     decouple: bool = True,
     min_mpc: float = 0.8,
+    method: str = "efdd",
+    ssi_band: tuple[float, float] | None = None,
+    ssi_options: dict[str, Any] | None = None,
 ) -> IdentificationResult:
     """Identify the modes of an ambient record by FDD/EFDD, separating forcing lines.
 
@@ -248,6 +263,23 @@ def identify_modes(
         Automatic picks whose EFDD finds no decay are not reported either, and
         those whose damping is below 5 % of one line (``0.05 df / f``) are
         forcing lines.
+    method : {"efdd", "ssi-cov"}
+        ``"efdd"``: frequency, damping and shape by EFDD (the paper's
+        procedure). ``"ssi-cov"``: FDD still picks the peaks and separates the
+        forcing lines, then each mode in ``ssi_band`` takes the frequency,
+        damping and shape of the stable covariance-driven SSI poles that match
+        it (:mod:`oma.ssi`), from all the valid sample pairs of the record
+        (transits and gaps excluded pair by pair); a mode without a matched
+        stable pole keeps its EFDD values. The EFDD results stay in ``efdd``.
+    ssi_band : (float, float), optional
+        Modes (Hz) refined by SSI. Default: from the lowest mode of the
+        full-rate pass up to ten times its frequency. The decimation puts the
+        anti-alias cut-off (0.4 of the decimated rate) 20 % above the highest
+        mode in the band, and the block rows span two periods of the lowest
+        (at most 1200 rows); the references are the first 16 channels.
+    ssi_options : dict, optional
+        Overrides: ``decimate``, ``block_rows``, ``orders``, ``references``
+        (channel indices), ``tolerance``, ``min_mac``, ``min_orders``.
 
     Returns
     -------
@@ -272,6 +304,8 @@ def identify_modes(
     names = tuple(channel_names) if channel_names is not None else tuple(f"ch{i:02d}" for i in range(n_ch))
     if len(names) != n_ch:
         raise ValueError(f"{len(names)} channel names for {n_ch} channels")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     q = int(decimate) if decimate else 1
     if n // q < segment_length:
         raise ValueError(
@@ -474,6 +508,17 @@ def identify_modes(
         if missing:
             warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: {missing}")
     found.sort(key=lambda t: t[0].frequency_hz)
+    ssi_poles: SsiPoles | None = None
+    ssi_est: list[SsiEstimate | None] = []
+    if method == "ssi-cov" and found:
+        try:
+            found, ssi_poles, ssi_est = _refine_by_ssi(
+                found, data, fs, valid, excl, nb, ssi_band, ssi_options or {}, warnings,
+                sp_a=sp_a, forcing_hz=[fl.frequency_hz for fl in forcing], min_mpc=min_mpc,
+                add_modes=frequencies is None, efdd_kw=efdd_kw)
+        except ValueError as exc:
+            warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
+            ssi_est = [None] * len(found)
     modes = ModeSet(tuple(t[0] for t in found), names, "identified")
     settings = dict(
         sample_rate_hz=fs, segment_length=segment_length, overlap=overlap, window="hann", detrend=detrend,
@@ -483,6 +528,7 @@ def identify_modes(
         cable_speed_m_s=cable_speed_m_s, cabin_spacing_m=cabin_spacing_m, roller_spacing_m=roller_spacing_m,
         wire_pitch_m=wire_pitch_m, speed_tolerance=speed_tolerance, precision=precision,
         resolution_hz=df_a, low_resolution_hz=None if sp_b is None else sp_b.resolution_hz,
+        method=method, ssi_band=None if ssi_poles is None else ssi_band,
     )
     return IdentificationResult(
         modes=modes,
@@ -499,4 +545,119 @@ def identify_modes(
         efdd=tuple(t[1] for t in found),
         settings=settings,
         warnings=tuple(warnings),
+        ssi=ssi_poles,
+        ssi_estimates=tuple(ssi_est),
     )
+
+
+def _ssi_setup(freqs: np.ndarray, labels: Sequence[str], fs: float, n_ch: int,
+               band: tuple[float, float] | None, opts: dict[str, Any]) -> tuple[np.ndarray, int, int, np.ndarray]:
+    """Which modes SSI refines, and its decimation, block rows and references."""
+    if band is None:
+        full = [f for f, lab in zip(freqs, labels) if "low-pass" not in lab]
+        f_lo = min(full) if full else float(np.min(freqs))
+        band = (f_lo * 0.97, 10 * f_lo)
+    sel = np.nonzero((freqs >= band[0]) & (freqs <= band[1]))[0]
+    if sel.size == 0:
+        raise ValueError(f"no mode in the SSI band {band[0]:.3g}-{band[1]:.3g} Hz")
+    f_hi = 1.05 * float(freqs[sel].max())
+    # the decimator's cut-off, 0.4 of the decimated rate, lies 20 % above the highest mode
+    q = int(opts.get("decimate", max(1, int(fs / (3.2 * f_hi)))))
+    fs2 = fs / q
+    f_lo = float(freqs[sel].min())
+    # the Toeplitz matrix is (i n_ch) x (i n_refs): i block rows spanning two periods of the lowest mode
+    refs = np.asarray(opts.get("references", np.arange(min(n_ch, 16))), dtype=int)
+    i_cap = max(8, 1200 // n_ch)
+    i = int(opts.get("block_rows", min(i_cap, max(8, int(np.ceil(2.0 * fs2 / f_lo))))))
+    return sel, q, i, refs
+
+
+def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray | None,
+                   excl: list[tuple[int, int]], n_blocks: int, band: tuple[float, float] | None,
+                   opts: dict[str, Any], warnings: list[str], *, sp_a: SingularSpectra, forcing_hz: Sequence[float],
+                   min_mpc: float, add_modes: bool, efdd_kw: dict) -> tuple[list, SsiPoles, list[SsiEstimate | None]]:
+    """Frequency, damping and shape of the modes in the SSI band from the matched stable SSI-cov poles.
+
+    Columns of stable poles that no FDD peak took are modes FDD merged or
+    missed (two close, well-damped modes under one peak): with ``add_modes``
+    they are added (label ``"ssi"``), and an FDD peak that no stable pole
+    matches but such a column lies within the tolerance of is dropped (its
+    singular vector is a mixture).
+    """
+    freqs = np.array([t[0].frequency_hz for t in found])
+    labels = [t[0].label for t in found]
+    n_ch = data.shape[0]
+    sel, q, i, refs = _ssi_setup(freqs, labels, fs, n_ch, band, opts)
+    corr = correlation_matrices(data, fs, max_lag=2 * i, valid=valid, exclude=excl or None, decimate=q,
+                                references=refs, n_blocks=n_blocks)
+    orders = opts.get("orders")
+    poles = ssi_cov(corr, block_rows=i, orders=orders)
+    tol = float(opts.get("tolerance", 0.03))
+    match_kw = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
+    lo_band = float(freqs[sel].min()) * 0.97 if band is None else band[0]
+    hi_band = float(freqs[sel].max()) * 1.03 if band is None else band[1]
+    vecs = np.array([found[j][1].shape for j in sel])
+    est = match_poles(poles, freqs[sel], vecs, **match_kw)
+    extra: list[SsiEstimate] = []
+    if add_modes:
+        taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
+        z_floor = 0.05 * sp_a.resolution_hz
+        for c in pole_clusters(poles, band=(lo_band, hi_band), exclude=taken):
+            near_line = any(abs(c.frequency_hz - fl) <= max(0.01 * fl, 2 * sp_a.resolution_hz) for fl in forcing_hz)
+            near_mode = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.01 for e in est)
+            if near_line or near_mode or c.damping_ratio * c.frequency_hz < z_floor:
+                continue
+            if n_ch > 1 and modal_phase_collinearity(c.shape) < min_mpc:
+                continue
+            extra.append(c)
+    block_poles: list[SsiPoles] = []
+    if corr.block_values is not None:
+        for b in range(corr.block_values.shape[0]):
+            try:
+                block_poles.append(ssi_cov(corr.block_values[b], block_rows=i, orders=orders,
+                                           sample_rate_hz=corr.sample_rate_hz))
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+
+    def block_std(f0: float, vec: np.ndarray) -> tuple[float, float]:
+        fb, zb = [], []
+        for pb in block_poles:
+            e = match_poles(pb, [f0], vec[None, :], **match_kw)[0]
+            if e is not None:
+                fb.append(e.frequency_hz)
+                zb.append(e.damping_ratio)
+        if len(fb) < 2:
+            return float("nan"), float("nan")
+        return float(np.std(fb, ddof=1) / np.sqrt(len(fb))), float(np.std(zb, ddof=1) / np.sqrt(len(zb)))
+
+    def ssi_mode(base: Mode, e: SsiEstimate, label: str) -> Mode:
+        f_std, z_std = block_std(e.frequency_hz, e.shape)
+        return replace(base, frequency_hz=e.frequency_hz, damping_ratio=e.damping_ratio,
+                       shape=normalise_shape(e.shape), mpc=modal_phase_collinearity(e.shape),
+                       frequency_std_hz=f_std, damping_std=z_std, frequency_method="ssi-cov",
+                       damping_method="ssi-cov", label=label)
+
+    out: list[tuple[Mode, EfddResult, Peak, SsiEstimate | None]] = [(m, r, p, None) for m, r, p in found]
+    drop: set[int] = set()
+    for k, j in enumerate(sel):
+        e = est[k]
+        mode, r, p = found[j]
+        if e is not None:
+            out[j] = (ssi_mode(mode, e, mode.label), r, p, e)
+            continue
+        if any(abs(c.frequency_hz / mode.frequency_hz - 1) <= tol for c in extra):
+            drop.add(j)
+            warnings.append(f"FDD peak at {mode.frequency_hz:.4f} Hz matches no stable SSI-cov pole but lies near SSI "
+                            f"modes FDD did not separate: replaced by them")
+        else:
+            warnings.append(f"no stable SSI-cov pole matches the mode at {mode.frequency_hz:.4f} Hz: EFDD values kept")
+    out = [t for j, t in enumerate(out) if j not in drop]
+    for c in extra:
+        pk = manual_peaks(sp_a, [c.frequency_hz])[0]
+        r = efdd(sp_a, pk, **efdd_kw)
+        base = Mode(c.frequency_hz, c.damping_ratio, shape=normalise_shape(c.shape))
+        out.append((ssi_mode(base, c, "ssi"), r, pk, c))
+        warnings.append(f"mode at {c.frequency_hz:.4f} Hz found by SSI-cov (stable at {c.n_orders} orders), "
+                        f"not separated by FDD peak picking")
+    out.sort(key=lambda t: t[0].frequency_hz)
+    return [(m, r, p) for m, r, p, _ in out], poles, [e for *_, e in out]

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters, compute_modes, load_parameters
-from oma.identify import IdentificationResult, identify_modes
+from oma.identify import METHODS, IdentificationResult, identify_modes
 from oma.logdec import LogDecrementResult, log_decrement
 from oma.modes import Mode, ModeSet
 from pipelines import __version__
@@ -88,6 +88,13 @@ class IdentifySettings:
     min_mpc : float
         Smallest modal phase collinearity of a reported mode: a proportionally
         damped structure has nearly real shapes, a transit artefact does not.
+    method : {"ssi-cov", "efdd"}
+        How frequency, damping and shape of each battery mode are estimated
+        once FDD has picked the peaks and set the forcing lines apart
+        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default) from
+        the stable poles of covariance-driven SSI over the mode band, with
+        EFDD where no stable pole matches; ``"efdd"`` the paper's procedure
+        alone. The EFDD values are written to ``modes.csv`` either way.
     """
 
     band_hz: tuple[float, float] | None = None
@@ -100,8 +107,11 @@ class IdentifySettings:
     n_model_modes: int = 12
     max_mode_frequency_nd: float = 0.45
     min_mpc: float = 0.9
+    method: str = "ssi-cov"
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         bad = [f for f in self.report_formats if f not in REPORT_FORMATS]
         if bad:
             raise ValueError(f"unknown report format(s) {bad}; choose from {REPORT_FORMATS}")
@@ -244,6 +254,9 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         wire_pitch_m=params.L_per * L,
         segment_length=seg,
         min_mpc=settings.min_mpc,
+        method=settings.method,
+        # SSI over the battery's mode band (the paper's modes lie below f t_c = 0.45)
+        ssi_band=settings.band_hz or (band[0], settings.max_mode_frequency_nd / dump.manifest.scales.time_s),
     )
     # the decimated low-frequency pass needs long segments between transits: only on long records
     if mc.n_samples < 16 * 4 * seg:
@@ -260,8 +273,8 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         if above:
             result = replace(result, modes=ModeSet(tuple(result.modes[i] for i in keep), result.modes.points,
                                                    result.modes.source),
-                             efdd=tuple(result.efdd[i] for i in keep) if len(result.efdd) == len(result.modes)
-                             else result.efdd)
+                             efdd=tuple(result.efdd[i] for i in keep),
+                             ssi_estimates=tuple(result.ssi_estimates[i] for i in keep) if result.ssi_estimates else ())
     locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
     return result, locations, above
 
@@ -435,7 +448,8 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
     all_modes = _all_modes(outcome)
-    frame = modes_frame(all_modes, outcome.time_scale_s)
+    efdd_values = [(r.frequency_hz, r.damping_ratio) for r in outcome.battery.efdd]
+    frame = modes_frame(all_modes, outcome.time_scale_s, efdd=efdd_values + [None] * (len(all_modes) - len(efdd_values)))
     frame.to_csv(out / "modes.csv", index=False)
     files["modes"] = out / "modes.csv"
     shapes_frame(outcome.battery.modes).to_csv(out / "shapes.csv", index=False)

@@ -3,7 +3,8 @@
 One folder per acquisition::
 
     modes.csv        mode, frequency_hz, frequency_nd, damping_ratio, frequency_std_hz,
-                     damping_std, damping_method, mpc (+ frequency_method, label)
+                     damping_std, damping_method, mpc (+ frequency_method, label,
+                     frequency_efdd_hz, damping_efdd: the paper's EFDD values)
     shapes.csv       mode, sensor, value   (real, unit-normalised, along the body normal)
     forcing.csv      frequency_hz, source  (cabin_spacing | roller_spacing | wire_pitch | harmonic)
     comparison.csv   mode, model_mode, frequency_nd, frequency_model_nd, frequency_error_pct, mac
@@ -16,7 +17,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -46,16 +47,29 @@ MODES_COLUMNS = (
     "mpc",
     "frequency_method",
     "label",
+    "frequency_efdd_hz",
+    "damping_efdd",
 )
+#: written since the SSI-cov estimates: older folders may lack them
+MODES_OPTIONAL_COLUMNS = ("frequency_efdd_hz", "damping_efdd")
 SHAPES_COLUMNS = ("mode", "sensor", "value")
 FORCING_COLUMNS = ("frequency_hz", "source")
 FORCING_SOURCES = ("cabin_spacing", "roller_spacing", "wire_pitch", "harmonic")
 
 
-def modes_frame(modes: ModeSet, time_scale_s: float) -> pd.DataFrame:
-    """``modes.csv`` content: one row per mode by frequency (damping as a fraction)."""
+def modes_frame(modes: ModeSet, time_scale_s: float,
+                efdd: Sequence[tuple[float, float] | None] | None = None) -> pd.DataFrame:
+    """``modes.csv`` content: one row per mode by frequency (damping as a fraction).
+
+    ``efdd`` gives, per mode, the EFDD frequency (Hz) and damping (fraction) of
+    the paper's procedure (columns ``frequency_efdd_hz``, ``damping_efdd``;
+    empty where None), next to the reported values of ``damping_method``.
+    """
     rows = []
-    for i, m in enumerate(modes, start=1):
+    efdd = list(efdd) if efdd is not None else [None] * len(modes)
+    if len(efdd) != len(modes):
+        raise ValueError(f"{len(efdd)} EFDD entries for {len(modes)} modes")
+    for i, (m, e) in enumerate(zip(modes, efdd), start=1):
         rows.append(
             {
                 "mode": i,
@@ -68,6 +82,8 @@ def modes_frame(modes: ModeSet, time_scale_s: float) -> pd.DataFrame:
                 "mpc": m.mpc,
                 "frequency_method": m.frequency_method,
                 "label": m.label,
+                "frequency_efdd_hz": e[0] if e is not None else float("nan"),
+                "damping_efdd": e[1] if e is not None else float("nan"),
             }
         )
     return pd.DataFrame(rows, columns=list(MODES_COLUMNS))
@@ -174,7 +190,8 @@ def read_results(path: str | Path) -> ResultsFolder:
         If a CSV lacks a documented column (naming file and column).
     """
     path = Path(path)
-    needed = {"summary.json": None, "modes.csv": MODES_COLUMNS, "shapes.csv": SHAPES_COLUMNS,
+    needed = {"summary.json": None,
+              "modes.csv": tuple(c for c in MODES_COLUMNS if c not in MODES_OPTIONAL_COLUMNS), "shapes.csv": SHAPES_COLUMNS,
               "forcing.csv": FORCING_COLUMNS}
     for name in needed:
         if not (path / name).is_file():

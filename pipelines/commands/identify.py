@@ -21,6 +21,9 @@ def identify(
     segment: Optional[int] = typer.Option(None, "--segment", help="Welch segment length in samples [default: from the record]."),
     keep_transits: bool = typer.Option(False, "--keep-transits", help="Do not leave the cabin transits out."),
     no_align: bool = typer.Option(False, "--no-align", help="Do not correct the loggers' clock walk."),
+    method: str = typer.Option("ssi-cov", "--method",
+                               help="Mode estimates after FDD peak picking: 'ssi-cov' (stable SSI poles, "
+                                    "EFDD where none) or 'efdd' (the paper's procedure alone)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
     as_json: bool = typer.Option(False, "--json", help="Print a machine-readable summary on stdout."),
 ) -> None:
@@ -40,6 +43,7 @@ def identify(
             exclude_transits=not keep_transits,
             align=not no_align,
             report_formats=tuple(formats),
+            method=method,
         )
         outcome, files = run_identify(dump, out, settings, progress=progress)
     except (ValueError, *dump_error_types()) as exc:

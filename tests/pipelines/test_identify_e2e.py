@@ -190,11 +190,16 @@ def test_sample_data_result(tmp_path):
     results = read_results(tmp_path)
     found = results.mode_set()
     battery = ModeSet(tuple(m for m in found if np.all(np.isfinite(m.shape))), found.points, "identified")
-    assert len(battery) >= 3  # 120 s with transits: 8.0, 10.1 and 23.9 Hz (the 13-16 Hz cluster needs longer records)
+    # 120 s with six transits: FDD picks 8.0, 10.1 and 23.9 Hz; SSI-cov adds the columns of stable poles
+    # at 5.2, 13.2 and 16.0 Hz that FDD does not separate in so short a record (measured: 6 of the 8 modes)
+    assert len(battery) >= 6
     pairs = compare_modes(battery, true_set, max_frequency_error=0.03)
     assert len(pairs) == len(battery)
     for p in pairs:
-        assert abs(p.frequency_error_pct) < 1.5 and p.mac > 0.99, p
+        by_fdd = battery[p.index_a].label.startswith("sv")
+        # measured: FDD-picked within 0.33 %, MAC >= 0.999; SSI-only within 2.05 % (5.2 Hz, 5.3 % damped), MAC >= 0.977
+        assert abs(p.frequency_error_pct) < (1.0 if by_fdd else 2.5), p
+        assert p.mac > (0.99 if by_fdd else 0.95), p
     assert "wire_pitch" in set(results.forcing["source"])
     assert {f["kind"] for f in results.summary["faults"]} == {"bad_crc", "gap", "truncated"}
     assert len(results.comparison) == len(battery)

@@ -41,15 +41,18 @@ def test_modes_within_oma_tolerances(long_run):
     # no spurious mode: every identified mode is one of the structure's
     assert len(pairs) == len(modes)
     found = {p.index_b for p in pairs}
-    # the 13-16 Hz cluster of four 4-5 %-damped roller modes included (measured: 8 of 8)
-    assert len(found) >= 7, sorted(found)
+    # the 13-16 Hz cluster of four 4-5 %-damped roller modes included
+    assert len(found) == len(truth.modes) == 8, sorted(found)
     for p in pairs:
         true = truth.modes[p.index_b]
         damped = true.frequency_hz * np.sqrt(1 - true.damping_ratio**2)
-        # through cards, clocks and transit exclusion: measured |df| <= 0.74 %, damping 0.76-1.22 x, MAC >= 0.986
-        assert modes[p.index_a].frequency_hz == pytest.approx(damped, rel=0.01), p
-        assert modes[p.index_a].damping_ratio == pytest.approx(true.damping_ratio, rel=0.30), p
+        # the oma/ tolerances, through cards, clocks and transit exclusion (SSI-cov estimates after FDD peak
+        # picking). Measured on seeds 5-8: |df| <= 0.41 %, damping 0.92-1.11 x the truth, MAC >= 0.993;
+        # the paper's EFDD alone gave |df| <= 0.74 % and 0.76-1.22 x on this seed
+        assert modes[p.index_a].frequency_hz == pytest.approx(damped, rel=0.005), p
+        assert modes[p.index_a].damping_ratio == pytest.approx(true.damping_ratio, rel=0.15), p
         assert p.mac >= 0.98, p
+        assert modes[p.index_a].damping_method == "ssi-cov"
     # the wire-pitch line is flagged, not reported as a mode
     wire = [f for f, src in truth.forcing_hz if src == "wire_pitch"][0]
     assert any(abs(f.frequency_hz - wire) / wire < 0.01 for f in outcome.battery.forcing)
