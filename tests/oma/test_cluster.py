@@ -38,14 +38,16 @@ def _shapes() -> np.ndarray:
     return SHAPES
 
 
-def _check(rec, res, min_found, f_tol_pct, z_tol, mac_min):
+def _check(rec, res, min_found, f_tol_pct, z_tol, mac_min, damped=False):
     pairs = compare_modes(rec.truth, res.modes, max_frequency_error=0.03)
     # No spurious mode: every reported mode pairs with a true one within 3 %.
     assert len(pairs) == len(res.modes), (res.modes.frequencies_hz, [p.index_a for p in pairs])
     assert len(pairs) >= min_found, res.modes.frequencies_hz
     for p in pairs:
         m = res.modes[p.index_b]
-        assert abs(p.frequency_error_pct) < f_tol_pct, (FREQS[p.index_a], m.frequency_hz)
+        # identified frequencies are damped ones: f sqrt(1 - zeta^2) is 0.14 % below f at 5.3 %
+        f_true = FREQS[p.index_a] * (np.sqrt(1 - ZETAS[p.index_a] ** 2) if damped else 1.0)
+        assert abs(m.frequency_hz / f_true - 1) * 100 < f_tol_pct, (FREQS[p.index_a], m.frequency_hz)
         assert abs(m.damping_ratio / ZETAS[p.index_a] - 1) < z_tol, (FREQS[p.index_a], m.damping_ratio)
         assert p.mac >= mac_min, (FREQS[p.index_a], p.mac)
     return pairs
@@ -118,3 +120,33 @@ def test_frequency_of_a_five_percent_mode():
     assert abs(fit.frequency_hz / f_d - 1) < 0.003
     assert abs(fit.frequency_hz / f_d - 1) < abs(zc.frequency_hz / f_d - 1)
     assert abs(fit.damping_ratio / 0.0529 - 1) < 0.1
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_roller_battery_ssi_cov(seed):
+    """SSI-cov after FDD peak picking: the oma/ tolerances on every seed, the FDD-merged cluster mode included.
+
+    EFDD alone on the same records (8192-sample segments) loses 13.2 Hz on seed 2 and gives damping
+    0.77 x the truth at 10.1 Hz on seed 3.
+    """
+    rec = modal_response(FREQS, ZETAS, _shapes(), duration_s=1200, noise_ratio=0.05, seed=seed)
+    res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=8192,
+                         method="ssi-cov", ssi_band=(2, 40))
+    # Measured (seeds 1-3): |df| <= 0.38 %, damping within 9 %, MAC >= 0.992.
+    _check(rec, res, min_found=8, f_tol_pct=0.5, z_tol=0.15, mac_min=0.98, damped=True)
+    assert res.ssi is not None and all(e is not None for e in res.ssi_estimates)
+    assert {m.damping_method for m in res.modes} == {"ssi-cov"}
+
+
+def test_roller_battery_ssi_cov_between_transits():
+    """A transit every 20.4 s left out pair by pair: SSI-cov keeps the tolerances.
+
+    Measured: |df| <= 0.38 %, damping within 7 %, MAC >= 0.992; EFDD alone on the same record: damping
+    within 20 %.
+    """
+    starts = [6.0 + 20.4 * k for k in range(58)]
+    rec = modal_response(FREQS, ZETAS, _shapes(), duration_s=1200, noise_ratio=0.05, seed=4,
+                         transits=[(s, 2.3, 30.0) for s in starts])
+    res = identify_modes(rec.data, FS, band=(2, 60), segment_length=8192, method="ssi-cov", ssi_band=(2, 40))
+    assert len(res.transits) == len(starts)
+    _check(rec, res, min_found=8, f_tol_pct=0.5, z_tol=0.15, mac_min=0.98, damped=True)
