@@ -272,14 +272,16 @@ def identify_modes(
         (transits and gaps excluded pair by pair); a mode without a matched
         stable pole keeps its EFDD values. The EFDD results stay in ``efdd``.
     ssi_band : (float, float), optional
-        Modes (Hz) refined by SSI. Default: from the lowest mode of the
-        full-rate pass up to ten times its frequency. The decimation puts the
+        Modes (Hz) refined by SSI. Default: from the lowest mode up to 10-30
+        times its frequency (fewer channels, wider band). The decimation puts the
         anti-alias cut-off (0.4 of the decimated rate) 20 % above the highest
         mode in the band, and the block rows span two periods of the lowest
         (at most 1200 rows); the references are the first 16 channels.
     ssi_options : dict, optional
         Overrides: ``decimate``, ``block_rows``, ``orders``, ``references``
-        (channel indices), ``tolerance``, ``min_mac``, ``min_orders``.
+        (channel indices), ``tolerance``, ``min_mac``, ``min_orders`` and
+        ``n_blocks`` (blocks of the standard deviations, default 8; 0 when
+        ``n_blocks`` is 0).
 
     Returns
     -------
@@ -512,10 +514,11 @@ def identify_modes(
     ssi_est: list[SsiEstimate | None] = []
     if method == "ssi-cov" and found:
         try:
-            found, ssi_poles, ssi_est = _refine_by_ssi(
+            found, ssi_poles, ssi_est, ssi_lines = _refine_by_ssi(
                 found, data, fs, valid, excl, nb, ssi_band, ssi_options or {}, warnings,
                 sp_a=sp_a, forcing_hz=[fl.frequency_hz for fl in forcing], min_mpc=min_mpc,
-                add_modes=frequencies is None, efdd_kw=efdd_kw)
+                add_modes=frequencies is None, efdd_kw=efdd_kw, expected=expected, speed_tolerance=speed_tolerance)
+            forcing.extend(ssi_lines)
         except ValueError as exc:
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
             ssi_est = [None] * len(found)
@@ -550,13 +553,14 @@ def identify_modes(
     )
 
 
-def _ssi_setup(freqs: np.ndarray, labels: Sequence[str], fs: float, n_ch: int,
+def _ssi_setup(freqs: np.ndarray, fs: float, n_ch: int,
                band: tuple[float, float] | None, opts: dict[str, Any]) -> tuple[np.ndarray, int, int, np.ndarray]:
     """Which modes SSI refines, and its decimation, block rows and references."""
     if band is None:
-        full = [f for f, lab in zip(freqs, labels) if "low-pass" not in lab]
-        f_lo = min(full) if full else float(np.min(freqs))
-        band = (f_lo * 0.97, 10 * f_lo)
+        # i = 2 fs2 / f_lo block rows with fs2 ~ 3.4 f_hi: keep i n_ch within ~1200 rows
+        ratio = float(np.clip(1200.0 / (6.7 * n_ch), 10.0, 30.0))
+        f_lo = float(np.min(freqs))
+        band = (0.97 * f_lo, 1.03 * min(float(np.max(freqs)), ratio * f_lo))
     sel = np.nonzero((freqs >= band[0]) & (freqs <= band[1]))[0]
     if sel.size == 0:
         raise ValueError(f"no mode in the SSI band {band[0]:.3g}-{band[1]:.3g} Hz")
@@ -575,21 +579,26 @@ def _ssi_setup(freqs: np.ndarray, labels: Sequence[str], fs: float, n_ch: int,
 def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray | None,
                    excl: list[tuple[int, int]], n_blocks: int, band: tuple[float, float] | None,
                    opts: dict[str, Any], warnings: list[str], *, sp_a: SingularSpectra, forcing_hz: Sequence[float],
-                   min_mpc: float, add_modes: bool, efdd_kw: dict) -> tuple[list, SsiPoles, list[SsiEstimate | None]]:
+                   min_mpc: float, add_modes: bool, efdd_kw: dict, expected: Sequence[tuple[float, str, float]] = (),
+                   speed_tolerance: float = 0.01) -> tuple[list, SsiPoles, list[SsiEstimate | None], list[ForcingLine]]:
     """Frequency, damping and shape of the modes in the SSI band from the matched stable SSI-cov poles.
 
     Columns of stable poles that no FDD peak took are modes FDD merged or
     missed (two close, well-damped modes under one peak): with ``add_modes``
     they are added (label ``"ssi"``), and an FDD peak that no stable pole
     matches but such a column lies within the tolerance of is dropped (its
-    singular vector is a mixture).
+    singular vector is a mixture). Columns narrower than FDD's damping floor
+    (``0.05 df / f``) are sinusoids: returned as forcing lines (source from the
+    cable-speed lines when one matches) unless FDD flagged them already.
     """
     freqs = np.array([t[0].frequency_hz for t in found])
-    labels = [t[0].label for t in found]
     n_ch = data.shape[0]
-    sel, q, i, refs = _ssi_setup(freqs, labels, fs, n_ch, band, opts)
+    sel, q, i, refs = _ssi_setup(freqs, fs, n_ch, band, opts)
+    # the standard deviations come from independent blocks: with four, the sample std itself scatters by
+    # +-40 % and was measured 6 x below the seed-to-seed scatter on one mode; eight halve that
+    nb_ssi = int(opts.get("n_blocks", 8 if n_blocks else 0))
     corr = correlation_matrices(data, fs, max_lag=2 * i, valid=valid, exclude=excl or None, decimate=q,
-                                references=refs, n_blocks=n_blocks)
+                                references=refs, n_blocks=nb_ssi)
     orders = opts.get("orders")
     poles = ssi_cov(corr, block_rows=i, orders=orders)
     tol = float(opts.get("tolerance", 0.03))
@@ -599,13 +608,27 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     vecs = np.array([found[j][1].shape for j in sel])
     est = match_poles(poles, freqs[sel], vecs, **match_kw)
     extra: list[SsiEstimate] = []
+    lines: list[ForcingLine] = []
     if add_modes:
         taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
         z_floor = 0.05 * sp_a.resolution_hz
         for c in pole_clusters(poles, band=(lo_band, hi_band), exclude=taken):
             near_line = any(abs(c.frequency_hz - fl) <= max(0.01 * fl, 2 * sp_a.resolution_hz) for fl in forcing_hz)
             near_mode = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.01 for e in est)
-            if near_line or near_mode or c.damping_ratio * c.frequency_hz < z_floor:
+            # a second column with the shape of a neighbouring mode is a split (spurious) pole of that mode:
+            # two modes are told apart by their shapes, and these sensors could not tell these two
+            twin = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.1
+                       and float(np.abs(np.vdot(c.shape, e.shape)) ** 2) > 0.8 for e in list(est) + extra)
+            if near_line or near_mode or twin:
+                continue
+            if c.damping_ratio * c.frequency_hz < z_floor:
+                m = match_speed_line(c.frequency_hz, expected, tolerance=speed_tolerance,
+                                     resolution_hz=sp_a.resolution_hz) if expected else None
+                src, k = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
+                lines.append(ForcingLine(c.frequency_hz, src, k,
+                                         (f"{k:g} x V/L = {m[0]:.4f} Hz; " if m is not None else "")
+                                         + f"SSI-cov column of {c.n_orders} orders with damping "
+                                           f"{100 * c.damping_ratio:.3f} % (a sinusoid)", float("nan")))
                 continue
             if n_ch > 1 and modal_phase_collinearity(c.shape) < min_mpc:
                 continue
@@ -660,4 +683,4 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
         warnings.append(f"mode at {c.frequency_hz:.4f} Hz found by SSI-cov (stable at {c.n_orders} orders), "
                         f"not separated by FDD peak picking")
     out.sort(key=lambda t: t[0].frequency_hz)
-    return [(m, r, p) for m, r, p, _ in out], poles, [e for *_, e in out]
+    return [(m, r, p) for m, r, p, _ in out], poles, [e for *_, e in out], lines

@@ -27,7 +27,7 @@ identification for output-only modal analysis"):
    natural frequency ``|lambda| / 2 pi``, damping ``-Re(lambda) / |lambda|``,
    shape ``C psi``;
 4. stabilisation: a pole is stable when the previous order has one within
-   1 % in frequency, 5 % in damping and MAC >= 0.98
+   1 % in frequency, 5 % in damping (or 0.05 % absolute) and MAC >= 0.98
    (:func:`ssi_cov`);
 5. a peak picked by FDD takes the stable poles that match it in frequency
    and shape, one pole per order, assigned jointly with the other peaks so
@@ -324,6 +324,7 @@ def ssi_cov(
     tol_frequency: float = 0.01,
     tol_damping: float = 0.05,
     tol_mac: float = 0.98,
+    damping_floor: float = 5e-4,
 ) -> SsiPoles:
     """Poles of every model order by covariance-driven SSI, with stability flags.
 
@@ -345,6 +346,10 @@ def ssi_cov(
     tol_frequency, tol_damping, tol_mac : float
         Stability: relative frequency and damping change and MAC to the
         nearest pole of the previous order.
+    damping_floor : float
+        A damping change below this (absolute, fraction) is stable too, so
+        that the column of a sinusoid (damping ~0, jittering) is recognised
+        as one and can be flagged as forcing.
 
     Returns
     -------
@@ -400,9 +405,10 @@ def ssi_cov(
             pf, pz, pph = prev
             df = np.abs(fr[:, None] - pf[None, :]) / fr[:, None]
             j = np.argmin(df, axis=1)
-            dz = np.abs(zz - pz[j]) / zz
+            # relative damping change, with an absolute floor: a sinusoid's "damping" jitters around zero
+            dz_ok = np.abs(zz - pz[j]) < np.maximum(tol_damping * zz, damping_floor)
             macs = np.abs(np.sum(np.conj(ph) * pph[j], axis=1)) ** 2
-            stable[start : start + fr.size] = (df[np.arange(fr.size), j] < tol_frequency) & (dz < tol_damping) & (macs > tol_mac)
+            stable[start : start + fr.size] = (df[np.arange(fr.size), j] < tol_frequency) & dz_ok & (macs > tol_mac)
         prev = (fr, zz, ph)
         start += fr.size
     return SsiPoles(order, freq, damp, shapes, stable, ords, s, fs, i)

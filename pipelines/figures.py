@@ -21,6 +21,7 @@ __all__ = [
     "plot_mode_shapes",
     "plot_decay_fit",
     "plot_speed_tracking",
+    "plot_stabilisation",
 ]
 
 #: marker style per forcing source (greyscale-safe: shapes, not colours)
@@ -263,5 +264,57 @@ def plot_speed_tracking(rows: pd.DataFrame) -> Figure:
     ax.set_ylabel("frequency [Hz]")
     ax.grid(True, color="0.9")
     ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_stabilisation(
+    order: np.ndarray,
+    frequency_hz: np.ndarray,
+    stable: np.ndarray,
+    *,
+    band_hz: tuple[float, float],
+    mode_frequencies_hz: Sequence[float] = (),
+    spectrum: tuple[np.ndarray, np.ndarray] | None = None,
+    unit: str = "(m/s²)²/Hz",
+) -> Figure:
+    """Stabilisation diagram of SSI-cov: poles by model order, the first singular value behind.
+
+    Parameters
+    ----------
+    order : ndarray of int, shape (n_poles,)
+        Model order of each pole.
+    frequency_hz : ndarray, shape (n_poles,)
+        Damped frequency of each pole (Hz).
+    stable : ndarray of bool, shape (n_poles,)
+    band_hz : (float, float)
+        Frequency axis limits (Hz).
+    mode_frequencies_hz : sequence of float
+        Reported modes, marked by dashed lines and numbered.
+    spectrum : (frequencies_hz, first singular value), optional
+        Drawn in dB on a second axis.
+    """
+    fig, ax = plt.subplots(figsize=(8, 4))
+    o = np.asarray(order)
+    f = np.asarray(frequency_hz, float)
+    st = np.asarray(stable, bool)
+    inb = (f >= band_hz[0]) & (f <= band_hz[1])
+    ax.plot(f[inb & ~st], o[inb & ~st], "x", ms=3, color="0.7", label="pole")
+    ax.plot(f[inb & st], o[inb & st], "o", ms=3.5, mfc="0.0", mec="0.0", label="stable pole (f 1 %, ζ 5 %, MAC 0.98)")
+    for k, fm in enumerate(mode_frequencies_hz, start=1):
+        if band_hz[0] <= fm <= band_hz[1]:
+            ax.axvline(fm, color="0.3", ls="--", lw=0.8)
+            ax.text(fm, 1.0, str(k), transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
+    ax.set_xlim(*band_hz)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("model order [-]")
+    if spectrum is not None:
+        sf, sv = np.asarray(spectrum[0], float), np.asarray(spectrum[1], float)
+        sel = (sf >= band_hz[0]) & (sf <= band_hz[1])
+        ax2 = ax.twinx()
+        ax2.plot(sf[sel], _db(sv)[sel] if sel.any() else [], color="0.55", lw=1.0, label="first singular value")
+        ax2.set_ylabel(f"first singular value [dB re 1 {unit}]")
+        ax2.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     return fig

@@ -448,7 +448,9 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
     all_modes = _all_modes(outcome)
-    efdd_values = [(r.frequency_hz, r.damping_ratio) for r in outcome.battery.efdd]
+    # a mode only SSI-cov separated has no EFDD bell of its own
+    efdd_values = [None if m.label == "ssi" else (r.frequency_hz, r.damping_ratio)
+                   for m, r in zip(outcome.battery.modes, outcome.battery.efdd)]
     frame = modes_frame(all_modes, outcome.time_scale_s, efdd=efdd_values + [None] * (len(all_modes) - len(efdd_values)))
     frame.to_csv(out / "modes.csv", index=False)
     files["modes"] = out / "modes.csv"

@@ -13,6 +13,7 @@ from pipelines.figures import (
     plot_mac_matrix,
     plot_mode_shapes,
     plot_singular_values,
+    plot_stabilisation,
 )
 from pipelines.identify import IdentifyOutcome
 from pipelines.report import Report
@@ -118,10 +119,31 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
             "mode": i, "f [Hz]": m.frequency_hz, "f t_c [-]": m.frequency_hz * tc,
             "std f [Hz]": m.frequency_std_hz, "damping [%]": _fmt_pct(m.damping_ratio),
             "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc, "method": m.damping_method,
-        } for i, m in enumerate(bat.modes, start=1)]), caption="Battery modes (EFDD damping; standard deviations "
-                                                                "from independent blocks of the record)")
+            "EFDD f [Hz]": np.nan if m.label == "ssi" else r.frequency_hz,
+            "EFDD damping [%]": np.nan if m.label == "ssi" else _fmt_pct(r.damping_ratio),
+        } for i, (m, r) in enumerate(zip(bat.modes, bat.efdd), start=1)]),
+            caption="Battery modes (standard deviations from independent blocks of the record: the statistical "
+                    "part of the error only); the paper's EFDD estimates beside them")
     else:
         rep.add_text("No battery mode was identified.", warning=True)
+    if bat.ssi is not None:
+        P = bat.ssi
+        n_ssi = sum(e is not None for e in bat.ssi_estimates)
+        added = sum(m.label == "ssi" for m in bat.modes)
+        rep.add_text(
+            f"Covariance-driven SSI: output correlations of all the valid sample pairs (transits and gaps left "
+            f"out pair by pair) at {P.sample_rate_hz:.4g} Hz, {P.block_rows} block rows, model orders "
+            f"{int(P.orders[0])}-{int(P.orders[-1])}. {n_ssi} of the {len(bat.modes)} modes take the stable poles that "
+            f"match them (median over the orders)"
+            + (f"; {added} of them are columns of stable poles that FDD peak picking did not separate" if added else "")
+            + ". The others keep their EFDD estimates.")
+        hi = float(max(bat.modes.frequencies_hz.max() * 1.15, 1.0)) if len(bat.modes) else P.sample_rate_hz * 0.4
+        lo = float(bat.modes.frequencies_hz.min() * 0.7) if len(bat.modes) else 0.0
+        fig = plot_stabilisation(P.order, P.damped_frequency_hz, P.stable, band_hz=(lo, min(hi, 0.4 * P.sample_rate_hz)),
+                                 mode_frequencies_hz=list(bat.modes.frequencies_hz),
+                                 spectrum=(sp.frequencies_hz, sp.values[:, 0]))
+        rep.add_figure(fig, caption="SSI-cov stabilisation diagram: poles by model order, stable ones black, "
+                                    "reported modes dashed and numbered; first singular value behind")
     if outcome.above_band:
         f_max = outcome.settings.max_mode_frequency_nd / tc
         rep.add_text(f"{len(outcome.above_band)} peak(s) above the battery mode band (f t_c > "

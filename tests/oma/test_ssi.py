@@ -136,3 +136,22 @@ def test_clear_errors():
         ssi_cov(c, block_rows=4)
     with pytest.raises(ValueError, match="sample_rate_hz is required"):
         ssi_cov(c.values, block_rows=2)
+
+
+def test_identify_with_ssi_on_the_standard_record(standard_record):
+    """Harmonic lines stay out of the modes, the 2 %-close pair stays two modes, every mode takes its SSI poles
+    (the 1.5 Hz one included: the default band spans the modes found)."""
+    from oma.identify import identify_modes
+
+    rec = standard_record
+    res = identify_modes(rec.data, FS, channel_names=rec.channel_names, method="ssi-cov")
+    truth = rec.truth
+    assert len(res.modes) == len(truth)
+    for m, t in zip(res.modes, truth):
+        assert m.damping_method == "ssi-cov"
+        assert m.frequency_hz == pytest.approx(t.frequency_hz * np.sqrt(1 - t.damping_ratio**2), rel=0.005)
+        assert m.damping_ratio == pytest.approx(t.damping_ratio, rel=0.15)
+        assert mac(m.shape, t.shape) > 0.98
+        assert np.isfinite(m.damping_std) and m.damping_std > 0
+    assert any(abs(f.frequency_hz - 5.0) < 0.05 for f in res.forcing)
+    assert not any(abs(m.frequency_hz - h) < 0.1 for m in res.modes for h in (5.0, 12.0))

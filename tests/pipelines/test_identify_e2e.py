@@ -200,7 +200,8 @@ def test_sample_data_result(tmp_path):
         # measured: FDD-picked within 0.33 %, MAC >= 0.999; SSI-only within 2.05 % (5.2 Hz, 5.3 % damped), MAC >= 0.977
         assert abs(p.frequency_error_pct) < (1.0 if by_fdd else 2.5), p
         assert p.mac > (0.99 if by_fdd else 0.95), p
-    assert "wire_pitch" in set(results.forcing["source"])
+    # the wire pitch by FDD (spectral kurtosis), the roller spacing at 4.80 Hz as a column of SSI poles without damping
+    assert {"wire_pitch", "roller_spacing"} <= set(results.forcing["source"])
     assert {f["kind"] for f in results.summary["faults"]} == {"bad_crc", "gap", "truncated"}
     assert len(results.comparison) == len(battery)
 
