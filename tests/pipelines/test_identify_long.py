@@ -58,3 +58,14 @@ def test_modes_within_oma_tolerances(long_run):
     assert any(abs(f.frequency_hz - wire) / wire < 0.01 for f in outcome.battery.forcing)
     assert outcome.battery.used_fraction > 0.3
     assert len(outcome.battery.transits) >= 50  # a cabin every 20.4 s over 20 min
+
+
+def test_comparison_pairs_each_mode_with_its_model_mode(long_run):
+    """The truth is the model with perturbed contact stiffnesses: mode k pairs with model mode k."""
+    _, outcome = long_run
+    comp = outcome.comparison
+    assert list(comp["mode"]) == list(range(1, 9))
+    assert list(comp["model_mode"]) == list(range(1, 9))
+    # measured: MAC >= 0.969, |error| <= 0.58 % (contact stiffnesses off by up to 12 % move the frequencies < 1 %)
+    assert (comp["mac"] > 0.95).all(), comp
+    assert (comp["frequency_error_pct"].abs() < 1.5).all(), comp
