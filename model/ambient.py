@@ -28,7 +28,7 @@ from model.modal import location_rows
 from model.parameters import ModelParameters, Scales
 from model.system import RollerBatteryModel
 
-__all__ = ["AmbientResponse", "simulate_ambient", "ROLLER_INPUTS"]
+__all__ = ["AmbientResponse", "simulate_ambient", "forced_response", "tip_stiffness", "ROLLER_INPUTS"]
 
 #: default inputs: a force along e2 at every roller contact point
 ROLLER_INPUTS: tuple[str, ...] = tuple(f"P{i}" for i in range(1, 9))
@@ -88,6 +88,50 @@ def _input_matrix(model: RollerBatteryModel, inputs: Sequence[str]) -> np.ndarra
     return np.array(cols).T
 
 
+class _DiscreteSystem:
+    """``M q'' + C q' + K q = F u`` discretised exactly for a zero-order-hold input, in modal form."""
+
+    def __init__(self, model: RollerBatteryModel, locations: Iterable[Sequence], inputs: Sequence[str],
+                 sample_rate: float) -> None:
+        self.names, Rloc = location_rows(model, model.layout, locations)
+        F = _input_matrix(model, inputs)
+        self.n_inputs = F.shape[1]
+        M, K, C = model.M, model.K, model.C
+        n = M.shape[0]
+        Minv = np.linalg.inv(M)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+        B = np.vstack([np.zeros((n, F.shape[1])), Minv @ F])
+        Cy = Rloc @ np.hstack([-Minv @ K, -Minv @ C])
+        self.Dy = Rloc @ Minv @ F
+        dt = 1.0 / sample_rate
+        m = A.shape[0]
+        aug = np.zeros((m + B.shape[1], m + B.shape[1]))
+        aug[:m, :m] = A * dt
+        aug[:m, m:] = B * dt
+        E = sla.expm(aug)
+        Ad, Bd = E[:m, :m], E[:m, m:]
+        self.lam, W = np.linalg.eig(Ad)
+        self.G = np.linalg.inv(W) @ Bd      # modal input matrix
+        self.CyW = Cy @ W
+        self.zi = np.zeros(m, dtype=complex)  # modal states z_k (x_k = W z_k)
+
+    def run(self, u: np.ndarray) -> np.ndarray:
+        """Accelerations at the locations for the next block of inputs ``u`` (n_inputs, nb)."""
+        g = self.G @ u
+        z = np.empty_like(g)
+        # z_k = lam z_{k-1} + g_{k-1}: one first-order recursion per mode. With b = [0, 1],
+        # a = [1, -lam] the transposed direct form has y[0] = zi and final state z_{k+1}.
+        for i in range(g.shape[0]):
+            z[i], zf = lfilter([0.0, 1.0], [1.0, -self.lam[i]], g[i], zi=[self.zi[i]])
+            self.zi[i] = zf[0]
+        return np.real(self.CyW @ z) + self.Dy @ u
+
+
+def _check_rate(n_samples: int, sample_rate: float) -> None:
+    if n_samples < 1 or not sample_rate > 0:
+        raise ValueError(f"need n_samples >= 1 and sample_rate > 0, got {n_samples}, {sample_rate}")
+
+
 def simulate_ambient(params: ModelParameters | RollerBatteryModel | None,
                      locations: Iterable[Sequence], *, n_samples: int, sample_rate: float,
                      inputs: Sequence[str] = ROLLER_INPUTS, force_std: float | Sequence[float] = 1e-5,
@@ -125,45 +169,64 @@ def simulate_ambient(params: ModelParameters | RollerBatteryModel | None,
     AmbientResponse
     """
     model = params if isinstance(params, RollerBatteryModel) else RollerBatteryModel(params)
-    if n_samples < 1 or not sample_rate > 0:
-        raise ValueError(f"need n_samples >= 1 and sample_rate > 0, got {n_samples}, {sample_rate}")
-    names, Rloc = location_rows(model, model.layout, locations)
-    F = _input_matrix(model, inputs)
-    std = np.broadcast_to(np.asarray(force_std, dtype=float), (F.shape[1],))
+    _check_rate(n_samples, sample_rate)
+    sys_ = _DiscreteSystem(model, locations, inputs, sample_rate)
+    std = np.broadcast_to(np.asarray(force_std, dtype=float), (sys_.n_inputs,))
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    M, K, C = model.M, model.K, model.C
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
-    B = np.vstack([np.zeros((n, F.shape[1])), Minv @ F])
-    Cy = Rloc @ np.hstack([-Minv @ K, -Minv @ C])
-    Dy = Rloc @ Minv @ F
-    dt = 1.0 / sample_rate
-    # exact zero-order-hold discretisation
-    m = A.shape[0]
-    aug = np.zeros((m + B.shape[1], m + B.shape[1]))
-    aug[:m, :m] = A * dt
-    aug[:m, m:] = B * dt
-    E = sla.expm(aug)
-    Ad, Bd = E[:m, :m], E[:m, m:]
-    lam, W = np.linalg.eig(Ad)
-    Winv = np.linalg.inv(W)
-    G = Winv @ Bd                     # modal input matrix
-    CyW = Cy @ W
-    acc = np.empty((len(names), n_samples))
-    forces = np.empty((F.shape[1], n_samples)) if return_forces else None
-    zi = np.zeros(m, dtype=complex)   # modal states z_k (x_k = W z_k)
+    acc = np.empty((len(sys_.names), n_samples))
+    forces = np.empty((sys_.n_inputs, n_samples)) if return_forces else None
     for start in range(0, n_samples, block):
         stop = min(start + block, n_samples)
-        u = rng.standard_normal((F.shape[1], stop - start)) * std[:, None]
-        g = G @ u                     # (m, nb)
-        z = np.empty_like(g)
-        # z_k = lam z_{k-1} + g_{k-1}: one first-order recursion per mode. With b = [0, 1],
-        # a = [1, -lam] the transposed direct form has y[0] = zi and final state z_{k+1}.
-        for i in range(m):
-            z[i], zf = lfilter([0.0, 1.0], [1.0, -lam[i]], g[i], zi=[zi[i]])
-            zi[i] = zf[0]
-        acc[:, start:stop] = np.real(CyW @ z) + Dy @ u
+        u = rng.standard_normal((sys_.n_inputs, stop - start)) * std[:, None]
+        acc[:, start:stop] = sys_.run(u)
         if forces is not None:
             forces[:, start:stop] = u
-    return AmbientResponse(names=names, accelerations=acc, sample_rate=float(sample_rate), forces=forces)
+    return AmbientResponse(names=sys_.names, accelerations=acc, sample_rate=float(sample_rate), forces=forces)
+
+
+def forced_response(params: ModelParameters | RollerBatteryModel | None,
+                    locations: Iterable[Sequence], forces: np.ndarray, *, sample_rate: float,
+                    inputs: Sequence[str] = ("v_tip",), block: int = 65536) -> AmbientResponse:
+    """Accelerations at sensor locations under given force histories, from rest.
+
+    Parameters
+    ----------
+    params : ModelParameters or RollerBatteryModel or None
+    locations : iterable of tuples
+        As in :func:`simulate_ambient`.
+    forces : ndarray, shape (n_inputs, n_samples)
+        Nondimensional forces, held constant over each sample (zero-order hold).
+    sample_rate : float
+        Samples per unit nondimensional time.
+    inputs : sequence of str
+        Where each row of ``forces`` acts (as in :func:`simulate_ambient`);
+        default the hoisting-beam tip (generalised force on ``v_tip``).
+    block : int
+
+    Returns
+    -------
+    AmbientResponse
+        ``forces`` included.
+    """
+    model = params if isinstance(params, RollerBatteryModel) else RollerBatteryModel(params)
+    u_all = np.atleast_2d(np.asarray(forces, dtype=float))
+    if u_all.shape[0] != len(inputs):
+        raise ValueError(f"forces has {u_all.shape[0]} rows for {len(inputs)} inputs {tuple(inputs)}")
+    _check_rate(u_all.shape[1], sample_rate)
+    sys_ = _DiscreteSystem(model, locations, inputs, sample_rate)
+    acc = np.empty((len(sys_.names), u_all.shape[1]))
+    for start in range(0, u_all.shape[1], block):
+        stop = min(start + block, u_all.shape[1])
+        acc[:, start:stop] = sys_.run(u_all[:, start:stop])
+    return AmbientResponse(names=sys_.names, accelerations=acc, sample_rate=float(sample_rate), forces=u_all)
+
+
+def tip_stiffness(params: ModelParameters | RollerBatteryModel | None = None) -> float:
+    """Static stiffness of the hoisting beam at its tip C (nondimensional force per unit ``v_tip``),
+    the battery and cable attached: the force that deflects the tip by one unit."""
+    model = params if isinstance(params, RollerBatteryModel) else RollerBatteryModel(params)
+    lay = model.layout
+    f = np.zeros(lay.size)
+    f[lay.beam] = model.beam.tip
+    q = np.linalg.solve(model.K, f)
+    return float(1.0 / (f @ q))

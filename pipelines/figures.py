@@ -22,6 +22,7 @@ __all__ = [
     "plot_decay_fit",
     "plot_speed_tracking",
     "plot_stabilisation",
+    "plot_transit_diagnosis",
 ]
 
 #: marker style per forcing source (greyscale-safe: shapes, not colours)
@@ -316,5 +317,59 @@ def plot_stabilisation(
         ax2.set_ylabel(f"first singular value [dB re 1 {unit}]")
         ax2.legend(fontsize=7, loc="lower right")
     ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def plot_transit_diagnosis(
+    time_s: np.ndarray,
+    measured: np.ndarray,
+    model: np.ndarray,
+    extended: np.ndarray | None,
+    envelope_model: np.ndarray,
+    envelope_extended: np.ndarray | None,
+    *,
+    channel: str,
+    events: Sequence[tuple[float, float, str]] = (),
+    threshold: float = 6.0,
+) -> Figure:
+    """Cabin-synchronous average of one channel against the model, and the residual of all channels.
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (n,)
+        Time after the grip entry (s).
+    measured, model : ndarray, shape (n,)
+        The channel's average and the model's crossing (m/s^2).
+    extended : ndarray, shape (n,), or None
+        The extended model.
+    envelope_model, envelope_extended : ndarray, shape (n,)
+        Channel-RMS residual in noise-floor standard deviations.
+    channel : str
+    events : sequence of (start_s, stop_s, cause)
+        Shaded and labelled.
+    threshold : float
+        Event threshold (standard deviations).
+    """
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    for a in (ax, ax2):
+        for t0, t1, cause in events:
+            a.axvspan(t0, t1, color="0.9", zorder=0)
+    for t0, t1, cause in events:
+        ax.text(0.5 * (t0 + t1), 1.0, cause, transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
+    if extended is not None:
+        ax.plot(time_s, extended, color="0.7", lw=2.2, label="extended model: + the other battery through the frame")
+    ax.plot(time_s, measured, color="0.0", lw=0.7, label="measured (synchronous average)")
+    ax.plot(time_s, model, color="0.4", lw=0.8, ls="--", label="model: this battery's crossing")
+    ax.set_ylabel(f"{channel} normal acceleration [m/s²]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax2.semilogy(time_s, np.maximum(envelope_model, 1e-2), color="0.0", lw=0.8, label="residual against the model")
+    if envelope_extended is not None:
+        ax2.semilogy(time_s, np.maximum(envelope_extended, 1e-2), color="0.6", lw=0.8,
+                     label="residual against the extended model")
+    ax2.axhline(threshold, color="0.3", ls=":", lw=0.8, label=f"event threshold ({threshold:g} σ)")
+    ax2.set_xlabel("time after the grip entry [s]")
+    ax2.set_ylabel("RMS residual [noise σ]")
+    ax2.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return fig

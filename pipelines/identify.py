@@ -14,8 +14,12 @@ The steps, each a library call that tests call too:
    is long enough for the sub-hertz pendulum);
 4. compute the model's modes at the same sensor points and pair them with the
    identified ones (:func:`pipelines.comparison.comparison_table`);
-5. write ``modes.csv``, ``shapes.csv``, ``forcing.csv``, ``comparison.csv``,
-   ``summary.json`` and the HTML/PDF report (:mod:`pipelines.identify_report`).
+5. diagnose the transit response against the model's simulation
+   (:mod:`pipelines.discrepancy`: what it misses, the cause, the extended
+   model, the gain);
+6. write ``modes.csv``, ``shapes.csv``, ``forcing.csv``, ``comparison.csv``,
+   ``discrepancy.json``, ``summary.json`` and the HTML/PDF report
+   (:mod:`pipelines.identify_report`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ from oma.logdec import LogDecrementResult, log_decrement
 from oma.modes import Mode, ModeSet
 from pipelines import __version__
 from pipelines.comparison import comparison_table
+from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.results import modes_frame, shapes_frame, write_json
+from pipelines.transit_simulation import TransitScales, opposite_transit_at_sensors, transit_at_sensors
 from sensors import Dump, DumpError, DumpWarning, Fault, load_manifest, read_dump
 
 __all__ = [
@@ -95,6 +101,10 @@ class IdentifySettings:
         the stable poles of covariance-driven SSI over the mode band, with
         EFDD where no stable pole matches; ``"efdd"`` the paper's procedure
         alone. The EFDD values are written to ``modes.csv`` either way.
+    diagnose : bool
+        Compare the cabin-synchronous response with the model's transit and
+        diagnose what it misses (:mod:`pipelines.discrepancy`; operational
+        records with at least four transits).
     """
 
     band_hz: tuple[float, float] | None = None
@@ -108,6 +118,7 @@ class IdentifySettings:
     max_mode_frequency_nd: float = 0.45
     min_mpc: float = 0.9
     method: str = "ssi-cov"
+    diagnose: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -176,6 +187,10 @@ class IdentifyOutcome:
         Peaks identified above the battery mode band (not in ``battery.modes``).
     battery_locations : tuple of (sensor, model points, fraction)
         Where each battery channel sits on the model, in the order of ``battery_channels``.
+    discrepancy : DiscrepancyResult or None
+        The transit diagnosis (:mod:`pipelines.discrepancy`).
+    discrepancy_note : str
+        Why there is none, when so.
     """
 
     dump: Dump
@@ -191,6 +206,8 @@ class IdentifyOutcome:
     warnings: tuple[str, ...] = ()
     above_band: tuple[Mode, ...] = ()
     battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
+    discrepancy: DiscrepancyResult | None = None
+    discrepancy_note: str = ""
 
     @property
     def time_scale_s(self) -> float:
@@ -276,7 +293,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
                              efdd=tuple(result.efdd[i] for i in keep),
                              ssi_estimates=tuple(result.ssi_estimates[i] for i in keep) if result.ssi_estimates else ())
     locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
-    return result, locations, above
+    return result, locations, above, mc
 
 
 def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[str], None]) -> CabinResult:
@@ -362,9 +379,16 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["read"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    battery, locations, above = _identify_battery(dump, params, settings, progress)
+    battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
     names = tuple(loc[0] for loc in locations)
     timings["identify_battery"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    discrepancy, discrepancy_note = None, ""
+    if settings.diagnose:
+        discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress)
+    del channels
+    timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
     cabin = _identify_cabin(dump, settings, progress)
@@ -377,7 +401,34 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     comparison = comparison_table(battery.modes, model_modes, manifest.scales.time_s)
     timings["model"] = time.perf_counter() - t1
     return IdentifyOutcome(dump, settings, params, battery, names, cabin, model_modes, comparison,
-                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above, locations)
+                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above, locations,
+                           discrepancy, discrepancy_note)
+
+
+def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
+              locations, progress: Callable[[str], None]) -> tuple[DiscrepancyResult | None, str]:
+    """The transit diagnosis (:mod:`pipelines.discrepancy`) of an operational record, or why there is none."""
+    acq = dump.manifest.acquisition
+    if acq.kind != "operational":
+        return None, "no transit diagnosis: not an operational acquisition"
+    if not (acq.cable_speed_m_s and acq.cabin_spacing_m):
+        return None, "no transit diagnosis: the manifest gives no cable speed or cabin spacing"
+    if len(battery.transits) < 4:
+        return None, f"no transit diagnosis: {len(battery.transits)} transit(s) detected, at least 4 are needed"
+    progress("transit diagnosis: the model's crossing against the cabin-synchronous average")
+    sc = dump.manifest.scales
+    scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, channels.sample_rate_hz)
+    crossing, _, crossing_s = transit_at_sensors(params, locations, scales)
+    signatures = input_signatures(params, locations, scales.rate_nd)
+    try:
+        res = diagnose_transits(
+            channels.data, channels.sample_rate_hz, [a for a, _ in battery.transits],
+            period_s=acq.cabin_spacing_m / acq.cable_speed_m_s, crossing=crossing, crossing_s=crossing_s,
+            opposite=lambda: opposite_transit_at_sensors(params, locations, scales), signatures=signatures,
+            channel_names=[loc[0] for loc in locations])
+    except ValueError as exc:
+        return None, f"no transit diagnosis: {exc}"
+    return res, ""
 
 
 def _forcing_frame(outcome: IdentifyOutcome) -> pd.DataFrame:
@@ -429,6 +480,8 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
         "n_segments_skipped": outcome.battery.n_segments_skipped,
         "n_segments_excluded": outcome.battery.n_segments_excluded,
         "comparison": outcome.comparison.to_dict(orient="records"),
+        "discrepancy": (outcome.discrepancy.summary() if outcome.discrepancy is not None
+                        else {"note": outcome.discrepancy_note}),
         "settings": {k: v for k, v in outcome.battery.settings.items() if _jsonable(v)},
         "warnings": list(outcome.warnings),
         "timings_s": outcome.timings_s,
@@ -461,6 +514,9 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
     files["forcing"] = out / "forcing.csv"
     outcome.comparison.to_csv(out / "comparison.csv", index=False)
     files["comparison"] = out / "comparison.csv"
+    if outcome.discrepancy is not None:
+        write_json(out / "discrepancy.json", outcome.discrepancy.summary())
+        files["discrepancy"] = out / "discrepancy.json"
     if outcome.settings.report_formats:
         from pipelines.identify_report import build_identify_report
 

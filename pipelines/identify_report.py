@@ -14,7 +14,9 @@ from pipelines.figures import (
     plot_mode_shapes,
     plot_singular_values,
     plot_stabilisation,
+    plot_transit_diagnosis,
 )
+from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS, residual_envelope
 from pipelines.identify import IdentifyOutcome
 from pipelines.report import Report
 
@@ -183,6 +185,8 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
                        caption="Mode shapes (normal component) on the battery geometry, identified beside the paired "
                                "model mode; grey circles rollers, triangles hinges")
 
+    _transit_section(rep, outcome)
+
     # -- cabin ---------------------------------------------------------------------------
     rep.add_heading("Cabin")
     cab = outcome.cabin
@@ -206,6 +210,68 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
     rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
                   caption="Identification settings in effect")
     return rep
+
+
+def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
+    """What the transit simulation gets wrong, the cause, the extended model and the gain."""
+    rep.add_heading("Transit response: model against measurement")
+    d = outcome.discrepancy
+    if d is None:
+        rep.add_text(outcome.discrepancy_note or "No transit diagnosis.")
+        return
+    rep.add_text(
+        f"{d.n_periods} cabin periods of {d.period_s:.2f} s, cut at each grip entry and averaged (the ambient "
+        f"response and the cable's lines average out, what repeats with every cabin stays); the model's crossing "
+        f"of this battery ({d.crossing_s:.2f} s) is subtracted. Residual energy: {100 * d.residual_model:.1f} % of "
+        f"the average's.")
+    if d.events:
+        rep.add_table(pd.DataFrame([{
+            "from [s]": e.start_s, "to [s]": e.stop_s, "peak at [s]": e.peak_s, "peak [m/s²]": e.peak_m_s2,
+            "SNR [σ]": e.snr, "cause": e.cause,
+            "similarity frame [-]": e.similarity.get("v_tip", np.nan),
+            "best roller": max((k for k in e.similarity if k != "v_tip"), key=e.similarity.get, default=""),
+            "similarity roller [-]": max((v for k, v in e.similarity.items() if k != "v_tip"), default=np.nan),
+        } for e in d.events]), caption="Where the measured cabin-synchronous response departs from the model "
+                                       "(times after the grip entry); spatial similarity with a load through the "
+                                       "frame and with the most similar roller load")
+    unexplained = d.unexplained
+    if not unexplained:
+        rep.add_text("Nothing the model leaves out repeats with the cabins outside this battery's own crossing."
+                     + (" Within the crossing the residual is the model's own error (parameters)." if d.events else ""))
+    for e in unexplained:
+        if e.cause == "frame":
+            rep.add_text(
+                f"Cause: the event {e.peak_s:.2f} s after each grip entry repeats with every cabin, away from this "
+                f"battery's crossing, and its spatial pattern is that of a load through the hoisting frame "
+                f"(similarity {e.similarity.get('v_tip', np.nan):.3f}, against at most "
+                f"{max(v for k, v in e.similarity.items() if k != 'v_tip'):.3f} for a roller load): a cabin "
+                f"crossing the tower's other battery, as the paper concludes for its Fig. 21.")
+        else:
+            rep.add_text(f"The event {e.peak_s:.2f} s after each grip entry looks most like a load on "
+                         f"{INPUT_LABELS.get(e.cause.split()[-1], e.cause)}; no extension of the model is tried for it.",
+                         warning=True)
+    if d.extended is not None:
+        rep.add_text(
+            f"Extended model: this battery's crossing plus the other battery's, simulated on its own with "
+            f"phi_R mirrored, whose hoisting-beam tip load reaches this battery through the frame. Fitted: delay "
+            f"{d.delay_s:.2f} s after this battery's grip entry, coupling {d.coupling:.4g} ± {d.coupling_std:.2g} "
+            f"of that load. Gain: the residual energy over the events falls from {100 * d.event_residual_model:.2f} % "
+            f"to {100 * d.event_residual_extended:.2f} % of the average's ({100 * d.gain:.1f} % of it explained); "
+            f"over the whole period from {100 * d.residual_model:.1f} % to {100 * d.residual_extended:.1f} %. "
+            f"Events left: {len([e for e in d.events_left if e.cause != 'this transit'])} outside the crossing.")
+    k = 0
+    if unexplained:
+        e0 = max(unexplained, key=lambda e: e.snr)
+        k = int(np.argmax(np.abs(e0.signature)))
+    env_m = residual_envelope(d.measured - d.model, d.noise_floor, d.sample_rate_hz)
+    env_x = None if d.extended is None else residual_envelope(d.measured - d.extended, d.noise_floor, d.sample_rate_hz)
+    rep.add_figure(plot_transit_diagnosis(d.time_s, d.measured[k], d.model[k],
+                                          None if d.extended is None else d.extended[k], env_m, env_x,
+                                          channel=d.channel_names[k],
+                                          events=[(e.start_s, e.stop_s, e.cause) for e in d.events],
+                                          threshold=EVENT_THRESHOLD),
+                   caption="Cabin-synchronous average against the model (top) and the residual over all battery "
+                           "channels in noise-floor standard deviations (bottom); events shaded")
 
 
 def _clock_ppm(align, sensor_id: int) -> float:

@@ -42,6 +42,7 @@ from model import ModelParameters, compute_modes
 from model.transit import simulate_transits
 from oma.modes import Mode, ModeSet
 from oma.synthetic import modal_response
+from pipelines.transit_simulation import TransitScales, opposite_transit_at_sensors, transit_at_sensors
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
@@ -97,6 +98,13 @@ class SyntheticDumpSettings:
         Time of the first grip entry (s).
     wire_pitch_amplitude_m_s2, roller_spacing_amplitude_m_s2 : float
         Amplitudes of the cable's forcing lines on the battery sensors (m/s^2).
+    opposite_coupling : float
+        Share of the load of a cabin crossing the tower's other battery that the
+        hoisting frame passes to this one (0 = none, the paper's model;
+        :func:`pipelines.transit_simulation.opposite_transit_at_sensors`).
+    opposite_delay_s : float, optional
+        Time from each grip entry here to the entry of the cabin on the other
+        side (s); default 0.4 of the cabin period.
     ppm_max : float
         Logger clock errors are drawn uniformly in +-ppm_max.
     tilt_max_deg : float
@@ -124,6 +132,8 @@ class SyntheticDumpSettings:
     first_transit_s: float = 6.0
     wire_pitch_amplitude_m_s2: float = 0.02
     roller_spacing_amplitude_m_s2: float = 0.01
+    opposite_coupling: float = 0.0
+    opposite_delay_s: float | None = None
     ppm_max: float = 30.0
     tilt_max_deg: float = 3.0
     faults: bool = True
@@ -136,6 +146,8 @@ class SyntheticDumpSettings:
             raise ValueError(f"kind must be 'operational' or 'free-oscillation', got {self.kind!r}")
         if self.direction not in ("uphill", "downhill"):
             raise ValueError(f"direction must be 'uphill' or 'downhill', got {self.direction!r}")
+        if self.opposite_coupling < 0:
+            raise ValueError(f"opposite_coupling must be >= 0, got {self.opposite_coupling}")
         if not 1 <= self.n_modes <= len(TABLE3_DAMPING):
             raise ValueError(f"n_modes must be in 1..{len(TABLE3_DAMPING)}, got {self.n_modes}")
         if len(self.contact_factors) != 8:
@@ -152,6 +164,15 @@ class SyntheticDumpSettings:
     def acc_scale(self) -> float:
         """m/s^2 per nondimensional acceleration unit, L_b / t_c^2."""
         return self.length_m / self.time_s**2
+
+    @property
+    def transit_scales(self) -> TransitScales:
+        return TransitScales(self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)
+
+    @property
+    def cabin_period_s(self) -> float:
+        """Time between two cabins (s)."""
+        return self.cabin_spacing_m / self.cable_speed_m_s
 
 
 @dataclass(frozen=True)
@@ -180,6 +201,10 @@ class SyntheticDumpTruth:
         Mounting tilt of each logger from its nominal axes (degrees).
     faults : tuple of (int, str)
         Injected faults (sensor id, description).
+    opposite_coupling : float
+        Coupling of the other battery's transits (0 = none).
+    opposite_delay_s : float
+        Their delay after each grip entry here (s; NaN without them).
     """
 
     path: Path
@@ -193,6 +218,8 @@ class SyntheticDumpTruth:
     ppm: dict = field(default_factory=dict)
     tilt_deg: dict = field(default_factory=dict)
     faults: tuple[tuple[int, str], ...] = ()
+    opposite_coupling: float = 0.0
+    opposite_delay_s: float = float("nan")
 
 
 def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
@@ -206,39 +233,6 @@ def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
     return base.with_overrides(
         phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors))
     )
-
-
-def _transit_response(params: ModelParameters, settings: SyntheticDumpSettings,
-                      battery: Sequence[SensorPlacement]) -> tuple[np.ndarray, np.ndarray, float]:
-    """One transit and its ring-down at the battery sensors: (normal acc (n_bat, n) m/s^2,
-    lateral angular rate (n_bat, n) rad/s, grip crossing time s), sampled at the logger rate."""
-    tail_s = 4.0
-    rate_nd = settings.sample_rate_hz * settings.time_s
-    sim = simulate_transits(params, n_cabins=1, speed=settings.speed_nd, tail=tail_s / settings.time_s,
-                            sample_rate=rate_nd, wire_force=0.0)
-    acc = np.zeros((len(battery), sim.t.size))
-    rate = np.zeros_like(acc)
-    for k, p in enumerate(battery):
-        names = tuple(p.at)
-        w = (1.0,) if len(names) == 1 else (1.0 - p.fraction, p.fraction)
-        acc[k] = sum(wi * sim[f"acc_{n}"] for wi, n in zip(w, names)) * settings.acc_scale
-        body = _rigid_body_dof(names)
-        if body is not None:
-            rate[k] = np.gradient(sim[body], sim.t) / settings.time_s
-    crossing = (sim.transits[0][1] - sim.transits[0][0]) * settings.time_s
-    return acc, rate, crossing
-
-
-def _rigid_body_dof(names: tuple[str, ...]) -> str | None:
-    """The rotation DOF of the rigid body a sensor sits on (roller pair, stage, battery)."""
-    first = names[0]
-    if first.startswith("P"):
-        return f"theta_A{(int(first[1:]) + 1) // 2}"
-    if first.startswith("A"):
-        return f"theta_B{(int(first[1:]) + 1) // 2}"
-    if first.startswith("B") or first == "C":
-        return "theta_C"
-    return None
 
 
 def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None = None) -> SyntheticDumpTruth:
@@ -302,17 +296,22 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
 
     transit_starts: list[float] = []
     crossing_s = float("nan")
+    delay_s = float("nan")
     if s.transits and s.kind == "operational" and battery:
-        period = s.cabin_spacing_m / s.cable_speed_m_s
-        tr_acc, tr_rate, crossing_s = _transit_response(params, s, battery)
+        period = s.cabin_period_s
+        locs = sensor_locations(battery)
+        tr_acc, tr_rate, crossing_s = transit_at_sensors(params, locs, s.transit_scales)
+        # the other battery's cabins: same period, a fixed delay (the cabins are evenly spaced on the loop)
+        opp = None
+        if s.opposite_coupling > 0:
+            delay_s = 0.4 * period if s.opposite_delay_s is None else float(s.opposite_delay_s) % period
+            opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.transit_scales)
         t0 = s.first_transit_s
         while t0 < s.duration_s - 1.0:
             transit_starts.append(t0)
-            i0 = int(round(t0 * fs)) + pad
-            i1 = min(i0 + tr_acc.shape[1], n_sig)
-            for k, p in enumerate(battery):
-                dyn[p.id][0, i0:i1] += tr_acc[k, : i1 - i0]
-                gyro[p.id][2, i0:i1] += tr_rate[k, : i1 - i0]
+            _add_at(dyn, gyro, battery, tr_acc, tr_rate, int(round(t0 * fs)) + pad, n_sig)
+            if opp is not None:
+                _add_at(dyn, None, battery, opp, None, int(round((t0 + delay_s) * fs)) + pad, n_sig)
             t0 += period
 
     if cabin_ids:
@@ -352,7 +351,19 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
                length_m=s.length_m, time_s=s.time_s)
     cabin_modes = _cabin_modes(cabin_ids, pend_hz, susp_hz)
     return SyntheticDumpTruth(path, s, truth_modes, params, cabin_modes, tuple(forcing), tuple(transit_starts),
-                              crossing_s, ppm, tilts, tuple(injected))
+                              crossing_s, ppm, tilts, tuple(injected), s.opposite_coupling, delay_s)
+
+
+def _add_at(dyn: dict, gyro: dict | None, battery: Sequence[SensorPlacement], acc: np.ndarray,
+            rate: np.ndarray | None, i0: int, n_sig: int) -> None:
+    """Add a response starting at signal sample ``i0`` to the battery sensors' normal (and gyro) rows."""
+    i1 = min(i0 + acc.shape[1], n_sig)
+    if i1 <= i0:
+        return
+    for k, p in enumerate(battery):
+        dyn[p.id][0, i0:i1] += acc[k, : i1 - i0]
+        if gyro is not None and rate is not None:
+            gyro[p.id][2, i0:i1] += rate[k, : i1 - i0]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -26,8 +26,15 @@ SETTINGS = SyntheticDumpSettings(duration_s=120.0, name="tower5-uphill-sample", 
 
 
 def main(argv: list[str]) -> int:
+    if len(argv) > 2 or (len(argv) == 2 and argv[1].startswith("-")):
+        print(__doc__)
+        return 0 if len(argv) == 2 and argv[1] in ("-h", "--help") else 2
     out = Path(argv[1]) if len(argv) > 1 else Path(__file__).resolve().parent / "tower5-uphill"
     if out.exists():
+        # only a previous dump (or an empty folder) is replaced: never delete anything else
+        if any(out.iterdir()) and not (out / "campaign.toml").is_file():
+            print(f"{out} exists and is not a dump (no campaign.toml): not overwritten", file=sys.stderr)
+            return 2
         shutil.rmtree(out)
     truth = make_synthetic_dump(out, SETTINGS)
     write_json(out / "truth.json", {

@@ -24,6 +24,8 @@ def identify(
     method: str = typer.Option("ssi-cov", "--method",
                                help="Mode estimates after FDD peak picking: 'ssi-cov' (stable SSI poles, "
                                     "EFDD where none) or 'efdd' (the paper's procedure alone)."),
+    no_diagnosis: bool = typer.Option(False, "--no-diagnosis",
+                                      help="Skip the transit diagnosis (model's crossing against the measurement)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
     as_json: bool = typer.Option(False, "--json", help="Print a machine-readable summary on stdout."),
 ) -> None:
@@ -44,6 +46,7 @@ def identify(
             align=not no_align,
             report_formats=tuple(formats),
             method=method,
+            diagnose=not no_diagnosis,
         )
         outcome, files = run_identify(dump, out, settings, progress=progress)
     except (ValueError, *dump_error_types()) as exc:
@@ -58,6 +61,12 @@ def identify(
                                                       for m in outcome.battery.modes))
         if outcome.faults:
             typer.echo(f"{len(outcome.faults)} card fault(s), listed in the report")
+        d = outcome.discrepancy
+        if d is not None and d.unexplained:
+            typer.echo("transit response: the model misses " + "; ".join(
+                f"{e.cause} event {e.peak_s:.2f} s after each grip entry" for e in d.unexplained)
+                + (f" (extended model: coupling {d.coupling:.3g}, {100 * d.gain:.0f} % of it explained)"
+                   if d.extended is not None else ""))
         typer.echo(f"results in {files['modes'].parent}")
 
 

@@ -1,0 +1,482 @@
+"""Where the transit simulation and the measurement disagree, why, and what an extended model gains.
+
+The paper's model reproduces the main acceleration peaks of each transit but
+not the "secondary, timely spaced spikes that follow the main peaks" of its
+Fig. 21, which the authors put down to the cabins crossing the tower's other
+battery, felt through the hoisting frame. This module makes that diagnosis
+from a record, in four steps:
+
+1. **What the simulation gets wrong.** Every period between two cabins is cut
+   at its grip entry (each detected transit, refined by cross-correlation with
+   the simulated crossing) and the periods are averaged (synchronous average:
+   the ambient response and the cable's lines, not locked to the cabins,
+   average out; whatever repeats with every cabin stays). The model's
+   crossing (:func:`pipelines.transit_simulation.transit_at_sensors`) is
+   subtracted and the residual is compared with the noise floor of the
+   average (the scatter of the periods about it, over the square root of
+   their number). Where it stands out, an *event* is reported: its delay
+   after the grip entry, its size, its spatial signature over the sensors.
+2. **The cause.** An event's spatial covariance over the sensors is compared
+   with that of the battery's response to a broadband load on each roller and
+   at the hoisting-beam tip (the frame), by the correlation-matrix similarity
+   ``tr(A B) / (|A| |B|)`` (1 - the correlation matrix distance of Herdin et
+   al., 2005): a load through the frame moves the battery almost as one body
+   (one spatial pattern), a roller load spreads over several.
+   An event that repeats with every cabin, away from this battery's crossing,
+   with the frame's signature, is a cabin crossing the other battery.
+3. **The extended model.** The model's response to the other battery's crossing
+   (:func:`pipelines.transit_simulation.opposite_transit_at_sensors`) is
+   added at the delay that fits best; the coupling (the share of that
+   battery's tip load the frame passes across) is fitted by least squares,
+   and per period for its standard deviation.
+4. **The measured gain.** The residual energy of the average before and after,
+   over the whole period and over the events, and the events left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy import signal
+
+from model import ModelParameters
+from model.ambient import forced_response
+
+__all__ = ["TransitEvent", "DiscrepancyResult", "synchronous_average", "diagnose_transits", "input_signatures",
+           "INPUT_LABELS", "main_train",
+           "residual_envelope", "EVENT_THRESHOLD"]
+
+#: an event is where the residual's channel-RMS exceeds this many noise-floor standard deviations
+EVENT_THRESHOLD = 6.0
+#: residual signatures are compared with these inputs (roller loads and the frame)
+CANDIDATE_INPUTS: tuple[str, ...] = tuple(f"P{i}" for i in range(1, 9)) + ("v_tip",)
+
+
+@dataclass(frozen=True)
+class TransitEvent:
+    """A part of the cabin-synchronous response the model does not explain.
+
+    Attributes
+    ----------
+    start_s, stop_s, peak_s : float
+        Window and time of the largest residual, after the grip entry (s).
+    peak_m_s2 : float
+        Largest absolute residual over the channels (m/s^2).
+    snr : float
+        Peak channel-RMS residual over the noise floor (standard deviations).
+    signature : ndarray, shape (n_channels,)
+        Unit spatial pattern of the residual over the event (first left
+        singular vector).
+    similarity : dict
+        Correlation-matrix similarity (0-1) of the event's spatial covariance
+        with the response to each candidate input (``"P1"``..``"P8"``,
+        ``"v_tip"`` = the frame).
+    cause : str
+        ``"frame"`` (a load through the hoisting frame: the other battery),
+        ``"roller Pi"``, or ``"this transit"`` for a residual within this
+        battery's own crossing (the model's crossing is then what is off).
+    """
+
+    start_s: float
+    stop_s: float
+    peak_s: float
+    peak_m_s2: float
+    snr: float
+    signature: np.ndarray
+    similarity: dict
+    cause: str
+
+
+@dataclass(frozen=True)
+class DiscrepancyResult:
+    """The diagnosis of :func:`diagnose_transits`.
+
+    Attributes
+    ----------
+    channel_names : tuple of str
+    sample_rate_hz : float
+    period_s : float
+        Time between cabins (s).
+    n_periods : int
+        Periods averaged.
+    time_s : ndarray, shape (n,)
+        Time after the grip entry (s) of the averaged window.
+    measured : ndarray, shape (n_channels, n)
+        Synchronous average of the record (m/s^2).
+    model : ndarray, shape (n_channels, n)
+        The model's crossing over the same window (m/s^2).
+    extended : ndarray, shape (n_channels, n) or None
+        The extended model (crossing + the other battery through the frame).
+    noise_floor : ndarray, shape (n_channels,)
+        Standard deviation of the average per channel (m/s^2).
+    events : tuple of TransitEvent
+        Found against the model.
+    events_left : tuple of TransitEvent
+        Left against the extended model.
+    crossing_s : float
+        This battery's crossing time (s); with the ring-down, the window where
+        a residual belongs to the model's own crossing.
+    coupling, coupling_std : float
+        Fitted share of the other battery's tip load (NaN without extension).
+    delay_s : float
+        Fitted delay of the other battery's grip entry after this one's (s).
+    residual_model, residual_extended : float
+        Residual energy of the average against each, as a fraction of the
+        measured average's energy (whole window).
+    event_residual_model, event_residual_extended : float
+        The same over the events' windows only.
+    entries_s : tuple of float
+        Grip entries used (s from the start of the record).
+    """
+
+    channel_names: tuple[str, ...]
+    sample_rate_hz: float
+    period_s: float
+    n_periods: int
+    time_s: np.ndarray
+    measured: np.ndarray
+    model: np.ndarray
+    extended: np.ndarray | None
+    noise_floor: np.ndarray
+    events: tuple[TransitEvent, ...]
+    events_left: tuple[TransitEvent, ...]
+    crossing_s: float
+    coupling: float = float("nan")
+    coupling_std: float = float("nan")
+    delay_s: float = float("nan")
+    residual_model: float = float("nan")
+    residual_extended: float = float("nan")
+    event_residual_model: float = float("nan")
+    event_residual_extended: float = float("nan")
+    entries_s: tuple[float, ...] = field(default_factory=tuple)
+
+    @property
+    def unexplained(self) -> tuple[TransitEvent, ...]:
+        """Events outside this battery's own crossing (what the model leaves out)."""
+        return tuple(e for e in self.events if e.cause != "this transit")
+
+    @property
+    def gain(self) -> float:
+        """Share of the events' residual energy the extended model removes (NaN without it)."""
+        if not (np.isfinite(self.event_residual_model) and self.event_residual_model > 0):
+            return float("nan")
+        return 1.0 - self.event_residual_extended / self.event_residual_model
+
+    def summary(self) -> dict:
+        """JSON-ready digest (what ``discrepancy.json`` holds)."""
+        def ev(e: TransitEvent) -> dict:
+            return {"start_s": e.start_s, "stop_s": e.stop_s, "peak_s": e.peak_s, "peak_m_s2": e.peak_m_s2,
+                    "snr": e.snr, "cause": e.cause, "similarity": e.similarity,
+                    "signature": dict(zip(self.channel_names, map(float, e.signature)))}
+        return {
+            "period_s": self.period_s, "n_periods": self.n_periods, "crossing_s": self.crossing_s,
+            "events": [ev(e) for e in self.events], "events_left": [ev(e) for e in self.events_left],
+            "coupling": self.coupling, "coupling_std": self.coupling_std, "delay_s": self.delay_s,
+            "residual_model": self.residual_model, "residual_extended": self.residual_extended,
+            "event_residual_model": self.event_residual_model,
+            "event_residual_extended": self.event_residual_extended, "gain": self.gain,
+        }
+
+
+def synchronous_average(data: np.ndarray, sample_rate_hz: float, entries: Sequence[int], *,
+                        before: int, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Average of the windows ``[entry - before, entry - before + length)`` with no missing sample.
+
+    Each window's mean is removed (gravity along a tilted axis is not dynamics).
+
+    Returns
+    -------
+    mean : ndarray, shape (n_channels, length)
+    floor : ndarray, shape (n_channels,)
+        Standard deviation of the mean per channel: the median over time of
+        the periods' scatter, over sqrt(n).
+    used : ndarray of int
+        The entries averaged.
+    """
+    x = np.asarray(data)
+    wins, used = [], []
+    for e in entries:
+        a, b = int(e) - before, int(e) - before + length
+        if a < 0 or b > x.shape[1]:
+            continue
+        w = np.asarray(x[:, a:b], dtype=float)
+        if np.all(np.isfinite(w)):
+            wins.append(w)
+            used.append(int(e))
+    if len(wins) < 3:
+        raise ValueError(f"only {len(wins)} complete period(s) between transits: at least 3 are needed")
+    # each channel's mean (gravity along the tilted normal) is not dynamics
+    W = np.stack(wins)
+    W = W - W.mean(axis=2, keepdims=True)
+    mean = W.mean(axis=0)
+    floor = np.median(W.std(axis=0, ddof=1), axis=1) / np.sqrt(len(wins))
+    return mean, floor, np.asarray(used)
+
+
+def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+                     rate_nd: float, inputs: Sequence[str] = CANDIDATE_INPUTS, duration_nd: float = 50.0) -> dict:
+    """Spatial covariance (unit trace, over the sensors) of the response to an impulsive load at each input.
+
+    Parameters
+    ----------
+    params : ModelParameters
+    locations : sequence of (name, model points, fraction)
+    rate_nd : float
+        Samples per nondimensional time unit.
+    inputs : sequence of str
+        Model points (a load along e2) or ``"v_tip"`` (the hoisting-beam tip).
+    duration_nd : float
+        Length of the impulse response (nondimensional time; 50 = 0.6 s at
+        the campaign's t_c, > 3 time constants of the lowest battery mode).
+
+    Returns
+    -------
+    dict of ndarray, shape (n_sensors, n_sensors)
+    """
+    n = max(8, int(duration_nd * rate_nd))
+    out = {}
+    for name in inputs:
+        u = np.zeros((1, n))
+        u[0, 0] = 1.0
+        acc = forced_response(params, [(a, tuple(b), f) for a, b, f in locations], u, sample_rate=rate_nd,
+                              inputs=(name,)).accelerations
+        out[name] = _covariance(acc)
+    return out
+
+
+def _covariance(x: np.ndarray) -> np.ndarray:
+    c = np.asarray(x, float) @ np.asarray(x, float).T
+    tr = np.trace(c)
+    return c / tr if tr > 0 else c
+
+
+def _similarity(a: np.ndarray, b: np.ndarray) -> float:
+    den = np.linalg.norm(a) * np.linalg.norm(b)
+    return float(np.sum(a * b) / den) if den > 0 else 0.0
+
+
+def _signature(x: np.ndarray) -> np.ndarray:
+    u, _, _ = np.linalg.svd(np.asarray(x, float), full_matrices=False)
+    v = u[:, 0]
+    return v if v[np.argmax(np.abs(v))] >= 0 else -v
+
+
+def _place(template: np.ndarray, start: int, length: int) -> np.ndarray:
+    """``template`` shifted to begin at sample ``start`` of a zero window of ``length`` (wrapped: the window
+    is one cabin period, so a response running past its end belongs to the next period's start)."""
+    out = np.zeros((template.shape[0], length))
+    idx = (start + np.arange(template.shape[1])) % length
+    np.add.at(out, (slice(None), idx), template)
+    return out
+
+
+def residual_envelope(residual: np.ndarray, floor: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+    """Channel-RMS of the residual in noise-floor standard deviations, smoothed over 50 ms, shape (n,)."""
+    z = residual / np.maximum(floor, 1e-30)[:, None]
+    env = np.sqrt(np.mean(z**2, axis=0))
+    k = max(1, int(0.05 * sample_rate_hz))
+    return np.convolve(env, np.ones(k) / k, mode="same")
+
+
+def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, own: tuple[float, float],
+            signatures: dict, *, threshold: float = EVENT_THRESHOLD) -> tuple[TransitEvent, ...]:
+    env = residual_envelope(residual, floor, fs)
+    hot = env > threshold
+    # merge what is closer than 0.3 s
+    idx = np.flatnonzero(hot)
+    if idx.size == 0:
+        return ()
+    gap = int(0.3 * fs)
+    groups, start, prev = [], idx[0], idx[0]
+    for i in idx[1:]:
+        if i - prev > gap:
+            groups.append((start, prev + 1))
+            start = i
+        prev = i
+    groups.append((start, prev + 1))
+    out = []
+    for a, b in groups:
+        if b - a < max(2, int(0.02 * fs)):
+            continue
+        seg = residual[:, a:b]
+        j = a + int(np.argmax(env[a:b]))
+        cov = _covariance(seg)
+        sim = {name: _similarity(cov, c) for name, c in signatures.items()}
+        mid = t[j]
+        if own[0] <= mid <= own[1]:
+            cause = "this transit"
+        else:
+            best = max(sim, key=sim.get)
+            cause = "frame" if best == "v_tip" else f"roller {best}"
+        out.append(TransitEvent(float(t[a]), float(t[b - 1]), float(mid), float(np.max(np.abs(seg))),
+                                float(env[j]), _signature(seg), sim, cause))
+    return tuple(out)
+
+
+def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, data: np.ndarray,
+               *, tolerance_s: float = 1.0, window_s: float = 3.0) -> tuple[list[int], list[list[int]]]:
+    """Split detected transit starts into trains by their phase in the cabin period.
+
+    This battery's own transits are the train with the largest events (median
+    over its members of the peak absolute acceleration within ``window_s``);
+    the other trains are events that repeat with every cabin elsewhere in the
+    period (e.g. the cabins on the other battery). Returns (main, others).
+    """
+    fs = float(sample_rate_hz)
+    st = sorted(int(s) for s in starts)
+    if not st:
+        return [], []
+    ph = np.array([(s / fs) % period_s for s in st])
+    order = np.argsort(ph)
+    groups: list[list[int]] = [[st[order[0]]]]
+    for a, b in zip(order[:-1], order[1:]):
+        if ph[b] - ph[a] > tolerance_s:
+            groups.append([])
+        groups[-1].append(st[b])
+    # the circle closes: the first and last groups may be one
+    if len(groups) > 1 and (ph[order[0]] + period_s - ph[order[-1]]) <= tolerance_s:
+        groups[0] = groups.pop() + groups[0]
+    w = int(window_s * fs)
+
+    def size(g: list[int]) -> float:
+        peaks = [float(np.nanmax(np.abs(np.asarray(data[:, s : s + w], float)
+                                        - np.nanmean(np.asarray(data[:, s : s + w], float), axis=1, keepdims=True))))
+                 for s in g if s + w <= data.shape[1]]
+        return float(np.median(peaks)) if peaks else 0.0
+
+    sizes = [size(g) for g in groups]
+    k = int(np.argmax(sizes))
+    return sorted(groups[k]), [sorted(g) for i, g in enumerate(groups) if i != k]
+
+
+def _refine_entries(data: np.ndarray, fs: float, guesses: Sequence[int], template: np.ndarray,
+                    search: int) -> list[int]:
+    """Grip entries: each guess moved to the best cross-correlation with the model's crossing."""
+    tmpl = template - template.mean(axis=1, keepdims=True)
+    out = []
+    for g in guesses:
+        a, b = g - search, g + search + tmpl.shape[1]
+        if a < 0 or b > data.shape[1]:
+            continue
+        w = np.asarray(data[:, a:b], float)
+        if not np.all(np.isfinite(w)):
+            continue
+        c = sum(signal.correlate(w[ch] - w[ch].mean(), tmpl[ch], mode="valid") for ch in range(w.shape[0]))
+        out.append(a + int(np.argmax(c)))
+    return out
+
+
+def diagnose_transits(
+    data: np.ndarray,
+    sample_rate_hz: float,
+    transit_starts: Sequence[int],
+    *,
+    period_s: float,
+    crossing: np.ndarray,
+    crossing_s: float,
+    opposite: np.ndarray | Callable[[], np.ndarray] | None,
+    signatures: dict,
+    channel_names: Sequence[str],
+    before_s: float = 1.0,
+    own_tail_s: float = 2.0,
+) -> DiscrepancyResult:
+    """Compare the cabin-synchronous response with the model's crossing; extend the model if it helps.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_channels, n_samples)
+        Normal accelerations of the battery sensors (m/s^2), NaN where missing.
+    sample_rate_hz : float
+    transit_starts : sequence of int
+        First sample of each detected transit (e.g. the starts of
+        :attr:`oma.identify.IdentificationResult.transits`).
+    period_s : float
+        Time between cabins (s): cabin spacing / cable speed.
+    crossing : ndarray, shape (n_channels, m)
+        The model's crossing at the sensors, sample 0 at the grip entry (m/s^2).
+    crossing_s : float
+        Duration of the crossing (s).
+    opposite : ndarray, shape (n_channels, m2), or a function returning it, or None
+        The model's response to the other battery's crossing for coupling 1
+        (called only when an event points at the frame; None: no extension).
+    signatures : dict
+        :func:`input_signatures` for the candidate causes.
+    channel_names : sequence of str
+    before_s : float
+        Window start before the grip entry (s).
+    own_tail_s : float
+        After the crossing, this long still counts as this battery's own
+        crossing (its ring-down).
+
+    Returns
+    -------
+    DiscrepancyResult
+
+    Raises
+    ------
+    ValueError
+        Fewer than three complete periods.
+    """
+    fs = float(sample_rate_hz)
+    L = int(round(period_s * fs))
+    before = int(round(before_s * fs))
+    if L <= before + crossing.shape[1] // 4:
+        raise ValueError(f"cabin period {period_s:.2f} s too short for the analysis window")
+    # the detected interval starts half a second before the onset; search +-1.5 s around it
+    guesses, _ = main_train(transit_starts, fs, period_s, data)
+    entries = _refine_entries(data, fs, guesses, crossing[:, : min(crossing.shape[1], int((crossing_s + 0.5) * fs))],
+                              int(1.5 * fs))
+    measured, floor, used = synchronous_average(data, fs, entries, before=before, length=L)
+    t = (np.arange(L) - before) / fs
+    model = _place(crossing, before, L)
+    model = model - model.mean(axis=1, keepdims=True)
+    own = (-0.2, crossing_s + own_tail_s)
+    resid = measured - model
+    events = _events(resid, floor, t, fs, own, signatures)
+    energy = float(np.sum(measured**2))
+    res_model = float(np.sum(resid**2)) / energy
+    ext = None
+    coupling = coupling_std = delay = float("nan")
+    res_ext = float("nan")
+    ev_model = ev_ext = float("nan")
+    left: tuple[TransitEvent, ...] = events
+    outside = [e for e in events if e.cause != "this transit"]
+    mask = np.zeros(L, dtype=bool)
+    for e in outside:
+        mask[(t >= e.start_s - 0.2) & (t <= e.stop_s + 0.2)] = True
+    if outside:
+        ev_model = float(np.sum(resid[:, mask] ** 2)) / energy
+    if opposite is not None and any(e.cause == "frame" for e in outside):
+        if callable(opposite):
+            opposite = opposite()
+        # delay: the best correlation of the residual with the other battery's response, over the period
+        R = np.fft.rfft(resid, axis=1)
+        T = np.fft.rfft(_place(opposite, 0, L), axis=1)
+        cc = np.fft.irfft(np.sum(R * np.conj(T), axis=0), L)
+        shift = int(np.argmax(cc))
+        ext_t = _place(opposite, shift, L)
+        ext_t = ext_t - ext_t.mean(axis=1, keepdims=True)
+        coupling = float(np.sum(resid * ext_t) / np.sum(ext_t**2))
+        delay = float(((shift - before) / fs) % period_s)
+        # per period, for the coupling's standard deviation
+        ks = []
+        for e in used:
+            w = np.asarray(data[:, e - before : e - before + L], float)
+            w = w - w.mean(axis=1, keepdims=True) - model
+            ks.append(float(np.sum(w * ext_t) / np.sum(ext_t**2)))
+        if len(ks) >= 2:
+            coupling_std = float(np.std(ks, ddof=1) / np.sqrt(len(ks)))
+        ext = model + coupling * ext_t
+        resid_ext = measured - ext
+        res_ext = float(np.sum(resid_ext**2)) / energy
+        ev_ext = float(np.sum(resid_ext[:, mask] ** 2)) / energy if mask.any() else float("nan")
+        left = _events(resid_ext, floor, t, fs, own, signatures)
+    return DiscrepancyResult(tuple(channel_names), fs, float(period_s), int(len(used)), t, measured, model, ext,
+                             floor, events, left, float(crossing_s), coupling, coupling_std, delay, res_model,
+                             res_ext, ev_model, ev_ext, tuple(float(e) / fs for e in used))
+
+
+#: how the report names the candidate inputs
+INPUT_LABELS = {**{f"P{i}": f"roller P{i}" for i in range(1, 9)}, "v_tip": "hoisting frame (beam tip C)"}

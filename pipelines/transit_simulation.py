@@ -1,0 +1,151 @@
+"""The model's transit responses at the battery sensors, in SI units (m/s^2, rad/s, s).
+
+Two responses, both from rest and sampled at the logger rate:
+
+* :func:`transit_at_sensors`: one cabin crossing this battery and the ring-down
+  after it (:func:`model.transit.simulate_transits`: grip kinematics, cabin
+  load, nonlinear during the crossing);
+* :func:`opposite_transit_at_sensors`: a cabin crossing the *other* battery of
+  the tower (the opposite travel direction, ``phi_R`` mirrored), whose load
+  reaches this battery through the hoisting frame they share. The paper's
+  Fig. 21 shows the secondary spikes this gives and its model leaves out. The
+  other battery's crossing is simulated on its own, and the load it puts on
+  its hoisting-beam tip, ``k_tip v_tip(t)``, is applied to this battery's
+  beam tip (:func:`model.ambient.forced_response`). The share of that load
+  that the frame passes across, the coupling ``alpha``, is not in the paper;
+  the response is returned for ``alpha = 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from model import ModelParameters
+from model.ambient import forced_response, tip_stiffness
+from model.transit import simulate_transits
+
+__all__ = ["TransitScales", "transit_at_sensors", "opposite_transit_at_sensors"]
+
+#: free oscillation kept after the grip leaves the span (s): > 3 time constants of a 5 Hz, 5 % mode
+TAIL_S = 4.0
+
+
+@dataclass(frozen=True)
+class TransitScales:
+    """What turns the nondimensional model into the acquisition's units.
+
+    Attributes
+    ----------
+    cable_speed_m_s : float
+    length_m, time_s : float
+        The manifest's scales L_b (m) and t_c (s).
+    sample_rate_hz : float
+        Logger rate (Hz).
+    """
+
+    cable_speed_m_s: float
+    length_m: float
+    time_s: float
+    sample_rate_hz: float
+
+    def __post_init__(self) -> None:
+        if not all(v > 0 for v in (self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)):
+            raise ValueError(f"speed, scales and sample rate must be > 0, got {self}")
+
+    @property
+    def speed_nd(self) -> float:
+        """``V t_c / L_b``."""
+        return self.cable_speed_m_s * self.time_s / self.length_m
+
+    @property
+    def acc_scale(self) -> float:
+        """m/s^2 per nondimensional acceleration unit, ``L_b / t_c^2``."""
+        return self.length_m / self.time_s**2
+
+    @property
+    def rate_nd(self) -> float:
+        """Samples per nondimensional time unit."""
+        return self.sample_rate_hz * self.time_s
+
+
+def _weights(at: Sequence[str], fraction: float) -> tuple[float, ...]:
+    return (1.0,) if len(at) == 1 else (1.0 - fraction, fraction)
+
+
+def _rigid_body_dof(names: Sequence[str]) -> str | None:
+    """The rotation DOF of the rigid body a sensor sits on (roller pair, stage, battery)."""
+    first = names[0]
+    if first.startswith("P"):
+        return f"theta_A{(int(first[1:]) + 1) // 2}"
+    if first.startswith("A"):
+        return f"theta_B{(int(first[1:]) + 1) // 2}"
+    if first.startswith("B") or first == "C":
+        return "theta_C"
+    return None
+
+
+def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+                       scales: TransitScales, *, tail_s: float = TAIL_S) -> tuple[np.ndarray, np.ndarray, float]:
+    """One cabin crossing this battery, at the sensors.
+
+    Parameters
+    ----------
+    params : ModelParameters
+        ``phi_R`` signed for the acquisition direction.
+    locations : sequence of (name, model points, fraction)
+        Where each sensor sits (e.g. ``("S01", ("P1", "A1"), 0.5)``).
+    scales : TransitScales
+    tail_s : float
+        Ring-down kept after the grip leaves (s).
+
+    Returns
+    -------
+    acc : ndarray, shape (n_sensors, n_samples)
+        Normal acceleration (m/s^2), sample 0 at the grip's entry.
+    rate : ndarray, shape (n_sensors, n_samples)
+        Angular rate of the rigid body under each sensor (rad/s; 0 where none).
+    crossing_s : float
+        Time the grip needs to cross the span (s).
+    """
+    sim = simulate_transits(params, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
+                            sample_rate=scales.rate_nd, wire_force=0.0)
+    acc = np.zeros((len(locations), sim.t.size))
+    rate = np.zeros_like(acc)
+    for k, (_, at, fraction) in enumerate(locations):
+        names = tuple(at)
+        acc[k] = sum(w * sim[f"acc_{n}"] for w, n in zip(_weights(names, fraction), names)) * scales.acc_scale
+        body = _rigid_body_dof(names)
+        if body is not None:
+            rate[k] = np.gradient(sim[body], sim.t) / scales.time_s
+    crossing = (sim.transits[0][1] - sim.transits[0][0]) * scales.time_s
+    return acc, rate, float(crossing)
+
+
+def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+                                scales: TransitScales, *, tail_s: float = TAIL_S) -> np.ndarray:
+    """A cabin crossing the tower's other battery, felt at this battery's sensors through the frame (alpha = 1).
+
+    Parameters
+    ----------
+    params : ModelParameters
+        This battery's parameters (``phi_R`` signed for its direction); the
+        other battery is the same with ``phi_R`` mirrored.
+    locations, scales, tail_s
+        As in :func:`transit_at_sensors`.
+
+    Returns
+    -------
+    ndarray, shape (n_sensors, n_samples)
+        Normal acceleration (m/s^2), sample 0 at the other grip's entry, for
+        the whole tip load passed across (scale it by the coupling).
+    """
+    other = params.with_overrides(phi_R=-params.phi_R)
+    sim = simulate_transits(other, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
+                            sample_rate=scales.rate_nd, wire_force=0.0)
+    load = tip_stiffness(other) * sim["v_tip"]
+    resp = forced_response(params, [(n, tuple(at), f) for n, at, f in locations], load[None, :],
+                           sample_rate=scales.rate_nd, inputs=("v_tip",))
+    return resp.accelerations * scales.acc_scale
