@@ -5,7 +5,7 @@ import pytest
 from scipy.signal import cont2discrete, dlsim, welch
 
 from model import RollerBatteryModel, compute_modes
-from model.ambient import simulate_ambient
+from model.ambient import ROLLER_INPUTS, simulate_ambient
 
 LOCS = [("S01", ("P1", "A1"), 0.5), ("S07", ("A1",), None), ("S10", "C")]
 
@@ -49,3 +49,27 @@ def test_errors_and_si():
     acc, fs = res.to_si(Scales(4.13, 0.01157))
     assert fs == pytest.approx(1000.0)
     assert acc == pytest.approx(res.accelerations * 4.13 / 0.01157**2)
+
+
+def test_forced_response_is_the_ambient_response_for_the_same_forces():
+    from model.ambient import forced_response
+
+    amb = simulate_ambient(None, LOCS, n_samples=4000, sample_rate=11.57, seed=5, block=1500, return_forces=True)
+    got = forced_response(None, LOCS, amb.forces, sample_rate=11.57, inputs=ROLLER_INPUTS, block=999)
+    np.testing.assert_allclose(got.accelerations, amb.accelerations, rtol=1e-10, atol=1e-14)
+    with pytest.raises(ValueError, match="rows for 1 inputs"):
+        forced_response(None, LOCS, amb.forces, sample_rate=11.57)
+
+
+def test_tip_stiffness_is_the_cantilevers():
+    """3 EI / L^3 of the nondimensional cantilever (EI = L = 1), stiffened a little by the battery and cable.
+
+    The cabin's weight over it, 1.11e-4, is close to the quasi-static tip deflection of a transit (1.05e-4,
+    model/transit.py): the cable carries a little of the weight to its ends."""
+    from model import ModelParameters
+    from model.ambient import tip_stiffness
+
+    k = tip_stiffness()
+    assert 3.0 < k < 3.1
+    p = ModelParameters()
+    assert p.M_cab * p.gravity / k == pytest.approx(1.05e-4, rel=0.1)
