@@ -594,8 +594,8 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     freqs = np.array([t[0].frequency_hz for t in found])
     n_ch = data.shape[0]
     sel, q, i, refs = _ssi_setup(freqs, fs, n_ch, band, opts)
-    # the standard deviations come from independent blocks: with four, the sample std itself scatters by
-    # +-40 % and was measured 6 x below the seed-to-seed scatter on one mode; eight halve that
+    # the standard deviations come from independent blocks: the sample std of four is itself uncertain by
+    # about +-40 % (it came out 6 x below the seed-to-seed scatter on one mode), of eight by +-27 %
     nb_ssi = int(opts.get("n_blocks", 8 if n_blocks else 0))
     corr = correlation_matrices(data, fs, max_lag=2 * i, valid=valid, exclude=excl or None, decimate=q,
                                 references=refs, n_blocks=nb_ssi)

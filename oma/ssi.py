@@ -127,7 +127,7 @@ def correlation_matrices(
     decimate: int = 1,
     references: Sequence[int] | None = None,
     n_blocks: int = 0,
-    chunk: int = 1 << 17,
+    chunk: int = 1 << 18,
 ) -> CorrelationMatrices:
     """Output correlation matrices from sample pairs that are both valid, streamed.
 
@@ -153,7 +153,8 @@ def correlation_matrices(
     n_blocks : int
         Also return the correlations of this many consecutive blocks.
     chunk : int
-        Input samples read at a time (memory is ``O(chunk * n_channels)``).
+        Input samples read at a time (memory is ``O(chunk * n_channels)``:
+        64 MB of float64 for 30 channels with the default).
 
     Returns
     -------
@@ -187,7 +188,7 @@ def correlation_matrices(
     accs = [_Accumulator(K + 1, n_ch, refs) for _ in range(max(nb, 1))]
     excl_out = sorted((max(0, a // q), min(n_out, -(-b // q))) for a, b in (exclude or []) if b > a)
 
-    chunks, _ = _as_chunks(arr, valid, int(chunk) * q)
+    chunks, _ = _as_chunks(arr, valid, max(int(chunk), q))
     dec = _Decimator(q, n_ch) if q > 1 else None
     offset: np.ndarray | None = None
     tail_y = np.zeros((n_ch, 0))

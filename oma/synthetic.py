@@ -22,7 +22,27 @@ from scipy import signal
 
 from .modes import Mode, ModeSet, normalise_shape
 
-__all__ = ["SyntheticRecord", "HarmonicLine", "modal_response", "free_decay"]
+__all__ = ["SyntheticRecord", "HarmonicLine", "modal_response", "free_decay", "ROLLER_BATTERY_FREQUENCIES_HZ",
+           "ROLLER_BATTERY_DAMPING", "ROLLER_BATTERY_SHAPES"]
+
+#: A known truth shaped like the paper's roller battery, for tests and benchmarks: the eight lowest
+#: frequencies of the battery (Hz, the model with the campaign's t_c and contact stiffnesses off by up to
+#: 12 %), the damping ratios identified in the paper's Table 3, and the model's shapes at the ten battery
+#: sensors S01..S10 (pipelines.synthetic_dump, 4 decimals; written out so that oma/ needs no model).
+#: Largest off-diagonal MAC 0.49 (modes 1 and 8), four modes within 13-16 Hz.
+ROLLER_BATTERY_FREQUENCIES_HZ = (5.16, 8.00, 10.12, 13.23, 14.00, 15.30, 16.00, 23.92)
+ROLLER_BATTERY_DAMPING = (0.0529, 0.0388, 0.0441, 0.0467, 0.0414, 0.0375, 0.0383, 0.0217)
+ROLLER_BATTERY_SHAPES = np.array([
+    [+0.3022, +0.3960, +0.4146, +0.3398, -0.1010, -0.2412, +0.3491, +0.3772, +0.3632, -0.0023],
+    [-0.3579, -0.3760, +0.0751, +0.2581, +0.5357, +0.4459, -0.3670, +0.1666, -0.1002, +0.0043],
+    [-0.3569, -0.2718, +0.4156, +0.4505, -0.2062, -0.3012, -0.3143, +0.4330, +0.0594, +0.0048],
+    [+0.4458, -0.1185, -0.4992, +0.1657, +0.6517, -0.1770, +0.1636, -0.1667, -0.0016, +0.0006],
+    [-0.4622, +0.5493, +0.1679, -0.4857, +0.3259, +0.2893, +0.0435, -0.1589, -0.0577, +0.0105],
+    [+0.1827, -0.5216, +0.5678, -0.1934, -0.1801, +0.4883, -0.1695, +0.1872, +0.0089, -0.0009],
+    [-0.0475, +0.2681, -0.3545, +0.4771, -0.5170, +0.5310, +0.1103, +0.0613, +0.0858, +0.0100],
+    [+0.3316, +0.3228, +0.3204, +0.2981, +0.3357, +0.3016, +0.3272, +0.3093, +0.3182, +0.2944],
+])
+ROLLER_BATTERY_SHAPES.setflags(write=False)
 
 
 @dataclass(frozen=True)

@@ -156,17 +156,8 @@ class SyntheticDumpSettings:
             raise ValueError("duration_s and sample_rate_hz must be > 0")
 
     @property
-    def speed_nd(self) -> float:
-        """Cable speed in model units, V t_c / L_b."""
-        return self.cable_speed_m_s * self.time_s / self.length_m
-
-    @property
-    def acc_scale(self) -> float:
-        """m/s^2 per nondimensional acceleration unit, L_b / t_c^2."""
-        return self.length_m / self.time_s**2
-
-    @property
     def transit_scales(self) -> TransitScales:
+        """Speed, scales and rate for the model's transits (nondimensional speed, m/s^2 per unit)."""
         return TransitScales(self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)
 
     @property

@@ -19,6 +19,7 @@ Two responses, both from rest and sampled at the logger rate:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -109,7 +110,27 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, S
         Angular rate of the rigid body under each sensor (rad/s; 0 where none).
     crossing_s : float
         Time the grip needs to cross the span (s).
+
+    Notes
+    -----
+    A simulation takes about 1.5 s; the last few are kept (same parameters,
+    locations and scales give the same read-only arrays).
     """
+    return _transit(params, _key(locations), scales, float(tail_s))
+
+
+def _key(locations: Sequence[tuple[str, Sequence[str], float]]) -> tuple:
+    return tuple((str(n), tuple(at), float(f or 0.0)) for n, at, f in locations)
+
+
+def _frozen(*arrays: np.ndarray) -> None:
+    for a in arrays:
+        a.setflags(write=False)
+
+
+@lru_cache(maxsize=8)
+def _transit(params: ModelParameters, locations: tuple, scales: TransitScales,
+             tail_s: float) -> tuple[np.ndarray, np.ndarray, float]:
     sim = simulate_transits(params, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)
     acc = np.zeros((len(locations), sim.t.size))
@@ -121,6 +142,7 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, S
         if body is not None:
             rate[k] = np.gradient(sim[body], sim.t) / scales.time_s
     crossing = (sim.transits[0][1] - sim.transits[0][0]) * scales.time_s
+    _frozen(acc, rate)
     return acc, rate, float(crossing)
 
 
@@ -140,12 +162,18 @@ def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tup
     -------
     ndarray, shape (n_sensors, n_samples)
         Normal acceleration (m/s^2), sample 0 at the other grip's entry, for
-        the whole tip load passed across (scale it by the coupling).
+        the whole tip load passed across (scale it by the coupling); read-only.
     """
+    return _opposite(params, _key(locations), scales, float(tail_s))
+
+
+@lru_cache(maxsize=8)
+def _opposite(params: ModelParameters, locations: tuple, scales: TransitScales, tail_s: float) -> np.ndarray:
     other = params.with_overrides(phi_R=-params.phi_R)
     sim = simulate_transits(other, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)
     load = tip_stiffness(other) * sim["v_tip"]
-    resp = forced_response(params, [(n, tuple(at), f) for n, at, f in locations], load[None, :],
-                           sample_rate=scales.rate_nd, inputs=("v_tip",))
-    return resp.accelerations * scales.acc_scale
+    resp = forced_response(params, list(locations), load[None, :], sample_rate=scales.rate_nd, inputs=("v_tip",))
+    acc = resp.accelerations * scales.acc_scale
+    _frozen(acc)
+    return acc

@@ -12,30 +12,17 @@ from oma.fdd import pick_peaks, singular_spectra
 from oma.identify import identify_modes
 from oma.modes import compare_modes, mac_matrix
 from oma.spectral import spectral_matrix
-from oma.synthetic import modal_response
+from oma.synthetic import (ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_SHAPES,
+                           modal_response)
 from oma.transits import detect_transits
 
 FS = 1000.0
-FREQS = [5.16, 8.00, 10.12, 13.23, 14.00, 15.30, 16.00, 23.92]
-ZETAS = [0.0529, 0.0388, 0.0441, 0.0467, 0.0414, 0.0375, 0.0383, 0.0217]
-
-
-#: The model's battery shapes at S01..S10 (pipelines.synthetic_dump._battery_modes, 4 decimals;
-#: copied so that the oma tests need neither model/ nor sensors/).
-SHAPES = np.array([
-    [+0.3022, +0.3960, +0.4146, +0.3398, -0.1010, -0.2412, +0.3491, +0.3772, +0.3632, -0.0023],
-    [-0.3579, -0.3760, +0.0751, +0.2581, +0.5357, +0.4459, -0.3670, +0.1666, -0.1002, +0.0043],
-    [-0.3569, -0.2718, +0.4156, +0.4505, -0.2062, -0.3012, -0.3143, +0.4330, +0.0594, +0.0048],
-    [+0.4458, -0.1185, -0.4992, +0.1657, +0.6517, -0.1770, +0.1636, -0.1667, -0.0016, +0.0006],
-    [-0.4622, +0.5493, +0.1679, -0.4857, +0.3259, +0.2893, +0.0435, -0.1589, -0.0577, +0.0105],
-    [+0.1827, -0.5216, +0.5678, -0.1934, -0.1801, +0.4883, -0.1695, +0.1872, +0.0089, -0.0009],
-    [-0.0475, +0.2681, -0.3545, +0.4771, -0.5170, +0.5310, +0.1103, +0.0613, +0.0858, +0.0100],
-    [+0.3316, +0.3228, +0.3204, +0.2981, +0.3357, +0.3016, +0.3272, +0.3093, +0.3182, +0.2944],
-])
+FREQS = list(ROLLER_BATTERY_FREQUENCIES_HZ)
+ZETAS = list(ROLLER_BATTERY_DAMPING)
 
 
 def _shapes() -> np.ndarray:
-    return SHAPES
+    return ROLLER_BATTERY_SHAPES
 
 
 def _check(rec, res, min_found, f_tol_pct, z_tol, mac_min, damped=False):

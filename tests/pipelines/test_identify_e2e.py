@@ -145,7 +145,8 @@ def test_speeds_natural_frequencies_stay_forcing_moves(tmp_path):
         truth = make_synthetic_dump(tmp_path / f"d{i}", SyntheticDumpSettings(
             duration_s=60.0, cable_speed_m_s=speed, placements=battery, transits=False, faults=False,
             name=f"v{speed:g}", seed=100 + i))
-        _, files = run_identify(truth.path, tmp_path / f"r{i}", IdentifySettings(report_formats=()))
+        # the transit diagnosis is tested in test_discrepancy.py
+        _, files = run_identify(truth.path, tmp_path / f"r{i}", IdentifySettings(report_formats=(), diagnose=False))
         folders.append(files["modes"].parent)
     from pipelines.results import read_results
 
@@ -167,7 +168,8 @@ def test_manual_frequencies(operational_dump, tmp_path):
     """--freqs: the engineer names the peaks; each requested line gives one mode near it."""
     truth = operational_dump
     wanted = tuple(float(f) for f in truth.modes.frequencies_hz[[1, 2, 7]])  # 8.0, 10.1, 23.9 Hz
-    outcome, _ = run_identify(truth.path, tmp_path / "m", IdentifySettings(frequencies_hz=wanted, report_formats=()))
+    outcome, _ = run_identify(truth.path, tmp_path / "m", IdentifySettings(frequencies_hz=wanted, report_formats=(),
+                                                                            diagnose=False))
     got = outcome.battery.modes.frequencies_hz
     assert len(got) == len(wanted)
     for f_true, f in zip(wanted, sorted(got)):
@@ -214,7 +216,7 @@ def test_operational_cabin_modes_by_fdd(tmp_path):
     placements = tuple(p for p in paper_layout() if p.body in ("cabin", "battery"))
     truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
         duration_s=200.0, placements=placements, faults=False, transits=False, seed=3))
-    outcome, _ = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=()))
+    outcome, _ = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=(), diagnose=False))
     assert outcome.cabin.method == "fdd"
     suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
     assert any(abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02 for m in outcome.cabin.modes)
