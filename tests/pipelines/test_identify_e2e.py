@@ -219,4 +219,8 @@ def test_operational_cabin_modes_by_fdd(tmp_path):
     outcome, _ = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=(), diagnose=False))
     assert outcome.cabin.method == "fdd"
     suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
-    assert any(abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02 for m in outcome.cabin.modes)
+    found = [m for m in outcome.cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
+    assert found
+    # SSI-cov: measured 7.1 % against 7 % (EFDD alone 9.2 %)
+    assert found[0].damping_method == "ssi-cov"
+    assert found[0].damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
