@@ -13,10 +13,10 @@ from sensors import paper_layout
 PLACEMENTS = tuple(p for p in paper_layout() if p.body in ("battery", "tower"))
 
 
-def _run(tmp_path_factory, name, coupling, formats=()):
+def _run(tmp_path_factory, name, coupling, formats=(), faults=False):
     root = tmp_path_factory.mktemp(name)
     truth = make_synthetic_dump(root / "dump", SyntheticDumpSettings(
-        duration_s=200.0, placements=PLACEMENTS, faults=False, seed=11, opposite_coupling=coupling))
+        duration_s=200.0, placements=PLACEMENTS, faults=faults, seed=11, opposite_coupling=coupling))
     outcome, files = run_identify(truth.path, root / "out", IdentifySettings(report_formats=formats))
     return truth, outcome, files
 
@@ -28,7 +28,8 @@ def with_other_side(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def without_other_side(tmp_path_factory):
-    return _run(tmp_path_factory, "alone", 0.0)
+    # with card faults (a lost block on S03, a FIFO gap on S07): the periods they touch are left out
+    return _run(tmp_path_factory, "alone", 0.0, faults=True)
 
 
 def test_the_other_battery_is_found_and_fitted(with_other_side):
@@ -60,7 +61,8 @@ def test_the_other_battery_is_found_and_fitted(with_other_side):
 def test_nothing_is_invented_without_the_other_side(without_other_side):
     truth, outcome, _ = without_other_side
     d = outcome.discrepancy
-    assert d is not None
+    assert d is not None and {"bad_crc", "gap"} <= {f.kind for f in outcome.faults}
+    assert 5 <= d.n_periods < 9  # 9 complete periods, the two with a missing sample skipped (measured 7)
     assert d.unexplained == () and d.extended is None
     # the model's own crossing error (its contact stiffnesses are off by up to 12 %) stays within the crossing
     assert all(e.cause == "this transit" and e.stop_s < d.crossing_s + 2.5 for e in d.events)
