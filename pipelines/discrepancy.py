@@ -129,6 +129,13 @@ class DiscrepancyResult:
         The same over the events' windows only.
     entries_s : tuple of float
         Grip entries used (s from the start of the record).
+    excerpt_start_s : float
+        Start of the excerpt (s from the start of the record): up to three
+        consecutive periods of the record as measured (like the paper's
+        Fig. 21), with the model and the extended model placed at each
+        cabin's own grip entry.
+    excerpt_measured, excerpt_model, excerpt_extended : ndarray, shape (n_channels, m), or None
+        The excerpt (m/s^2, each channel's mean removed).
     """
 
     channel_names: tuple[str, ...]
@@ -151,6 +158,10 @@ class DiscrepancyResult:
     event_residual_model: float = float("nan")
     event_residual_extended: float = float("nan")
     entries_s: tuple[float, ...] = field(default_factory=tuple)
+    excerpt_start_s: float = float("nan")
+    excerpt_measured: np.ndarray | None = None
+    excerpt_model: np.ndarray | None = None
+    excerpt_extended: np.ndarray | None = None
 
     @property
     def unexplained(self) -> tuple[TransitEvent, ...]:
@@ -438,6 +449,7 @@ def diagnose_transits(
     energy = float(np.sum(measured**2))
     res_model = float(np.sum(resid**2)) / energy
     ext = None
+    shift = 0
     coupling = coupling_std = delay = float("nan")
     res_ext = float("nan")
     ev_model = ev_ext = float("nan")
@@ -473,9 +485,44 @@ def diagnose_transits(
         res_ext = float(np.sum(resid_ext**2)) / energy
         ev_ext = float(np.sum(resid_ext[:, mask] ** 2)) / energy if mask.any() else float("nan")
         left = _events(resid_ext, floor, t, fs, own, signatures)
+    opp_arr = opposite if (ext is not None and not callable(opposite)) else None
+    ex = _excerpt(data, entries, int(used[0]) - before, 3 * L, crossing, opp_arr, coupling, shift - before)
     return DiscrepancyResult(tuple(channel_names), fs, float(period_s), int(len(used)), t, measured, model, ext,
                              floor, events, left, float(crossing_s), coupling, coupling_std, delay, res_model,
-                             res_ext, ev_model, ev_ext, tuple(float(e) / fs for e in used))
+                             res_ext, ev_model, ev_ext, tuple(float(e) / fs for e in used),
+                             (int(used[0]) - before) / fs, *ex)
+
+
+def _excerpt(data: np.ndarray, entries: Sequence[int], start: int, length: int, crossing: np.ndarray,
+             opposite: np.ndarray | None, coupling: float, offset: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A stretch of the record with the model's crossing (and the extended model's other-battery response,
+    ``offset`` samples after each grip entry) placed at every cabin's own entry."""
+    stop = min(data.shape[1], start + length)
+    m = stop - start
+    meas = np.asarray(data[:, start:stop], float)
+    meas = meas - np.nanmean(meas, axis=1, keepdims=True)
+    model = np.zeros_like(meas)
+    ext = None if opposite is None else np.zeros_like(meas)
+
+    def add(out: np.ndarray, tmpl: np.ndarray, at: int, scale: float = 1.0) -> None:
+        a, b = max(0, at), min(m, at + tmpl.shape[1])
+        if b > a:
+            out[:, a:b] += scale * tmpl[:, a - at : b - at]
+
+    for e in entries:
+        add(model, crossing, int(e) - start)
+        if ext is not None:
+            add(ext, crossing, int(e) - start)
+            add(ext, opposite, int(e) - start + offset, coupling)
+    # the cabin before the excerpt's first: its other-battery response may reach into it
+    if ext is not None and len(entries) >= 2:
+        period = int(np.median(np.diff(sorted(entries))))
+        add(ext, opposite, int(min(entries)) - period - start + offset, coupling)
+    model -= model.mean(axis=1, keepdims=True)
+    if ext is not None:
+        ext -= ext.mean(axis=1, keepdims=True)
+    return meas, model, ext
 
 
 #: how the report names the candidate inputs

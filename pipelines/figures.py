@@ -23,6 +23,7 @@ __all__ = [
     "plot_speed_tracking",
     "plot_stabilisation",
     "plot_transit_diagnosis",
+    "plot_transit_excerpt",
 ]
 
 #: marker style per forcing source (greyscale-safe: shapes, not colours)
@@ -371,5 +372,31 @@ def plot_transit_diagnosis(
     ax2.set_xlabel("time after the grip entry [s]")
     ax2.set_ylabel("RMS residual [noise σ]")
     ax2.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_transit_excerpt(time_s: np.ndarray, measured: np.ndarray, model: np.ndarray, extended: np.ndarray | None,
+                         *, channel: str) -> Figure:
+    """A few cabin periods of one channel as recorded, the model and the extended model (like the paper's Fig. 21).
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (m,)
+        Time from the start of the record (s).
+    measured, model : ndarray, shape (m,)
+        Normal acceleration (m/s^2).
+    extended : ndarray, shape (m,), or None
+    channel : str
+    """
+    rows = 2 if extended is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.4 * rows + 0.6), sharex=True, sharey=True, squeeze=False)
+    panels = [("model: this battery's crossing", model)] + ([("extended model", extended)] if extended is not None else [])
+    for ax, (label, pred) in zip(axes[:, 0], panels):
+        ax.plot(time_s, measured, color="0.0", lw=0.6, label="measured")
+        ax.plot(time_s, pred, color="0.6", lw=0.8, label=label)
+        ax.set_ylabel(f"{channel} [m/s²]")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
     return fig

@@ -15,6 +15,7 @@ from pipelines.figures import (
     plot_singular_values,
     plot_stabilisation,
     plot_transit_diagnosis,
+    plot_transit_excerpt,
 )
 from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS, residual_envelope
 from pipelines.identify import IdentifyOutcome
@@ -272,6 +273,13 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
                                           threshold=EVENT_THRESHOLD),
                    caption="Cabin-synchronous average against the model (top) and the residual over all battery "
                            "channels in noise-floor standard deviations (bottom); events shaded")
+    if d.excerpt_measured is not None:
+        t_ex = d.excerpt_start_s + np.arange(d.excerpt_measured.shape[1]) / d.sample_rate_hz
+        rep.add_figure(plot_transit_excerpt(t_ex, d.excerpt_measured[k], d.excerpt_model[k],
+                                            None if d.excerpt_extended is None else d.excerpt_extended[k],
+                                            channel=d.channel_names[k]),
+                       caption="Successive cabins as recorded against the model and the extended model, each "
+                               "placed at its cabin's own grip entry (as the paper's Fig. 21)")
 
 
 def _clock_ppm(align, sensor_id: int) -> float:

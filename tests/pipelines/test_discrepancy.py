@@ -51,6 +51,10 @@ def test_the_other_battery_is_found_and_fitted(with_other_side):
     assert d.residual_extended < 0.2 * d.residual_model
     left = [e for e in d.events_left if e.cause != "this transit"]
     assert all(e.snr < 0.1 * event.snr for e in left)
+    # the raw record (Fig. 21-like excerpt): the extended model follows it where the model does not
+    m, base, ext = d.excerpt_measured, d.excerpt_model, d.excerpt_extended
+    assert ext is not None and m.shape[1] >= 2 * int(d.period_s * d.sample_rate_hz)
+    assert np.sum((m - ext) ** 2) < 0.2 * np.sum((m - base) ** 2)
     # files and report
     summary = json.loads(files["discrepancy"].read_text())
     assert summary["events"][-1]["cause"] == "frame" and summary["coupling"] == pytest.approx(d.coupling)
