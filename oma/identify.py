@@ -279,9 +279,11 @@ def identify_modes(
         (at most 1200 rows); the references are the first 16 channels.
     ssi_options : dict, optional
         Overrides: ``decimate``, ``block_rows``, ``orders``, ``references``
-        (channel indices), ``tolerance``, ``min_mac``, ``min_orders`` and
+        (channel indices), ``tolerance``, ``min_mac``, ``min_orders``,
         ``n_blocks`` (blocks of the standard deviations, default 8; 0 when
-        ``n_blocks`` is 0).
+        ``n_blocks`` is 0) and ``uncertainty`` (``"jackknife"``, default:
+        delete-one-block jackknife of the whole-record estimate; ``"blocks"``:
+        the std of the blocks' own estimates over sqrt(n)).
 
     Returns
     -------
@@ -633,12 +635,20 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             if n_ch > 1 and modal_phase_collinearity(c.shape) < min_mpc:
                 continue
             extra.append(c)
+    # Standard deviations: "jackknife" (default) re-identifies the record without each block in turn,
+    # "blocks" identifies each block alone (std / sqrt(n)). On 32 modes of four 20-minute dumps
+    # (benchmarks/e2e_accuracy.py seeds 5-8) the errors over the reported std had an RMS of 0.98 (frequency)
+    # and 0.96 (damping) with the jackknife, 1.13 and 1.35 with the blocks: the short blocks' own estimates
+    # scatter less than the whole record's estimator would.
+    how = str(opts.get("uncertainty", "jackknife"))
+    if how not in ("jackknife", "blocks"):
+        raise ValueError(f"ssi_options['uncertainty'] must be 'jackknife' or 'blocks', got {how!r}")
     block_poles: list[SsiPoles] = []
     if corr.block_values is not None:
         for b in range(corr.block_values.shape[0]):
+            R_b = corr.leave_one_out(b) if how == "jackknife" else corr.block_values[b]
             try:
-                block_poles.append(ssi_cov(corr.block_values[b], block_rows=i, orders=orders,
-                                           sample_rate_hz=corr.sample_rate_hz))
+                block_poles.append(ssi_cov(R_b, block_rows=i, orders=orders, sample_rate_hz=corr.sample_rate_hz))
             except (ValueError, np.linalg.LinAlgError):
                 continue
 
@@ -649,9 +659,14 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             if e is not None:
                 fb.append(e.frequency_hz)
                 zb.append(e.damping_ratio)
-        if len(fb) < 2:
+        n = len(fb)
+        if n < 2:
             return float("nan"), float("nan")
-        return float(np.std(fb, ddof=1) / np.sqrt(len(fb))), float(np.std(zb, ddof=1) / np.sqrt(len(zb)))
+        if how == "jackknife":
+            scale = np.sqrt((n - 1) / n)
+            return (float(scale * np.sqrt(np.sum((np.asarray(fb) - np.mean(fb)) ** 2))),
+                    float(scale * np.sqrt(np.sum((np.asarray(zb) - np.mean(zb)) ** 2))))
+        return float(np.std(fb, ddof=1) / np.sqrt(n)), float(np.std(zb, ddof=1) / np.sqrt(n))
 
     def ssi_mode(base: Mode, e: SsiEstimate, label: str) -> Mode:
         f_std, z_std = block_std(e.frequency_hz, e.shape)

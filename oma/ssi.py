@@ -73,6 +73,8 @@ class CorrelationMatrices:
         Fraction of the (decimated) samples that were valid and not excluded.
     block_values : ndarray, shape (n_blocks, n_lags, n_channels, n_refs), or None
         The same from consecutive blocks of the record (for uncertainties).
+    block_pairs : ndarray of int, shape (n_blocks, n_lags), or None
+        Sample pairs of each block.
     decimate : int
         Decimation factor applied to the input.
     """
@@ -84,6 +86,7 @@ class CorrelationMatrices:
     used_fraction: float
     block_values: np.ndarray | None = None
     decimate: int = 1
+    block_pairs: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.values.ndim != 3:
@@ -95,6 +98,14 @@ class CorrelationMatrices:
     def lags_s(self) -> np.ndarray:
         """Lags (s), shape (n_lags,)."""
         return np.arange(self.values.shape[0]) / self.sample_rate_hz
+
+    def leave_one_out(self, block: int) -> np.ndarray:
+        """Correlations of the record without one block (for jackknife uncertainties), like ``values``."""
+        if self.block_values is None or self.block_pairs is None:
+            raise ValueError("no blocks: compute the correlations with n_blocks > 0")
+        nb = self.block_pairs[block].astype(float)
+        rest = np.maximum(self.n_pairs - nb, 1.0)
+        return (self.values * self.n_pairs[:, None, None] - self.block_values[block] * nb[:, None, None]) / rest[:, None, None]
 
 
 class _Accumulator:
@@ -233,11 +244,12 @@ def correlation_matrices(
     whole = _Accumulator(K + 1, n_ch, refs)
     whole.prod, whole.lead, whole.lag, whole.count = prod, lead, lag, count
     values, _ = whole.centred(mean, refs)
-    blocks = None
+    blocks = block_pairs = None
     if nb:
         blocks = np.stack([a.centred(mean, refs)[0] for a in accs])
+        block_pairs = np.stack([a.count for a in accs]).astype(np.int64)
     return CorrelationMatrices(values, fs / q, count.astype(np.int64), tuple(int(r) for r in refs),
-                               float(total / max(pos, 1)), blocks, q)
+                               float(total / max(pos, 1)), blocks, q, block_pairs)
 
 
 def _feed(acc: _Accumulator, tail_y: np.ndarray, tail_m: np.ndarray, y: np.ndarray, m: np.ndarray,

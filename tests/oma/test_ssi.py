@@ -155,3 +155,27 @@ def test_identify_with_ssi_on_the_standard_record(standard_record):
         assert np.isfinite(m.damping_std) and m.damping_std > 0
     assert any(abs(f.frequency_hz - 5.0) < 0.05 for f in res.forcing)
     assert not any(abs(m.frequency_hz - h) < 0.1 for m in res.modes for h in (5.0, 12.0))
+
+
+def test_jackknife_uncertainties_cover_the_errors():
+    """The reported standard deviations are those of the estimate: on the roller-battery truth (10 min,
+    3 seeds, 24 modes) the errors over the jackknife std have an RMS near 1 (measured 0.92 in frequency and
+    0.93 in damping; the blocks' own std over sqrt(n) gave 1.27 and 1.28)."""
+    from oma.identify import identify_modes
+    from oma.synthetic import ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_SHAPES
+
+    zf, zz = [], []
+    for seed in (1, 2, 3):
+        rec = modal_response(ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_SHAPES,
+                             sample_rate_hz=FS, duration_s=600, noise_ratio=0.05, seed=seed)
+        res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=8192,
+                             method="ssi-cov", ssi_band=(2, 40))
+        for m in res.modes:
+            k = int(np.argmin(np.abs(np.asarray(ROLLER_BATTERY_FREQUENCIES_HZ) - m.frequency_hz)))
+            f, z = ROLLER_BATTERY_FREQUENCIES_HZ[k], ROLLER_BATTERY_DAMPING[k]
+            zf.append((m.frequency_hz - f * np.sqrt(1 - z * z)) / m.frequency_std_hz)
+            zz.append((m.damping_ratio - z) / m.damping_std)
+    rms_f, rms_z = np.sqrt(np.mean(np.square(zf))), np.sqrt(np.mean(np.square(zz)))
+    assert len(zf) >= 21
+    # the RMS of 24 standard normal values is 1 +- 0.14
+    assert 0.6 < rms_f < 1.5 and 0.6 < rms_z < 1.5, (rms_f, rms_z)
