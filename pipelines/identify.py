@@ -10,8 +10,9 @@ The steps, each a library call that tests call too:
    EFDD damping, transits excluded, forcing lines of the cable flagged from
    the manifest's cable speed and the model's spatial periods;
 3. identify the cabin: log decrement of the pendular swing in a
-   free-oscillation test, FDD of the cabin sensors otherwise (when the record
-   is long enough for the sub-hertz pendulum);
+   free-oscillation test; otherwise FDD (+ SSI-cov) of each cabin logger alone
+   (their clocks cannot be aligned), the modes most loggers agree on, when the
+   record is long enough for the sub-hertz pendulum;
 4. compute the model's modes at the same sensor points and pair them with the
    identified ones (:func:`pipelines.comparison.comparison_table`);
 5. diagnose the transit response against the model's simulation
@@ -322,26 +323,79 @@ def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[
                     damping_method="log-decrement", label="cabin pendulum")
         return CabinResult("log-decrement", ModeSet((mode,), (), "cabin"), res, x, mc.sample_rate_hz,
                            mc.channels[0].label)
-    mc = dump.channels("acc", ("normal", "along"), sensors=cabin_ids, align=settings.align)
-    fs = mc.sample_rate_hz
-    duration = mc.n_samples / fs
-    # 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them: the 3-4 Hz suspension bounce;
-    # the ~0.2 Hz pendulum is not reliably found this way (a free-oscillation test gives it by log decrement)
-    if duration < 160:
+    return _cabin_fdd(dump, cabin_ids, settings, progress)
+
+
+def _cabin_fdd(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings,
+               progress: Callable[[str], None]) -> CabinResult:
+    """Operational cabin modes: FDD (+ SSI-cov) of each cabin logger alone, kept where most loggers agree.
+
+    The cabin loggers share no motion with the battery, so their clocks cannot
+    be aligned, and +-30 ppm between two of them is 0.1 s over an hour, a third
+    of a period at 3.6 Hz, which breaks their cross-spectra (measured: no cabin
+    mode on a 60-minute dump from the three cabin loggers together). Each
+    logger alone (normal and along components, one clock) gives the
+    suspension (measured 3.6449-3.6459 Hz, 6.99-7.01 % against 3.6449 Hz, 7 %
+    on the same dump); a mode is kept when a majority of the loggers find it
+    within 2 %, with the median of their values and of their standard
+    deviations (the loggers ride the same cabin: not independent estimates).
+    """
+    found: list[tuple[int, Mode]] = []
+    used: list[str] = []
+    notes: list[str] = []
+    for sid in cabin_ids:
+        mc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False)
+        fs = mc.sample_rate_hz
+        duration = float(np.sum(np.all(mc.valid, axis=0))) / fs if mc.valid is not None else mc.n_samples / fs
+        # 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them: the 3-4 Hz suspension bounce;
+        # the ~0.2 Hz pendulum is not reliably found this way (a free-oscillation test gives it by log decrement)
+        if duration < 160:
+            notes.append(f"S{sid:02d}: {duration:.0f} s of data")
+            continue
+        progress(f"identifying cabin modes on S{sid:02d} (FDD, low band)")
+        q = int(max(1, fs // 50))
+        try:
+            res = identify_modes(mc.data, fs, valid=mc.valid, channel_names=mc.names, band=(0.05, 10.0),
+                                 exclude_transits=False, decimate=q, segment_length=int(20 * fs / q),
+                                 low_frequency_decimate=None, method=settings.method)
+        except ValueError as exc:
+            notes.append(f"S{sid:02d}: {exc}")
+            continue
+        used.append(f"S{sid:02d}")
+        found += [(sid, m) for m in res.modes]
+    if not used:
         return CabinResult("none", ModeSet((), (), "cabin"),
-                           note=f"record of {duration:.0f} s too short for the sub-hertz cabin pendulum by FDD "
-                                f"(needs >= 160 s); run a free-oscillation test for the log decrement")
-    progress("identifying cabin modes (FDD, low band)")
-    q = int(max(1, fs // 50))
-    try:
-        # SSI-cov over the band of the modes FDD found (the suspension: measured 3.6447 Hz, 6.98 % against
-        # 3.6449 Hz, 7 % on 600 s, EFDD 7.64 %)
-        res = identify_modes(mc.data, fs, valid=mc.valid, channel_names=mc.names, band=(0.05, 10.0),
-                             exclude_transits=False, decimate=q, segment_length=int(20 * fs / q),
-                             low_frequency_decimate=None, method=settings.method)
-    except ValueError as exc:
-        return CabinResult("none", ModeSet((), (), "cabin"), note=f"cabin FDD failed: {exc}")
-    return CabinResult("fdd", res.modes, sample_rate_hz=fs, channel=", ".join(mc.names))
+                           note="cabin records too short for the sub-hertz cabin pendulum by FDD (needs >= 160 s; "
+                                + "; ".join(notes) + "); run a free-oscillation test for the log decrement")
+    need = len(used) // 2 + 1
+    found.sort(key=lambda t: t[1].frequency_hz)
+    modes: list[Mode] = []
+    i = 0
+    while i < len(found):
+        j = i
+        while j + 1 < len(found) and found[j + 1][1].frequency_hz <= found[i][1].frequency_hz * 1.02:
+            j += 1
+        group = found[i : j + 1]
+        i = j + 1
+        if len({sid for sid, _ in group}) < need:
+            continue
+        f = np.array([m.frequency_hz for _, m in group])
+        z = np.array([m.damping_ratio for _, m in group])
+        # the loggers ride the same cabin: their estimates share its excitation and are not independent,
+        # so the uncertainty is a single logger's, not the loggers' scatter over sqrt(n)
+        f_std = float(np.nanmedian([m.frequency_std_hz for _, m in group]))
+        z_std = float(np.nanmedian([m.damping_std for _, m in group]))
+        modes.append(Mode(float(np.median(f)), float(np.nanmedian(z)), frequency_std_hz=f_std, damping_std=z_std,
+                          mpc=float(np.nanmedian([m.mpc for _, m in group])),
+                          frequency_method=_most_common([m.frequency_method for _, m in group]),
+                          damping_method=_most_common([m.damping_method for _, m in group]),
+                          label=f"cabin ({len(group)} of {len(used)} loggers)"))
+    return CabinResult("fdd", ModeSet(tuple(modes), (), "cabin"), sample_rate_hz=dump.sample_rate_hz,
+                       channel=", ".join(used), note="; ".join(notes))
+
+
+def _most_common(values: Sequence[str]) -> str:
+    return max(sorted(set(values)), key=list(values).count)
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int]:

@@ -221,6 +221,33 @@ def test_operational_cabin_modes_by_fdd(tmp_path):
     suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
     found = [m for m in outcome.cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
     assert found
-    # SSI-cov: measured 7.1 % against 7 % (EFDD alone 9.2 %)
+    # SSI-cov, median over the three cabin loggers: measured 7.29 % against 7 % (EFDD alone 9.15 %)
     assert found[0].damping_method == "ssi-cov"
     assert found[0].damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
+
+
+def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
+    """Cabin loggers cannot be clock-aligned (no common motion with the battery): each is analysed alone.
+
+    Clock errors of +422, +313 and -435 ppm drift the loggers 0.26 s apart over 300 s; the three together
+    gave no cabin mode (measured before each logger was taken alone), each alone the suspension.
+    """
+    import warnings
+
+    from pipelines.identify import _identify_cabin
+    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from sensors import paper_layout, read_dump
+
+    placements = tuple(p for p in paper_layout() if p.body == "cabin")
+    truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
+        duration_s=300.0, placements=placements, faults=False, transits=False, ppm_max=500.0, seed=5))
+    assert max(truth.ppm.values()) - min(truth.ppm.values()) > 800
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cabin = _identify_cabin(read_dump(truth.path), IdentifySettings(report_formats=()), lambda msg: None)
+    suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
+    (mode,) = [m for m in cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
+    # measured 3.6299 Hz, 6.79 % against 3.6449 Hz, 7 %
+    assert mode.label == "cabin (3 of 3 loggers)"
+    assert mode.damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
+    assert abs(mode.frequency_hz - suspension.frequency_hz) < 3 * mode.frequency_std_hz + 0.005 * suspension.frequency_hz
