@@ -328,17 +328,43 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
 
 def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, data: np.ndarray,
                *, tolerance_s: float = 1.0, window_s: float = 3.0) -> tuple[list[int], list[list[int]]]:
-    """Split detected transit starts into trains by their phase in the cabin period.
+    """Split detected transit starts into this battery's own transits and the other trains.
 
-    This battery's own transits are the train with the largest events (median
-    over its members of the peak absolute acceleration within ``window_s``);
-    the other trains are events that repeat with every cabin elsewhere in the
-    period (e.g. the cabins on the other battery). Returns (main, others).
+    By size first: when the peak absolute accelerations (within ``window_s`` of
+    each start) fall in two groups more than a factor 2 apart, the larger (at
+    least 3 events and a quarter of them) are this battery's own crossings. This holds when the true cabin period differs
+    from the manifest's (a cable speed 1 % off moves the phase by 0.2 s per
+    cabin). Otherwise by phase in the cabin period: trains whose phases lie
+    within ``tolerance_s`` of each other, the one with the largest median event
+    being this battery's. The other trains are events that repeat with every
+    cabin elsewhere in the period (e.g. the cabins on the other battery).
+
+    Returns
+    -------
+    (main, others) : list of int, list of list of int
     """
     fs = float(sample_rate_hz)
     st = sorted(int(s) for s in starts)
     if not st:
         return [], []
+    w = int(window_s * fs)
+
+    def peak(s: int) -> float:
+        x = np.asarray(data[:, s : s + w], float)
+        if x.size == 0 or not np.isfinite(x).any():
+            return 0.0
+        return float(np.nanmax(np.abs(x - np.nanmean(x, axis=1, keepdims=True))))
+
+    size = np.array([peak(s) for s in st])
+    logs = np.sort(np.log(np.maximum(size, 1e-300)))
+    if logs.size >= 2:
+        gaps = np.diff(logs)
+        k = int(np.argmax(gaps))
+        cut = np.exp(0.5 * (logs[k] + logs[k + 1]))
+        main = [s for s, z in zip(st, size) if z > cut]
+        # a few outsized events (a knock on a sensor) are not a train
+        if gaps[k] > np.log(2.0) and len(main) >= max(3, len(st) // 4):
+            return main, [[s for s, z in zip(st, size) if z <= cut]]
     ph = np.array([(s / fs) % period_s for s in st])
     order = np.argsort(ph)
     groups: list[list[int]] = [[st[order[0]]]]
@@ -349,15 +375,10 @@ def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, da
     # the circle closes: the first and last groups may be one
     if len(groups) > 1 and (ph[order[0]] + period_s - ph[order[-1]]) <= tolerance_s:
         groups[0] = groups.pop() + groups[0]
-    w = int(window_s * fs)
-
-    def size(g: list[int]) -> float:
-        peaks = [float(np.nanmax(np.abs(np.asarray(data[:, s : s + w], float)
-                                        - np.nanmean(np.asarray(data[:, s : s + w], float), axis=1, keepdims=True))))
-                 for s in g if s + w <= data.shape[1]]
-        return float(np.median(peaks)) if peaks else 0.0
-
-    sizes = [size(g) for g in groups]
+    by_start = dict(zip(st, size))
+    # a train repeats: groups of fewer than 3 events (a knock, a gust) are not candidates
+    sizes = [float(np.median([by_start[s] for s in g])) if len(g) >= 3 or max(map(len, groups)) < 3 else -1.0
+             for g in groups]
     k = int(np.argmax(sizes))
     return sorted(groups[k]), [sorted(g) for i, g in enumerate(groups) if i != k]
 

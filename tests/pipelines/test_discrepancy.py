@@ -72,17 +72,34 @@ def test_nothing_is_invented_without_the_other_side(without_other_side):
     assert all(e.cause == "this transit" and e.stop_s < d.crossing_s + 2.5 for e in d.events)
 
 
-def test_main_train_splits_two_trains_by_phase():
-    fs, period = 100.0, 20.0
+def _two_trains(true_period, main_size, other_size):
+    fs = 100.0
     data = np.zeros((2, 30000))
-    main = [int((5 + k * period) * fs) for k in range(10)]
-    other = [int((13 + k * period) * fs) for k in range(10)]
+    main = [int((5 + k * true_period) * fs) for k in range(10)]
+    other = [int((13 + k * true_period) * fs) for k in range(10)]
     for s in main:
-        data[:, s : s + 50] = 10.0
+        data[:, s : s + 50] = main_size
     for s in other:
-        data[:, s : s + 50] = 2.0
-    got, rest = main_train(sorted(main + other), fs, period, data)
+        data[:, s : s + 50] = other_size
+    return fs, data, main, other
+
+
+def test_main_train_splits_two_trains_by_size_even_when_the_period_is_off():
+    # the cable runs 3 % slower than the manifest says: the phases drift by 0.6 s per cabin
+    fs, data, main, other = _two_trains(20.6, 10.0, 2.0)
+    got, rest = main_train(sorted(main + other), fs, 20.0, data)
     assert got == main and rest == [other]
+
+
+def test_main_train_splits_equal_sized_trains_by_phase():
+    fs, data, main, other = _two_trains(20.0, 10.0, 8.0)
+    got, rest = main_train(sorted(main + other), fs, 20.0, data)
+    assert got == main and rest == [other]
+    # one knock far larger than every transit is not a train of its own
+    knock = int(2.0 * fs)
+    data[:, knock : knock + 10] = 100.0
+    got, rest = main_train(sorted(main + other + [knock]), fs, 20.0, data)
+    assert got == main
 
 
 def test_synchronous_average_skips_incomplete_periods_and_needs_three():
