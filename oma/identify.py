@@ -556,8 +556,9 @@ def identify_modes(
 
 
 def _ssi_setup(freqs: np.ndarray, fs: float, n_ch: int,
-               band: tuple[float, float] | None, opts: dict[str, Any]) -> tuple[np.ndarray, int, int, np.ndarray]:
-    """Which modes SSI refines, and its decimation, block rows and references."""
+               band: tuple[float, float] | None, opts: dict[str, Any]
+               ) -> tuple[tuple[float, float], np.ndarray, int, int, np.ndarray]:
+    """The SSI band, which modes SSI refines, and its decimation, block rows and references."""
     if band is None:
         # i = 2 fs2 / f_lo block rows with fs2 ~ 3.4 f_hi: keep i n_ch within ~1200 rows
         ratio = float(np.clip(1200.0 / (6.7 * n_ch), 10.0, 30.0))
@@ -575,7 +576,7 @@ def _ssi_setup(freqs: np.ndarray, fs: float, n_ch: int,
     refs = np.asarray(opts.get("references", np.arange(min(n_ch, 16))), dtype=int)
     i_cap = max(8, 1200 // n_ch)
     i = int(opts.get("block_rows", min(i_cap, max(8, int(np.ceil(2.0 * fs2 / f_lo))))))
-    return sel, q, i, refs
+    return band, sel, q, i, refs
 
 
 def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray | None,
@@ -595,7 +596,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     """
     freqs = np.array([t[0].frequency_hz for t in found])
     n_ch = data.shape[0]
-    sel, q, i, refs = _ssi_setup(freqs, fs, n_ch, band, opts)
+    band, sel, q, i, refs = _ssi_setup(freqs, fs, n_ch, band, opts)
     # the standard deviations come from independent blocks: the sample std of four is itself uncertain by
     # about +-40 % (it came out 6 x below the seed-to-seed scatter on one mode), of eight by +-27 %
     nb_ssi = int(opts.get("n_blocks", 8 if n_blocks else 0))
@@ -605,8 +606,6 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     poles = ssi_cov(corr, block_rows=i, orders=orders)
     tol = float(opts.get("tolerance", 0.03))
     match_kw = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
-    lo_band = float(freqs[sel].min()) * 0.97 if band is None else band[0]
-    hi_band = float(freqs[sel].max()) * 1.03 if band is None else band[1]
     vecs = np.array([found[j][1].shape for j in sel])
     est = match_poles(poles, freqs[sel], vecs, **match_kw)
     extra: list[SsiEstimate] = []
@@ -614,7 +613,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     if add_modes:
         taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
         z_floor = 0.05 * sp_a.resolution_hz
-        for c in pole_clusters(poles, band=(lo_band, hi_band), exclude=taken):
+        for c in pole_clusters(poles, band=band, exclude=taken):
             near_line = any(abs(c.frequency_hz - fl) <= max(0.01 * fl, 2 * sp_a.resolution_hz) for fl in forcing_hz)
             near_mode = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.01 for e in est)
             # a second column with the shape of a neighbouring mode is a split (spurious) pole of that mode:

@@ -120,12 +120,17 @@ class _Accumulator:
         self.sum = np.zeros(n_ch)
         self.n_valid = 0.0
 
-    def centred(self, mean: np.ndarray, refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        mu, nu = mean, mean[refs]
-        c = np.maximum(self.count, 1.0)
-        r = (self.prod - self.lead[:, :, None] * nu[None, None, :] - mu[None, :, None] * self.lag[:, None, :]
-             + self.count[:, None, None] * mu[None, :, None] * nu[None, None, :])
-        return r / c[:, None, None], self.count.copy()
+    def centred(self, mean: np.ndarray, refs: np.ndarray) -> np.ndarray:
+        return _centred(self.prod, self.lead, self.lag, self.count, mean, refs)
+
+
+def _centred(prod: np.ndarray, lead: np.ndarray, lag: np.ndarray, count: np.ndarray, mean: np.ndarray,
+             refs: np.ndarray) -> np.ndarray:
+    """Correlations about ``mean`` from the raw lagged sums: sum (y(t+k) - mu)(y_ref(t) - nu)^T / pairs."""
+    mu, nu = mean, mean[refs]
+    r = (prod - lead[:, :, None] * nu[None, None, :] - mu[None, :, None] * lag[:, None, :]
+         + count[:, None, None] * mu[None, :, None] * nu[None, None, :])
+    return r / np.maximum(count, 1.0)[:, None, None]
 
 
 def correlation_matrices(
@@ -238,15 +243,11 @@ def correlation_matrices(
     if np.min(count) < 10 * K:
         raise ValueError(f"too few valid sample pairs ({int(np.min(count))}) for lags up to {K}: record too short "
                          f"or too much excluded")
-    prod = sum(a.prod for a in accs)
-    lead = sum(a.lead for a in accs)
-    lag = sum(a.lag for a in accs)
-    whole = _Accumulator(K + 1, n_ch, refs)
-    whole.prod, whole.lead, whole.lag, whole.count = prod, lead, lag, count
-    values, _ = whole.centred(mean, refs)
+    values = _centred(sum(a.prod for a in accs), sum(a.lead for a in accs), sum(a.lag for a in accs), count,
+                      mean, refs)
     blocks = block_pairs = None
     if nb:
-        blocks = np.stack([a.centred(mean, refs)[0] for a in accs])
+        blocks = np.stack([a.centred(mean, refs) for a in accs])
         block_pairs = np.stack([a.count for a in accs]).astype(np.int64)
     return CorrelationMatrices(values, fs / q, count.astype(np.int64), tuple(int(r) for r in refs),
                                float(total / max(pos, 1)), blocks, q, block_pairs)
