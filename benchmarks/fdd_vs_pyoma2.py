@@ -2,7 +2,7 @@
 
 Run in the benchmark venv (pyOMA2 is never installed in the project venv):
 
-    /work/venv-bench/bin/python benchmarks/fdd_vs_pyoma2.py --out /work/bench-out
+    path/to/bench-venv/bin/python benchmarks/fdd_vs_pyoma2.py --out bench-out
 
 Cases: 14 and 42 channels x 10, 30, 60 minutes at 1 kHz, 8 modes (2.6-18.3 Hz,
 1.2-2.0 % damping), 5 % sensor noise. Each (case, method) runs in its own
@@ -227,7 +227,7 @@ def bound_estimate(n_ch: int, minutes: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=Path("/work/bench-out"))
+    ap.add_argument("--out", type=Path, default=Path("bench-out"))
     ap.add_argument("--worker", choices=METHODS)
     ap.add_argument("--generate", help="CHANNELSxMINUTES: write the case's data and exit (internal)")
     ap.add_argument("--data", type=Path)

@@ -1,6 +1,6 @@
 """Ingest throughput on a generated 14-sensor dump, beside the raw read throughput of the same files.
 
-    python benchmarks/ingest.py --size-gb 1.0 [--data-dir /work/bench-data] [--regen] [--parquet]
+    python benchmarks/ingest.py --size-gb 1.0 [--data-dir bench-data] [--regen] [--parquet]
 
 Stages (each in a fresh subprocess, so peak RSS is per stage):
   raw      read every file's bytes (readinto a reusable buffer), twice: both passes are *warm
@@ -194,7 +194,7 @@ def _sub(stage: str, args, threads: int = 2, trace: bool = False) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size-gb", type=float, default=1.0, help="dump size in GB (1e9 bytes), split over 14 cards")
-    ap.add_argument("--data-dir", type=Path, default=Path("/work/bench-data"))
+    ap.add_argument("--data-dir", type=Path, default=Path("bench-data"))
     ap.add_argument("--regen", action="store_true", help="regenerate the dump even if present")
     ap.add_argument("--parquet", action="store_true", help="also time ingest_dump to Parquet")
     ap.add_argument("--cold", action="store_true", help="also measure cold-cache reads (root: drops the page cache)")

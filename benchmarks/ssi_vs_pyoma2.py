@@ -1,10 +1,10 @@
 """SSI-cov of this package vs pyOMA2's SSI-cov, side by side on the roller-battery truth.
 
 Run in the benchmark venv (pyOMA2 is never installed in the project venv;
-the project is imported from /work/main, e.g. through the editable install
-or PYTHONPATH=/work/main):
+the project is imported from this checkout, e.g. through the editable install
+or PYTHONPATH=.):
 
-    /work/venv-bench/bin/python benchmarks/ssi_vs_pyoma2.py --out /work/bench-out/ssi
+    path/to/bench-venv/bin/python benchmarks/ssi_vs_pyoma2.py --out bench-out/ssi
 
 Data: the truth of tests/oma/test_cluster.py (paper Table 3): 8 modes
 5.16-23.92 Hz (undamped), 2.2-5.3 % damping, four of them within 13-16 Hz,
@@ -261,7 +261,7 @@ def _fmt(v: float, w: int = 6, p: int = 2) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=Path("/work/bench-out/ssi"))
+    ap.add_argument("--out", type=Path, default=Path("bench-out/ssi"))
     ap.add_argument("--worker", choices=METHODS)
     ap.add_argument("--generate", help="CHANNELSxMINUTESxSEED: write the record and exit (internal)")
     ap.add_argument("--data", type=Path)

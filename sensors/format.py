@@ -1,4 +1,4 @@
-"""Byte layout of the IMU logger SD-card format, version 1 (shared/spec/sd-card-format.md).
+"""Byte layout of the IMU logger SD-card format, version 1 (docs/sd-card-format.md).
 
 numpy structured dtypes for the 512-byte header sector and data block, so a
 whole file is parsed with one ``np.frombuffer`` view.

@@ -1,4 +1,4 @@
-"""``campaign.toml`` (shared/spec/campaign-manifest.md): strict reading and writing.
+"""``campaign.toml`` (docs/campaign-manifest.md): strict reading and writing.
 
 Every error is a :class:`~sensors.faults.ManifestError` naming the key (dotted,
 e.g. ``sensor[2].axis_normal``, 0-based index in file order) and, where it can

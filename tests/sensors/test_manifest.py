@@ -7,7 +7,7 @@ from sensors.manifest import find_key_line, manifest_text, paper_layout
 from sensors.synthetic import random_counts, small_placements
 from sensors.writer import CardSpec, write_dump
 
-EXAMPLE = Path("/work/shared/spec/campaign.example.toml")
+EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "campaign.example.toml"
 
 
 @pytest.fixture
@@ -16,8 +16,6 @@ def text():
 
 
 def test_paper_example_parses_and_matches_layout():
-    if not EXAMPLE.exists():
-        pytest.skip("shared spec not present")
     c = load_manifest(EXAMPLE)
     assert c.sensors == paper_layout()
     assert c.acquisition.name == "paper-layout-example" and c.acquisition.cable_speed_m_s == 5.0
