@@ -4,7 +4,7 @@
 
 Each seed writes a dump of the battery and tower loggers (cards, +-30 ppm
 clocks, mounting tilts, a cabin every 20.4 s, the cable's forcing lines,
-5 % sensor noise; :func:`pipelines.synthetic_dump.make_synthetic_dump`) and
+5 % sensor noise; :func:`synthetic.dump.make_synthetic_dump`) and
 runs the whole analysis (:func:`pipelines.identify.analyse_dump`) with
 ``method="ssi-cov"`` (the default) and ``method="efdd"`` (the paper's
 procedure alone). For every true mode it prints the frequency error against
@@ -29,7 +29,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _here]
 
 from oma.modes import compare_modes  # noqa: E402
 from pipelines.identify import IdentifySettings, analyse_dump  # noqa: E402
-from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump  # noqa: E402
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump  # noqa: E402
 from sensors import paper_layout  # noqa: E402
 
 METHODS = ("ssi-cov", "efdd")

@@ -203,7 +203,7 @@ def worker(method: str, path: Path, n_ch: int) -> list[dict]:
             xi.append(float(ms.damping_ratios[j]) if ok else float("nan"))
             macs.append(_mac(ms.shapes[j], truth_shapes[k]) if ok else float("nan"))
         rows.append({"method": method, "wall_s": wall, "fn": fn, "xi": xi, "mac": macs, "n_modes_found": len(ms),
-                     "methods": sorted({m.damping_method for m in ms})})
+                     "methods": sorted({m.method.value for m in ms})})
     elif method == "pyoma2":
         import logging
 

@@ -26,7 +26,7 @@ import numpy as np
 from model.kinematics import POINT_NAMES
 from model.parameters import ModelParameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
-from oma.modes import Mode, ModeSet, normalise_shape
+from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 
 __all__ = ["ModelModes", "compute_modes", "format_modes_table", "location_rows", "Location", "NONDIMENSIONAL_SOURCE"]
 
@@ -173,16 +173,16 @@ class ModelModes:
         else:
             names, shapes = self.location_shapes(locations)
         if time_scale_s is None:
-            freqs, source, method = self.frequencies, NONDIMENSIONAL_SOURCE, "model-eigen-nondimensional"
+            freqs, source = self.frequencies, NONDIMENSIONAL_SOURCE
         else:
-            freqs, source, method = self.frequencies_hz(time_scale_s), "model", "model-eigen"
+            freqs, source = self.frequencies_hz(time_scale_s), "model"
         modes = []
         for r in range(n):
             s = shapes[r]
             s = normalise_shape(s) if np.linalg.norm(s) > 1e-14 * np.linalg.norm(self.shapes[r]) else np.zeros_like(s)
             modes.append(Mode(frequency_hz=float(freqs[r]), damping_ratio=float(self.damping_ratios[r]),
-                              shape=s, mpc=1.0, frequency_method=method,
-                              damping_method="model-group-ratios", label=self.dominant_groups[r]))
+                              shape=s, mpc=1.0, method=Method.EIGEN, found_by=Method.EIGEN,
+                              body=Body.BATTERY, label=self.dominant_groups[r]))
         return ModeSet(tuple(modes), tuple(names), source)
 
     def table(self, time_scale_s: float | None = None, n_modes: int | None = 8) -> list[dict]:

@@ -2,8 +2,9 @@
 
 Pipeline of :func:`identify_modes`:
 
-1. cabin transits are detected (:func:`oma.transits.detect_transits`) and, by
-   default, excluded from the spectra, as in the paper;
+1. cabin transits are detected (:func:`oma.transits.find_transits`: by level,
+   and by the cabin period when it is known) and, by default, excluded from
+   the spectra, as in the paper;
 2. streamed Welch spectral matrix (:func:`oma.spectral.spectral_matrix`),
    also per block of the record for uncertainties;
 3. FDD: singular spectra at every line (:func:`oma.fdd.singular_spectra`);
@@ -33,10 +34,10 @@ import numpy as np
 from .efdd import EfddResult, efdd, modal_filters
 from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
-from .modes import Mode, ModeSet, modal_phase_collinearity, normalise_shape
+from .modes import Estimate, Method, Mode, ModeSet, modal_phase_collinearity, normalise_shape
 from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
 from .ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from .transits import detect_transits
+from .transits import TransitSearch, find_transits
 
 __all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS"]
 
@@ -45,6 +46,10 @@ METHODS = ("efdd", "ssi-cov")
 
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
+
+#: An SSI pole damped less than this (fraction) on a known forcing line, or on where the line folds after the
+#: decimation, is that line. The battery's modes are 2-5 % damped (Table 3), the cable's ~1.5 %.
+UNDAMPED_POLE = 0.002
 
 #: Transit detection of :func:`identify_modes`: short windows locate the onset
 #: and follow the ring-down (the event lasts while the level is above
@@ -63,11 +68,14 @@ class IdentificationResult:
     Attributes
     ----------
     modes : ModeSet
-        Identified modes (``points`` = channel names); frequency = EFDD damped
-        frequency, damping by EFDD, ``frequency_std_hz``/``damping_std`` from
-        the blocks (NaN with fewer than 2 usable blocks), ``mpc`` of the
-        complex shape; ``label`` = ``"sv1"``/``"sv2"`` (singular value the
-        peak was picked on) and ``"low-pass"`` for the decimated pass.
+        Identified modes (``points`` = channel names), one record each: the
+        reported frequency, damping and shape (``method``: SSI-cov where a
+        stable pole matched, EFDD otherwise), every estimate (``estimates``:
+        the EFDD one beside the SSI-cov one), ``found_by`` (an FDD peak or a
+        column of stable SSI poles), standard deviations from the blocks (NaN
+        with fewer than 2 usable blocks), ``mpc`` of the complex shape;
+        ``label`` is free text (singular value the peak was picked on,
+        ``"low-pass"`` for the decimated pass).
     spectra : SingularSpectra
         Full-rate singular spectra (Fig. 9-like plots).
     low_spectra : SingularSpectra or None
@@ -77,21 +85,20 @@ class IdentificationResult:
     forcing : tuple of ForcingLine
         Peaks attributed to forcing (not in ``modes``).
     transits : tuple of (int, int)
-        Detected transit intervals (input samples, ``[start, stop)``).
+        Transit intervals left out (input samples, ``[start, stop)``; empty
+        when transits are kept).
+    transit_search : TransitSearch or None
+        What the transit detectors found (expected against found).
     used_fraction : float
         Fraction of the record covered by the segments used (full-rate pass).
     n_segments_used, n_segments_skipped, n_segments_excluded : int
         Full-rate pass: segments averaged, skipped for missing samples,
         excluded (transits / ``exclude``).
-    efdd : tuple of EfddResult
-        EFDD details, one per mode, in the order of ``modes``.
     settings : dict
         Every parameter in effect (for reports).
     warnings : tuple of str
     ssi : SsiPoles or None
         The stabilisation diagram when ``method="ssi-cov"``.
-    ssi_estimates : tuple of (SsiEstimate or None)
-        One per mode, in the order of ``modes`` (None: EFDD kept for that mode).
     """
 
     modes: ModeSet
@@ -105,17 +112,12 @@ class IdentificationResult:
     n_segments_used: int
     n_segments_skipped: int
     n_segments_excluded: int
-    efdd: tuple[EfddResult, ...]
     settings: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     ssi: SsiPoles | None = None
-    ssi_estimates: tuple[SsiEstimate | None, ...] = ()
+    transit_search: TransitSearch | None = None
 
     def __post_init__(self) -> None:
-        if self.ssi_estimates and len(self.ssi_estimates) != len(self.modes):
-            raise ValueError("one SSI estimate (or None) per mode is required")
-        if len(self.efdd) != len(self.modes):
-            raise ValueError("one EFDD result per mode is required")
         if not 0.0 <= self.used_fraction <= 1.0:
             raise ValueError(f"used_fraction must be in [0, 1], got {self.used_fraction}")
 
@@ -189,6 +191,8 @@ def identify_modes(
     band: tuple[float, float] | None = None,
     frequencies: Sequence[float] | None = None,
     exclude_transits: bool = True,
+    transit_period_s: float | None = None,
+    crossing_s: float | None = None,
     exclude: Sequence[tuple[int, int]] | None = None,
     cable_speed_m_s: float | None = None,
     cabin_spacing_m: float | None = None,
@@ -231,6 +235,10 @@ def identify_modes(
         Manual peak picking at these frequencies (Hz) instead of automatic.
     exclude_transits : bool
         Detect transits and leave those windows out (default True).
+    transit_period_s, crossing_s : float, optional
+        The cabin period and the time a grip takes to cross the battery (s):
+        with both, transits too weak for a level threshold are found by the
+        period (:func:`oma.transits.find_transits`).
     exclude : sequence of (int, int), optional
         Further sample intervals to leave out.
     cable_speed_m_s, cabin_spacing_m, roller_spacing_m, wire_pitch_m : float, optional
@@ -252,8 +260,8 @@ def identify_modes(
     speed_tolerance : float
         Relative tolerance of a match with a speed line.
     transit_options : dict, optional
-        Keywords for :func:`oma.transits.detect_transits`, over
-        :data:`TRANSIT_DEFAULTS` (0.5 s windows, 0.5 s before, 2 s after).
+        Keywords for the level detector :func:`oma.transits.detect_transits`,
+        over :data:`TRANSIT_DEFAULTS` (0.5 s windows, 0.5 s before, 2 s after).
     decouple : bool
         Decouple each mode's EFDD bell from its neighbours with a modal filter
         (:func:`oma.efdd.modal_filters`; default True).
@@ -318,8 +326,10 @@ def identify_modes(
         )
     warnings: list[str] = []
     transits: list[tuple[int, int]] = []
+    search = find_transits(data, fs, period_s=transit_period_s, crossing_s=crossing_s,
+                           level_options={**TRANSIT_DEFAULTS, **(transit_options or {})})
     if exclude_transits:
-        transits = detect_transits(data, fs, **{**TRANSIT_DEFAULTS, **(transit_options or {})})
+        transits = list(search.intervals)
     excl = list(transits) + [tuple(map(int, e)) for e in (exclude or [])]
 
     def run_pass(qq: int, nseg: int, lines_band: tuple[float, float] | None, nb: int) -> SpectralMatrix:
@@ -408,6 +418,8 @@ def identify_modes(
     elif cable_speed_m_s is not None:
         warnings.append("cable speed given without any spatial period: no speed-explained lines")
 
+    # transits in the record and not left out: their roller-passage comb is in the spectra
+    transits_kept = not exclude_transits and bool(search.intervals)
     efdd_kw = dict(mac_threshold=mac_threshold)
     all_peaks: list[Peak] = []
     forcing: list[ForcingLine] = []
@@ -428,6 +440,12 @@ def identify_modes(
             ia = int(np.argmin(np.abs(sp_a.frequencies_hz - p.frequency_hz)))
             sk = _peak_sk(S_a, replace(p, line=ia, vector=sp_a.vectors[ia, :, 0]))
             m = match_speed_line(p.frequency_hz, expected, tolerance=speed_tolerance, resolution_hz=sp.resolution_hz) if expected else None
+            if m is not None and m[1] == "roller_spacing" and transits_kept and frequencies is None:
+                # the grip's passage under the rollers, every crossing: intermittent, so not sinusoidal in its
+                # statistics, but a forcing line all the same when the transits stay in the record
+                forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/(2 d_A) = {m[0]:.4f} Hz, the "
+                                           f"roller-passage comb of the transits kept in the record", sk))
+                continue
             if m is not None and not (np.isfinite(sk) and sk > -0.25) and frequencies is None:
                 forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/L = {m[0]:.4f} Hz; spectral kurtosis {sk:.2f}", sk))
                 continue
@@ -501,8 +519,10 @@ def identify_modes(
             frequency_std_hz=f_std,
             damping_std=z_std,
             mpc=mpc,
-            frequency_method="efdd" if r.ok else "fdd-peak",
-            damping_method="efdd",
+            method=Method.EFDD if r.ok else Method.FDD_PEAK,
+            found_by=Method.FDD_PEAK,
+            estimates=(Estimate(Method.EFDD, float(r.frequency_hz), float(r.damping_ratio), f_std, z_std),)
+            if r.ok else (),
             label=tag,
         )
         found.append((mode, r, p))
@@ -513,17 +533,20 @@ def identify_modes(
             warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: {missing}")
     found.sort(key=lambda t: t[0].frequency_hz)
     ssi_poles: SsiPoles | None = None
-    ssi_est: list[SsiEstimate | None] = []
     if method == "ssi-cov" and found:
         try:
-            found, ssi_poles, ssi_est, ssi_lines = _refine_by_ssi(
+            found, ssi_poles, ssi_lines = _refine_by_ssi(
                 found, data, fs, valid, excl, nb, ssi_band, ssi_options or {}, warnings,
                 sp_a=sp_a, forcing_hz=[fl.frequency_hz for fl in forcing], min_mpc=min_mpc,
                 add_modes=frequencies is None, efdd_kw=efdd_kw, expected=expected, speed_tolerance=speed_tolerance)
             forcing.extend(ssi_lines)
         except ValueError as exc:
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
-            ssi_est = [None] * len(found)
+    comb = [(f, k) for f, src, k in expected if src == "roller_spacing" and k >= 1]
+    if comb:
+        # each crossing lasts crossing_s: the comb's lines are about 1 / crossing_s wide
+        width = max(1.0 / crossing_s if crossing_s else 0.0, 2 * df_a)
+        found = [(_comb_flag(m, comb, width), r, p) for m, r, p in found]
     modes = ModeSet(tuple(t[0] for t in found), names, "identified")
     settings = dict(
         sample_rate_hz=fs, segment_length=segment_length, overlap=overlap, window="hann", detrend=detrend,
@@ -547,12 +570,22 @@ def identify_modes(
         n_segments_used=S_a.n_segments_used,
         n_segments_skipped=S_a.n_segments_skipped,
         n_segments_excluded=S_a.n_segments_excluded,
-        efdd=tuple(t[1] for t in found),
         settings=settings,
         warnings=tuple(warnings),
         ssi=ssi_poles,
-        ssi_estimates=tuple(ssi_est),
+        transit_search=search,
     )
+
+
+def _comb_flag(mode: Mode, comb: Sequence[tuple[float, float]], width_hz: float) -> Mode:
+    """``mode`` flagged when it lies within a roller-passage line's width (Hz) of one of ``(f, k)``."""
+    near = [(f, k) for f, k in comb if abs(mode.frequency_hz - f) < width_hz]
+    if not near:
+        return mode
+    f, k = min(near, key=lambda t: abs(mode.frequency_hz - t[0]))
+    return replace(mode, flags=mode.flags + (
+        f"within the {width_hz:.2f} Hz width of the roller-passage line {k:g} x V/(2 d_A) = {f:.2f} Hz: "
+        f"frequency and damping may be pulled by the transits' comb",))
 
 
 def _ssi_setup(freqs: np.ndarray, fs: float, n_ch: int,
@@ -583,7 +616,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
                    excl: list[tuple[int, int]], n_blocks: int, band: tuple[float, float] | None,
                    opts: dict[str, Any], warnings: list[str], *, sp_a: SingularSpectra, forcing_hz: Sequence[float],
                    min_mpc: float, add_modes: bool, efdd_kw: dict, expected: Sequence[tuple[float, str, float]] = (),
-                   speed_tolerance: float = 0.01) -> tuple[list, SsiPoles, list[SsiEstimate | None], list[ForcingLine]]:
+                   speed_tolerance: float = 0.01) -> tuple[list, SsiPoles, list[ForcingLine]]:
     """Frequency, damping and shape of the modes in the SSI band from the matched stable SSI-cov poles.
 
     Columns of stable poles that no FDD peak took are modes FDD merged or
@@ -607,13 +640,48 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     tol = float(opts.get("tolerance", 0.03))
     match_kw = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
     vecs = np.array([found[j][1].shape for j in sel])
-    est = match_poles(poles, freqs[sel], vecs, **match_kw)
+    est = list(match_poles(poles, freqs[sel], vecs, **match_kw))
     extra: list[SsiEstimate] = []
     lines: list[ForcingLine] = []
+    # every known line and where it folds at the decimated rate: an undamped pole there is that line
+    known = [(float(f), "forcing line") for f in forcing_hz] + [(float(f), src) for f, src, _k in expected]
+    fs2 = fs / q
+    folded = [(f, abs(f - fs2 * round(f / fs2)), src) for f, src in known if q > 1]
+
+    def line_at(f0: float) -> tuple[float, float, str] | None:
+        tol = max(0.005 * f0, 2 * sp_a.resolution_hz)
+        for f_line, src in known:
+            if abs(f0 - f_line) <= tol:
+                return f_line, f_line, src
+        for f_line, f_alias, src in folded:
+            if abs(f0 - f_alias) <= tol:
+                return f_line, f_alias, src
+        return None
+
+    def is_forcing(e: SsiEstimate) -> ForcingLine | None:
+        """A pole of under 0.2 % damping on a known line or its alias is that line, never a mode."""
+        hit = line_at(e.frequency_hz) if e.damping_ratio < UNDAMPED_POLE else None
+        if hit is None:
+            return None
+        f_line, f_alias, src = hit
+        where = f"the {src} at {f_line:.3f} Hz" + (f", folded to {f_alias:.3f} Hz at {fs2:.4g} Hz" if f_alias != f_line else "")
+        return ForcingLine(e.frequency_hz, src if src in ("cabin_spacing", "roller_spacing", "wire_pitch") else "harmonic",
+                           0.0, f"SSI-cov pole with damping {100 * e.damping_ratio:.3f} % on {where}", float("nan"))
+
+    forced: set[int] = set()
+    for k in range(len(est)):
+        if est[k] is not None and (fl := is_forcing(est[k])) is not None:
+            lines.append(fl)
+            est[k] = None
+            forced.add(k)
+            warnings.append(f"SSI-cov pole at {fl.frequency_hz:.4f} Hz is forcing: {fl.evidence}")
     if add_modes:
         taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
         z_floor = 0.05 * sp_a.resolution_hz
         for c in pole_clusters(poles, band=band, exclude=taken):
+            if (fl := is_forcing(c)) is not None:
+                lines.append(fl)
+                continue
             near_line = any(abs(c.frequency_hz - fl) <= max(0.01 * fl, 2 * sp_a.resolution_hz) for fl in forcing_hz)
             near_mode = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.01 for e in est)
             # a second column with the shape of a neighbouring mode is a split (spurious) pole of that mode:
@@ -671,14 +739,18 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
         f_std, z_std = block_std(e.frequency_hz, e.shape)
         return replace(base, frequency_hz=e.frequency_hz, damping_ratio=e.damping_ratio,
                        shape=normalise_shape(e.shape), mpc=modal_phase_collinearity(e.shape),
-                       frequency_std_hz=f_std, damping_std=z_std, frequency_method="ssi-cov",
-                       damping_method="ssi-cov", label=label)
+                       frequency_std_hz=f_std, damping_std=z_std, method=Method.SSI_COV,
+                       label=label).with_estimate(
+            Estimate(Method.SSI_COV, e.frequency_hz, e.damping_ratio, f_std, z_std))
 
     out: list[tuple[Mode, EfddResult, Peak, SsiEstimate | None]] = [(m, r, p, None) for m, r, p in found]
     drop: set[int] = set()
     for k, j in enumerate(sel):
         e = est[k]
         mode, r, p = found[j]
+        if k in forced:
+            drop.add(j)
+            continue
         if e is not None:
             out[j] = (ssi_mode(mode, e, mode.label), r, p, e)
             continue
@@ -686,15 +758,22 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             drop.add(j)
             warnings.append(f"FDD peak at {mode.frequency_hz:.4f} Hz matches no stable SSI-cov pole but lies near SSI "
                             f"modes FDD did not separate: replaced by them")
+        elif add_modes:
+            # a resonance in the SSI band that no stable pole confirms is a bump of the spectral estimate
+            # (seen: 32.8 Hz, "6 %", MPC 0.89, on the flat floor above eight modes): report nothing rather than it
+            drop.add(j)
+            warnings.append(f"FDD peak at {mode.frequency_hz:.4f} Hz not reported as a mode: no stable SSI-cov pole "
+                            f"confirms it")
         else:
             warnings.append(f"no stable SSI-cov pole matches the mode at {mode.frequency_hz:.4f} Hz: EFDD values kept")
     out = [t for j, t in enumerate(out) if j not in drop]
     for c in extra:
         pk = manual_peaks(sp_a, [c.frequency_hz])[0]
         r = efdd(sp_a, pk, **efdd_kw)
-        base = Mode(c.frequency_hz, c.damping_ratio, shape=normalise_shape(c.shape))
-        out.append((ssi_mode(base, c, "ssi"), r, pk, c))
+        # no EFDD estimate: the FDD bell at this frequency is the mixture SSI separated
+        base = Mode(c.frequency_hz, c.damping_ratio, shape=normalise_shape(c.shape), found_by=Method.SSI_COV)
+        out.append((ssi_mode(base, c, "SSI column"), r, pk, c))
         warnings.append(f"mode at {c.frequency_hz:.4f} Hz found by SSI-cov (stable at {c.n_orders} orders), "
                         f"not separated by FDD peak picking")
     out.sort(key=lambda t: t[0].frequency_hz)
-    return [(m, r, p) for m, r, p, _ in out], poles, [e for *_, e in out], lines
+    return [(m, r, p) for m, r, p, _ in out], poles, lines

@@ -8,6 +8,7 @@ pairs and compares them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from enum import Enum
 from typing import Sequence
 
 import numpy as np
@@ -15,6 +16,10 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 __all__ = [
+    "Body",
+    "Method",
+    "Estimate",
+    "BODY_ORDER",
     "Mode",
     "ModeSet",
     "ModePair",
@@ -132,9 +137,57 @@ def modal_phase_collinearity(shape: np.ndarray) -> float:
     return float((disc / tr) ** 2)
 
 
+class Body(str, Enum):
+    """The structure a mode belongs to (the manifest's body kinds)."""
+
+    BATTERY = "battery"
+    TOWER = "tower"
+    CABIN = "cabin"
+
+
+class Method(str, Enum):
+    """How a mode was found or how its values were estimated."""
+
+    SSI_COV = "ssi-cov"
+    EFDD = "efdd"
+    FDD_PEAK = "fdd-peak"
+    LOG_DECREMENT = "log-decrement"
+    EIGEN = "eigen"
+    TRUTH = "truth"
+
+
+#: order of the bodies in a mode set (and so of the mode numbers in every output)
+BODY_ORDER: tuple[Body | None, ...] = (None, Body.BATTERY, Body.TOWER, Body.CABIN)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One estimator's values for a mode.
+
+    Attributes
+    ----------
+    method : Method
+    frequency_hz : float
+        Damped natural frequency (Hz).
+    damping_ratio : float
+        Viscous damping ratio (fraction); NaN if the estimator gives none.
+    frequency_std_hz, damping_std : float
+        Standard deviations (Hz, fraction); NaN if unknown.
+    """
+
+    method: Method
+    frequency_hz: float
+    damping_ratio: float = float("nan")
+    frequency_std_hz: float = float("nan")
+    damping_std: float = float("nan")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "method", Method(self.method))
+
+
 @dataclass(frozen=True)
 class Mode:
-    """One mode, identified or predicted.
+    """One mode, identified or predicted: the one record every output is written from.
 
     Attributes
     ----------
@@ -143,18 +196,31 @@ class Mode:
     damping_ratio : float
         Viscous damping ratio as a fraction (0.02 = 2 %); NaN if unknown.
     shape : ndarray, shape (n_points,)
-        Real, unit-norm shape at the points named by the owning :class:`ModeSet`.
+        Real, unit-norm shape at the points named by the owning :class:`ModeSet`
+        (NaN at points the mode was not measured on).
     frequency_std_hz : float
         Standard deviation of ``frequency_hz`` (Hz); NaN if unknown.
     damping_std : float
         Standard deviation of ``damping_ratio`` (fraction); NaN if unknown.
     mpc : float
         Modal phase collinearity of the complex shape (1 = real mode); NaN if unknown.
-    frequency_method, damping_method : str
-        How each value was obtained (e.g. ``"fdd-peak"``, ``"efdd"``, ``"log-decrement"``,
-        ``"eigen"``).
+    method : Method or None
+        The estimator of the reported frequency, damping and shape.
+    found_by : Method or None
+        What detected the mode: an FDD peak (``FDD_PEAK``), a column of stable
+        SSI poles no FDD peak took (``SSI_COV``), a free decay
+        (``LOG_DECREMENT``), the model (``EIGEN``).
+    body : Body or None
+        The structure the mode belongs to (None: not said, e.g. plain arrays).
+    estimates : tuple of Estimate
+        Every estimator's values for this mode (e.g. EFDD beside SSI-cov), the
+        reported one included.
+    flags : tuple of str
+        Cautions a reader must see beside the values (e.g. a probable merged
+        pair, a forcing line within the mode's bandwidth).
     label : str
-        Free text (e.g. the dominant DOF group of a model mode).
+        Free text (e.g. the dominant DOF group of a model mode). Never used to
+        decide anything.
     """
 
     frequency_hz: float
@@ -163,8 +229,11 @@ class Mode:
     frequency_std_hz: float = float("nan")
     damping_std: float = float("nan")
     mpc: float = float("nan")
-    frequency_method: str = ""
-    damping_method: str = ""
+    method: Method | None = None
+    found_by: Method | None = None
+    body: Body | None = None
+    estimates: tuple[Estimate, ...] = ()
+    flags: tuple[str, ...] = ()
     label: str = ""
 
     def __post_init__(self) -> None:
@@ -178,16 +247,49 @@ class Mode:
         if shape.ndim != 1:
             raise ValueError(f"mode shape must be 1-D, got shape {shape.shape}")
         object.__setattr__(self, "shape", shape)
+        for name, kind in (("method", Method), ("found_by", Method), ("body", Body)):
+            value = getattr(self, name)
+            if value is not None and value != "":
+                object.__setattr__(self, name, kind(value))
+            else:
+                object.__setattr__(self, name, None)
+        object.__setattr__(self, "estimates", tuple(self.estimates))
+        object.__setattr__(self, "flags", tuple(self.flags))
+        methods = [e.method for e in self.estimates]
+        if len(set(methods)) != len(methods):
+            raise ValueError(f"one estimate per method, got {[m.value for m in methods]}")
+
+    def estimate(self, method: Method | str) -> Estimate | None:
+        """This mode's estimate by ``method``, or None."""
+        method = Method(method)
+        return next((e for e in self.estimates if e.method is method), None)
+
+    def with_estimate(self, estimate: Estimate) -> "Mode":
+        """The same mode with ``estimate`` added (replacing one by the same method)."""
+        rest = tuple(e for e in self.estimates if e.method is not estimate.method)
+        return replace(self, estimates=rest + (estimate,))
+
+    def reported_estimate(self) -> Estimate:
+        """The reported values as an :class:`Estimate` (method: ``method``, or FDD_PEAK)."""
+        return Estimate(self.method or Method.FDD_PEAK, self.frequency_hz, self.damping_ratio,
+                        self.frequency_std_hz, self.damping_std)
+
+
+def _sort_key(m: Mode) -> tuple[int, float]:
+    return BODY_ORDER.index(m.body), m.frequency_hz
 
 
 @dataclass(frozen=True)
 class ModeSet:
     """An ordered set of modes whose shapes are sampled at the same named points.
 
+    The order (by body: unspecified, battery, tower, cabin; then by
+    frequency) is the mode numbering of every output: mode ``k`` is
+    ``modes[k - 1]``.
+
     Attributes
     ----------
     modes : tuple of Mode
-        Sorted by increasing frequency.
     points : tuple of str
         Name of each shape component (e.g. sensor ``"S01"`` or DOF ``"theta_A1"``).
     source : str
@@ -199,7 +301,7 @@ class ModeSet:
     source: str = ""
 
     def __post_init__(self) -> None:
-        modes = tuple(sorted(self.modes, key=lambda m: m.frequency_hz))
+        modes = tuple(sorted(self.modes, key=_sort_key))
         object.__setattr__(self, "modes", modes)
         object.__setattr__(self, "points", tuple(self.points))
         for i, m in enumerate(modes):
@@ -235,6 +337,29 @@ class ModeSet:
             return np.zeros((0, len(self.points)))
         return np.vstack([m.shape if m.shape.size else np.full(len(self.points), np.nan) for m in self.modes])
 
+    def numbered(self) -> list[tuple[int, Mode]]:
+        """``(number, mode)`` pairs, numbered from 1 in the set's order (the ``mode`` column of every output)."""
+        return list(enumerate(self.modes, start=1))
+
+    def of_body(self, body: Body | str | None) -> "ModeSet":
+        """The modes of one body (same points)."""
+        b = None if body is None else Body(body)
+        return ModeSet(tuple(m for m in self.modes if m.body is b), self.points, self.source)
+
+    def merged(self, other: "ModeSet") -> "ModeSet":
+        """Both sets' modes in one set, shapes over the union of their points (NaN where not measured)."""
+        points = tuple(dict.fromkeys(self.points + other.points))
+        modes = []
+        for ms in (self, other):
+            idx = [points.index(p) for p in ms.points]
+            for m in ms.modes:
+                shape = np.zeros(0)
+                if m.shape.size:
+                    shape = np.full(len(points), np.nan)
+                    shape[idx] = m.shape
+                modes.append(replace(m, shape=shape))
+        return ModeSet(tuple(modes), points, self.source or other.source)
+
     def subset(self, points: Sequence[str]) -> "ModeSet":
         """The same modes with shapes restricted (and reordered) to ``points``."""
         missing = [p for p in points if p not in self.points]
@@ -243,24 +368,26 @@ class ModeSet:
         idx = [self.points.index(p) for p in points]
         modes = []
         for m in self.modes:
-            shape = m.shape[idx]
-            nrm = np.linalg.norm(shape)
+            shape = m.shape[idx] if m.shape.size else m.shape
+            nrm = np.linalg.norm(shape) if shape.size and np.all(np.isfinite(shape)) else 0.0
             modes.append(replace(m, shape=shape / nrm if nrm > 0 else shape))
         return ModeSet(tuple(modes), tuple(points), self.source)
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per mode (``mode`` numbered from 1); shapes as columns ``shape:<point>``."""
         rows = []
-        for i, m in enumerate(self.modes, start=1):
+        for i, m in self.numbered():
             row = {
                 "mode": i,
+                "body": m.body.value if m.body else "",
                 "frequency_hz": m.frequency_hz,
                 "damping_ratio": m.damping_ratio,
                 "frequency_std_hz": m.frequency_std_hz,
                 "damping_std": m.damping_std,
                 "mpc": m.mpc,
-                "frequency_method": m.frequency_method,
-                "damping_method": m.damping_method,
+                "method": m.method.value if m.method else "",
+                "found_by": m.found_by.value if m.found_by else "",
+                "flags": "; ".join(m.flags),
                 "label": m.label,
             }
             for p, v in zip(self.points, m.shape if m.shape.size else [np.nan] * len(self.points)):
@@ -270,9 +397,14 @@ class ModeSet:
 
     @classmethod
     def from_dataframe(cls, frame: pd.DataFrame, source: str = "") -> "ModeSet":
-        """Inverse of :meth:`to_dataframe`."""
+        """Inverse of :meth:`to_dataframe` (estimates other than the reported one are not carried)."""
         shape_cols = [c for c in frame.columns if str(c).startswith("shape:")]
         points = tuple(str(c)[len("shape:"):] for c in shape_cols)
+
+        def text(row, key: str) -> str:
+            v = row.get(key, "")
+            return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else str(v)
+
         modes = []
         for _, row in frame.iterrows():
             modes.append(
@@ -283,9 +415,11 @@ class ModeSet:
                     frequency_std_hz=float(row.get("frequency_std_hz", np.nan)),
                     damping_std=float(row.get("damping_std", np.nan)),
                     mpc=float(row.get("mpc", np.nan)),
-                    frequency_method=str(row.get("frequency_method", "") or ""),
-                    damping_method=str(row.get("damping_method", "") or ""),
-                    label=str(row.get("label", "") or ""),
+                    method=text(row, "method") or None,
+                    found_by=text(row, "found_by") or None,
+                    body=text(row, "body") or None,
+                    flags=tuple(f.strip() for f in text(row, "flags").split(";") if f.strip()),
+                    label=text(row, "label"),
                 )
             )
         return cls(tuple(modes), points, source)

@@ -136,13 +136,39 @@ class SpectralMatrix:
         return np.real(np.einsum("fii->if", self.matrix))
 
 
+#: stop-band attenuation of the anti-alias filter (dB): a forcing line 100x (40 dB) the ambient level, as the
+#: cable's wire-pitch line, falls ~80 dB below the ambient after folding, under any spectral noise floor here
+ANTI_ALIAS_STOPBAND_DB = 120.0
+
+
+def anti_alias_sos(q: int) -> np.ndarray:
+    """Anti-alias filter of a decimation by ``q``: elliptic, pass band to 0.8 of the new Nyquist frequency.
+
+    Everything that would fold into the pass band, from ``fs/q - 0.4 fs/q``
+    (the new rate minus the pass-band edge) up, is attenuated by
+    :data:`ANTI_ALIAS_STOPBAND_DB`. The Chebyshev I filter of
+    ``scipy.signal.decimate`` (order 8) only gives 44 dB at 51.3 Hz for a
+    decimation 1000 -> 83.3 Hz, and the wire-pitch line, 100x the ambient,
+    folded to 32.0 Hz as a 0.05 %-damped "mode" (issue #9).
+
+    Returns
+    -------
+    ndarray, shape (n_sections, 6)
+        Second-order sections (``scipy.signal.sosfilt``).
+    """
+    if q < 2:
+        raise ValueError(f"decimation factor must be >= 2, got {q}")
+    wp, ws = 0.8 / q, min(0.999, (2.0 - 0.8) / q)
+    order, _ = signal.ellipord(wp, ws, 0.05, ANTI_ALIAS_STOPBAND_DB)
+    return signal.ellip(order, 0.05, ANTI_ALIAS_STOPBAND_DB, wp, output="sos")
+
+
 class _Decimator:
     """Streaming anti-alias filter + downsampling that tracks invalid samples."""
 
     def __init__(self, q: int, n_ch: int) -> None:
         self.q = q
-        # Same filter as scipy.signal.decimate (ftype="iir"): Chebyshev I, order 8.
-        self.sos = signal.cheby1(8, 0.05, 0.8 / q, output="sos")
+        self.sos = anti_alias_sos(q)
         imp = np.zeros(400 * q)
         imp[0] = 1.0
         h = np.abs(signal.sosfilt(self.sos, imp))
@@ -275,9 +301,9 @@ def spectral_matrix(
     band : (float, float), optional
         Keep only the lines in ``[band[0], band[1]]`` Hz (saves memory and time).
     decimate : int, optional
-        Integer decimation factor applied first (Chebyshev I order-8 anti-alias
-        filter, as :func:`scipy.signal.decimate`, streamed; the filter's settle
-        time after a missing sample is marked missing too).
+        Integer decimation factor applied first (anti-alias filter
+        :func:`anti_alias_sos`, streamed; the filter's settle time after a
+        missing sample is marked missing too).
     exclude : sequence of (int, int), optional
         Input-sample intervals ``[start, stop)`` to leave out (e.g. transits).
     placement : {"grid", "stretch"}

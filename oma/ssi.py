@@ -161,7 +161,7 @@ def correlation_matrices(
     exclude : sequence of (int, int), optional
         Input-sample intervals ``[start, stop)`` to leave out (e.g. transits).
     decimate : int
-        Anti-alias filter (Chebyshev I, as ``scipy.signal.decimate``) and keep
+        Anti-alias filter (:func:`oma.spectral.anti_alias_sos`, elliptic, 120 dB) and keep
         every ``decimate``-th sample; the filter's settling time after a
         missing sample is marked invalid too.
     references : sequence of int, optional

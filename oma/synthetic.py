@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 from scipy import signal
 
-from .modes import Mode, ModeSet, normalise_shape
+from .modes import Method, Mode, ModeSet, normalise_shape
 
 __all__ = ["SyntheticRecord", "HarmonicLine", "modal_response", "free_decay", "ROLLER_BATTERY_FREQUENCIES_HZ",
            "ROLLER_BATTERY_DAMPING", "ROLLER_BATTERY_SHAPES"]
@@ -28,7 +28,7 @@ __all__ = ["SyntheticRecord", "HarmonicLine", "modal_response", "free_decay", "R
 #: A known truth shaped like the paper's roller battery, for tests and benchmarks: the eight lowest
 #: frequencies of the battery (Hz, the model with the campaign's t_c and contact stiffnesses off by up to
 #: 12 %), the damping ratios identified in the paper's Table 3, and the model's shapes at the ten battery
-#: sensors S01..S10 (pipelines.synthetic_dump, 4 decimals; written out so that oma/ needs no model).
+#: sensors S01..S10 (synthetic.dump, 4 decimals; written out so that oma/ needs no model).
 #: Largest off-diagonal MAC 0.49 (modes 1 and 8), four modes within 13-16 Hz.
 ROLLER_BATTERY_FREQUENCIES_HZ = (5.16, 8.00, 10.12, 13.23, 14.00, 15.30, 16.00, 23.92)
 ROLLER_BATTERY_DAMPING = (0.0529, 0.0388, 0.0441, 0.0467, 0.0414, 0.0375, 0.0383, 0.0217)
@@ -211,7 +211,7 @@ def modal_response(
         raise ValueError(f"{len(names)} channel names for {n_ch} channels")
     truth = ModeSet(
         tuple(
-            Mode(float(f[k]), float(z[k]), normalise_shape(phi[k]), frequency_method="truth", damping_method="truth")
+            Mode(float(f[k]), float(z[k]), normalise_shape(phi[k]), method=Method.TRUTH)
             for k in range(n_modes)
         ),
         names,

@@ -1,21 +1,35 @@
-"""Detection of cabin transits: large, short events on the battery sensors.
+"""Detection of cabin transits on the battery sensors.
 
 The paper identified the roller battery's modes on windows without vehicle
-transits. A transit shows as a burst of vibration, many times the ambient
-level, followed by the structure's ring-down. Per channel, the standard
-deviation in short windows is compared with its median over the record; a
-window whose largest ratio over the channels exceeds ``threshold`` starts an
-event, which is extended on both sides while the ratio stays above
-``release`` (this captures the ring-down), then padded by ``margin_s``.
+transits. Two detectors:
+
+* :func:`detect_transits` (by level): a transit shows as a burst of vibration,
+  many times the ambient level, followed by the structure's ring-down. Per
+  channel, the standard deviation in short windows is compared with its
+  median over the record; a window whose largest ratio over the channels
+  exceeds ``threshold`` starts an event, which is extended on both sides
+  while the ratio stays above ``release`` (this captures the ring-down), then
+  padded by ``margin_s``.
+* :func:`find_transits` (by period): what the manifest knows. Cabins pass
+  every ``spacing / speed`` seconds and each crossing lasts ``span / speed``;
+  a transit that raises the 2 s window RMS only 1.1-1.7 times above the
+  ambient is invisible to a level threshold but not to a matched filter (the
+  mean energy over one crossing) folded at the cabin period: the train is
+  found by the median, over the periods, of the matched filter at each
+  phase (robust to a few large events that are not transits), its period
+  searched within the cable speed's uncertainty; each transit is then
+  located within the cabins' timing jitter of where the train puts it.
+  Both detectors run; their intervals are merged.
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["detect_transits", "window_levels"]
+__all__ = ["detect_transits", "window_levels", "find_transits", "TransitSearch"]
 
 
 def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0) -> np.ndarray:
@@ -119,3 +133,216 @@ def detect_transits(
         else:
             merged.append((int(a), int(b)))
     return merged
+
+
+@dataclass(frozen=True)
+class TransitSearch:
+    """The cabin transits of a record, found by level and by the cabin period.
+
+    Attributes
+    ----------
+    intervals : tuple of (int, int)
+        Sample intervals ``[start, stop)`` to leave out of the modal
+        identification (merged, sorted): every transit of the train with its
+        ring-down, and every large event.
+    entries : tuple of int
+        Onset (grip entry) sample of each transit of the train, in time order.
+    confirmed : tuple of bool
+        Per entry: its own matched-filter peak stands out (``snr`` above the
+        threshold); the others are placed where the train puts them.
+    snr : tuple of float
+        Per entry: its matched-filter peak in robust standard deviations of
+        the matched filter over the record.
+    expected : int
+        Transits the cabin period predicts within the record (0 without a period).
+    period_s : float
+        The train's period found in the record (s); NaN without a train.
+    train_snr : float
+        Median, over the periods, of the matched filter at the train's phase
+        (robust standard deviations); NaN without a period.
+    level_events : int
+        Events found by the level detector.
+    note : str
+        What was searched and what was found, in one sentence.
+    """
+
+    intervals: tuple[tuple[int, int], ...]
+    entries: tuple[int, ...] = ()
+    confirmed: tuple[bool, ...] = ()
+    snr: tuple[float, ...] = ()
+    expected: int = 0
+    period_s: float = float("nan")
+    train_snr: float = float("nan")
+    level_events: int = 0
+    note: str = ""
+
+    @property
+    def found(self) -> int:
+        """Transits of the train individually confirmed."""
+        return int(sum(self.confirmed))
+
+
+def _energy(data, fs: float, window_s: float, channels: list[int] | None) -> np.ndarray:
+    """Mean over the channels of each window's energy over the channel's median window energy.
+
+    Window standard deviations: the static mean (gravity) does not count.
+    """
+    x = data if channels is None else np.asarray(data)[channels]
+    lev = window_levels(x, fs, window_s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-missing windows and channels
+        e = lev**2
+        med = np.nanmedian(e, axis=1)
+        r = e / np.where(med > 0, med, np.nan)[:, None]
+        return np.nanmean(r, axis=0)
+
+
+def find_transits(
+    data: np.ndarray,
+    sample_rate_hz: float,
+    *,
+    period_s: float | None = None,
+    crossing_s: float | None = None,
+    channels: list[int] | None = None,
+    period_tolerance: float = 0.03,
+    jitter_s: float = 0.8,
+    window_s: float = 0.1,
+    train_threshold: float = 3.0,
+    transit_threshold: float = 4.0,
+    pre_s: float = 0.5,
+    post_s: float = 2.0,
+    level_options: dict | None = None,
+) -> TransitSearch:
+    """The cabin transits of a record, using the cabin period and crossing time when known.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_channels, n_samples)
+        Battery accelerations (m/s^2), time last; NaN marks missing samples;
+        the static mean (gravity) may stay in (the window levels are standard
+        deviations).
+    sample_rate_hz : float
+    period_s : float, optional
+        Time between two cabins (s): ``cabin spacing / cable speed`` from the
+        manifest. Without it only the level detector runs.
+    crossing_s : float, optional
+        Time a grip takes to cross the battery's span (s): ``span / speed``.
+    channels : list of int, optional
+        Rows to use; default all.
+    period_tolerance : float
+        The train's period is searched within ``period_s (1 +- tolerance)``
+        (the cable runs within a few % of its nominal speed).
+    jitter_s : float
+        Each transit is looked for within this of where the train puts it
+        (the cabins' timing jitter and the period's remaining error).
+    window_s : float
+        Resolution of the energy envelope (s).
+    train_threshold, transit_threshold : float
+        The train is accepted when its median matched-filter value stands
+        ``train_threshold`` robust standard deviations out (measured: 1.0 on
+        a record without transits, 5.4 with transits raising the 2 s RMS
+        1.1-1.75 times); a transit is confirmed above ``transit_threshold``.
+    pre_s, post_s : float
+        Left out before each onset and after each crossing (s): the ring-down,
+        3 time constants of a 5 Hz, 5 % mode.
+    level_options : dict, optional
+        Keywords of :func:`detect_transits` (defaults: 0.5 s windows, 0.5 s
+        before, 2 s after).
+
+    Returns
+    -------
+    TransitSearch
+    """
+    fs = float(sample_rate_hz)
+    if not fs > 0:
+        raise ValueError(f"sample_rate_hz must be > 0, got {sample_rate_hz}")
+    n = int(np.shape(data)[-1])
+    opts = {"window_s": 0.5, "margin_s": 0.5, "post_margin_s": 2.0, **(level_options or {})}
+    level = detect_transits(data, fs, channels=channels, **opts)
+    if not (period_s and crossing_s) or not (period_s > 0 and crossing_s > 0):
+        return TransitSearch(tuple(level), level_events=len(level),
+                             note=f"{len(level)} transit(s) found by level (no cabin period given)")
+    expected_all = n / fs / period_s
+    E = _energy(data, fs, window_s, channels)
+    L = max(1, int(round(crossing_s / window_s)))
+    if E.size < L + 2 or expected_all < 2:
+        return TransitSearch(tuple(level), expected=int(np.floor(expected_all)), level_events=len(level),
+                             note=f"record shorter than two cabin periods: {len(level)} transit(s) found by level")
+    valid = np.isfinite(E)
+    Ez = np.where(valid, E, 0.0)
+    cnt = np.convolve(valid.astype(float), np.ones(L), mode="valid")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        M = np.convolve(Ez, np.ones(L), mode="valid") / cnt
+    M[cnt < 0.8 * L] = np.nan
+    good = np.isfinite(M)
+    med = float(np.median(M[good]))
+    mad = 1.4826 * float(np.median(np.abs(M[good] - med))) or 1e-12
+    Z = (M - med) / mad
+    T = M.size * window_s
+    best = (-np.inf, float(period_s), 0.0)
+    # the drift over the record of one step in period stays within half a window
+    step = window_s / (2.0 * max(T / period_s, 1.0))
+    for P in np.arange(period_s * (1 - period_tolerance), period_s * (1 + period_tolerance) + step, step):
+        nj = int(T // P)
+        if nj < 2:
+            continue
+        phases = np.arange(0.0, P, window_s)
+        idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
+        vals = np.where(idx < M.size, Z[np.minimum(idx, M.size - 1)], np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            F = np.nanmedian(vals, axis=0)
+        if not np.isfinite(F).any():
+            continue
+        b = int(np.nanargmax(F))
+        if F[b] > best[0]:
+            best = (float(F[b]), float(P), float(phases[b]))
+    train_snr, P, phase = best
+    if not train_snr >= train_threshold:
+        return TransitSearch(tuple(level), expected=int(round(expected_all)), train_snr=train_snr,
+                             level_events=len(level),
+                             note=f"no train of transits at the cabin period ({period_s:.2f} s): median matched "
+                                  f"filter {train_snr:.1f} sigma; {len(level)} event(s) found by level")
+
+    def locate(P: float, phase: float) -> tuple[list[int], list[float]]:
+        ks, zs = [], []
+        j = int(np.floor(-phase / P))
+        while phase + j * P < T:
+            tj = phase + j * P
+            lo = max(0, int(np.floor((tj - jitter_s) / window_s)))
+            hi = min(M.size, int(np.ceil((tj + jitter_s) / window_s)) + 1)
+            if hi > lo and np.isfinite(Z[lo:hi]).any():
+                k = lo + int(np.nanargmax(Z[lo:hi]))
+                ks.append(k)
+                zs.append(float(Z[k]))
+            j += 1
+        return ks, zs
+
+    ks, zs = locate(P, phase)
+    ok = np.asarray(zs) >= transit_threshold
+    if ok.sum() >= 3:
+        # the period and phase refitted on the confirmed onsets, and the transits looked for again
+        kk = np.asarray(ks, float)[ok] * window_s
+        jj = np.round((kk - kk[0]) / P)
+        P, phase0 = np.polyfit(jj, kk, 1)
+        phase = float(np.mod(phase0, P))
+        ks, zs = locate(float(P), phase)
+    entries = [int(round(k * window_s * fs)) for k in ks]
+    confirmed = [z >= transit_threshold for z in zs]
+    pre, post = int(round(pre_s * fs)), int(round((crossing_s + post_s) * fs))
+    # a transit placed on the train, not seen on its own, may be anywhere within the jitter
+    wide = int(round(jitter_s * fs))
+    intervals = sorted([(max(0, e - pre - (0 if c else wide)), min(n, e + post + (0 if c else wide)))
+                        for e, c in zip(entries, confirmed)] + list(level))
+    merged: list[tuple[int, int]] = []
+    for a, b in intervals:
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((int(a), int(b)))
+    expected = len(entries)
+    return TransitSearch(tuple(merged), tuple(entries), tuple(bool(c) for c in confirmed), tuple(zs), expected,
+                         float(P), train_snr, len(level),
+                         note=f"{sum(confirmed)} of {expected} expected transits confirmed one by one (train every "
+                              f"{float(P):.3f} s, {train_snr:.1f} sigma; the rest placed on the train); "
+                              f"{len(level)} event(s) by level")

@@ -20,7 +20,27 @@ from pipelines.figures import plot_speed_tracking
 from pipelines.report import Report
 from pipelines.results import ResultsFolder, read_results
 
-__all__ = ["mode_tracking_table", "speed_rows", "build_batch_report", "batch_report"]
+__all__ = ["folder_labels", "mode_tracking_table", "speed_rows", "build_batch_report", "batch_report"]
+
+
+def folder_labels(results: Sequence[ResultsFolder]) -> list[str]:
+    """One distinct label per results folder: the acquisition name, with the folder where names repeat.
+
+    Results are keyed by folder, not by the acquisition name, which is free
+    text that several acquisitions may share.
+    """
+    names = [r.name for r in results]
+    labels = []
+    for r in results:
+        if names.count(r.name) == 1:
+            labels.append(r.name)
+            continue
+        same = [x for x in results if x.name == r.name]
+        short = [x.path.name for x in same]
+        labels.append(f"{r.name} [{r.path.name if short.count(r.path.name) == 1 else r.key}]")
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"the same results folder is given twice: {[r.key for r in results]}")
+    return labels
 
 
 def mode_tracking_table(results: Sequence[ResultsFolder], *, max_frequency_error: float = 0.05) -> pd.DataFrame:
@@ -35,14 +55,15 @@ def mode_tracking_table(results: Sequence[ResultsFolder], *, max_frequency_error
     """
     if not results:
         raise ValueError("no results folders given")
-    ref = results[0].mode_set()
-    table = pd.DataFrame({"mode": np.arange(1, len(ref) + 1)})
-    for res in results:
+    ref = results[0].mode_set("battery")
+    ref_numbers = results[0].modes.loc[results[0].modes["body"].astype(str) == "battery", "mode"].astype(int)
+    table = pd.DataFrame({"mode": ref_numbers.to_numpy()})
+    for res, label in zip(results, folder_labels(results)):
         col = np.full(len(ref), np.nan)
-        other = res.mode_set()
+        other = res.mode_set("battery")
         for p in compare_modes(ref, other, max_frequency_error=max_frequency_error, mac_weight=0.3):
             col[p.index_a] = p.frequency_b_hz
-        table[f"f_hz:{res.name}"] = col
+        table[f"f_hz:{label}"] = col
     freq = table[[c for c in table.columns if c.startswith("f_hz:")]].to_numpy(float)
     with np.errstate(invalid="ignore"):
         mean = np.nanmean(freq, axis=1) if freq.size else np.array([])
@@ -56,12 +77,13 @@ def mode_tracking_table(results: Sequence[ResultsFolder], *, max_frequency_error
 def speed_rows(results: Sequence[ResultsFolder]) -> pd.DataFrame:
     """Every identified mode and forcing line with the cable speed of its acquisition."""
     rows = []
-    for res in results:
+    for res, label in zip(results, folder_labels(results)):
         v = res.cable_speed_m_s
-        for f in res.modes["frequency_hz"]:
-            rows.append({"acquisition": res.name, "cable_speed_m_s": v, "frequency_hz": float(f), "kind": "mode"})
+        for _, r in res.modes.iterrows():
+            rows.append({"acquisition": label, "cable_speed_m_s": v, "frequency_hz": float(r["frequency_hz"]),
+                         "kind": "mode" if str(r["body"]) == "battery" else f"{r['body']} mode"})
         for _, r in res.forcing.iterrows():
-            rows.append({"acquisition": res.name, "cable_speed_m_s": v, "frequency_hz": float(r["frequency_hz"]),
+            rows.append({"acquisition": label, "cable_speed_m_s": v, "frequency_hz": float(r["frequency_hz"]),
                          "kind": str(r["source"])})
     return pd.DataFrame(rows, columns=["acquisition", "cable_speed_m_s", "frequency_hz", "kind"])
 
@@ -72,11 +94,12 @@ def build_batch_report(results: Sequence[ResultsFolder]) -> Report:
     rep.add_heading("Acquisitions")
     summary = pd.DataFrame(
         {
-            "acquisition": [r.name for r in results],
+            "acquisition": folder_labels(results),
             "folder": [str(r.path) for r in results],
             "kind": [r.summary.get("acquisition", {}).get("kind", "") for r in results],
             "cable speed [m/s]": [r.cable_speed_m_s for r in results],
-            "modes": [len(r.modes) for r in results],
+            "battery modes": [int((r.modes["body"].astype(str) == "battery").sum()) for r in results],
+            "cabin modes": [int((r.modes["body"].astype(str) == "cabin").sum()) for r in results],
             "forcing lines": [len(r.forcing) for r in results],
             "card faults": [len(r.summary.get("faults", [])) for r in results],
             "record used [%]": [100 * float(r.summary.get("used_fraction") or np.nan) for r in results],
@@ -97,7 +120,7 @@ def build_batch_report(results: Sequence[ResultsFolder]) -> Report:
     else:
         rep.add_text("No acquisition states its cable speed: the speed plot is omitted.")
     rep.add_heading("Forcing lines")
-    forcing = rows[rows["kind"] != "mode"].copy()
+    forcing = rows[~rows["kind"].str.endswith("mode")].copy()
     if len(forcing):
         forcing["frequency / speed [1/m]"] = forcing["frequency_hz"] / forcing["cable_speed_m_s"]
         rep.add_table(forcing.reset_index(drop=True), caption="Forcing lines; a constant frequency/speed ratio is "

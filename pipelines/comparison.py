@@ -27,6 +27,9 @@ def comparison_table(
     ----------
     identified, predicted : ModeSet
         Frequencies in Hz; shapes at (some) common points, e.g. sensor names.
+        Only the identified modes of the predicted modes' body (or of no
+        stated body) are paired; ``mode`` is the number in ``identified``
+        (its order over every body), the same as in ``modes.csv``.
     time_scale_s : float
         The model's characteristic time t_c in s: ``f_nd = f_hz * t_c``.
     max_frequency_error, mac_weight : float
@@ -41,10 +44,13 @@ def comparison_table(
     """
     if not time_scale_s > 0:
         raise ValueError(f"time scale t_c must be > 0 s, got {time_scale_s}")
-    pairs = compare_modes(identified, predicted, mac_weight=mac_weight, max_frequency_error=max_frequency_error)
+    bodies = {m.body for m in predicted} - {None}
+    numbers = [i for i, m in enumerate(identified) if m.body is None or not bodies or m.body in bodies]
+    candidates = ModeSet(tuple(identified[i] for i in numbers), identified.points, identified.source)
+    pairs = compare_modes(candidates, predicted, mac_weight=mac_weight, max_frequency_error=max_frequency_error)
     rows = [
         {
-            "mode": p.index_a + 1,
+            "mode": numbers[p.index_a] + 1,
             "model_mode": p.index_b + 1,
             "frequency_nd": p.frequency_a_hz * time_scale_s,
             "frequency_model_nd": p.frequency_b_hz * time_scale_s,

@@ -11,7 +11,7 @@ from a record, in four steps:
    the simulated crossing) and the periods are averaged (synchronous average:
    the ambient response and the cable's lines, not locked to the cabins,
    average out; whatever repeats with every cabin stays). The model's
-   crossing (:func:`pipelines.transit_simulation.transit_at_sensors`) is
+   crossing (:func:`model.sensor_response.transit_at_sensors`) is
    subtracted and the residual is compared with the noise floor of the
    average (the scatter of the periods about it, over the square root of
    their number). Where it stands out, an *event* is reported: its delay
@@ -25,7 +25,7 @@ from a record, in four steps:
    An event that repeats with every cabin, away from this battery's crossing,
    with the frame's signature, is a cabin crossing the other battery.
 3. **The extended model.** The model's response to the other battery's crossing
-   (:func:`pipelines.transit_simulation.opposite_transit_at_sensors`) is
+   (:func:`model.sensor_response.opposite_transit_at_sensors`) is
    added at the delay that fits best; the coupling (the share of that
    battery's tip load the frame passes across) is fitted by least squares,
    and per period for its standard deviation.
@@ -39,14 +39,22 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy import signal
 
 from model import ModelParameters
 from model.ambient import forced_response
+from oma.averaging import (
+    align_on_template,
+    covariance_similarity,
+    main_train,
+    normalised_covariance,
+    place_periodic,
+    principal_direction,
+    residual_envelope,
+    synchronous_average,
+)
 
-__all__ = ["TransitEvent", "DiscrepancyResult", "synchronous_average", "diagnose_transits", "input_signatures",
-           "INPUT_LABELS", "main_train",
-           "residual_envelope", "EVENT_THRESHOLD"]
+__all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
+           "EVENT_THRESHOLD"]
 
 #: an event is where the residual's channel-RMS exceeds this many noise-floor standard deviations
 EVENT_THRESHOLD = 6.0
@@ -191,41 +199,6 @@ class DiscrepancyResult:
         }
 
 
-def synchronous_average(data: np.ndarray, sample_rate_hz: float, entries: Sequence[int], *,
-                        before: int, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Average of the windows ``[entry - before, entry - before + length)`` with no missing sample.
-
-    Each window's mean is removed (gravity along a tilted axis is not dynamics).
-
-    Returns
-    -------
-    mean : ndarray, shape (n_channels, length)
-    floor : ndarray, shape (n_channels,)
-        Standard deviation of the mean per channel: the median over time of
-        the periods' scatter, over sqrt(n).
-    used : ndarray of int
-        The entries averaged.
-    """
-    x = np.asarray(data)
-    wins, used = [], []
-    for e in entries:
-        a, b = int(e) - before, int(e) - before + length
-        if a < 0 or b > x.shape[1]:
-            continue
-        w = np.asarray(x[:, a:b], dtype=float)
-        if np.all(np.isfinite(w)):
-            wins.append(w)
-            used.append(int(e))
-    if len(wins) < 3:
-        raise ValueError(f"only {len(wins)} complete period(s) between transits: at least 3 are needed")
-    # each channel's mean (gravity along the tilted normal) is not dynamics
-    W = np.stack(wins)
-    W = W - W.mean(axis=2, keepdims=True)
-    mean = W.mean(axis=0)
-    floor = np.median(W.std(axis=0, ddof=1), axis=1) / np.sqrt(len(wins))
-    return mean, floor, np.asarray(used)
-
-
 def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
                      rate_nd: float, inputs: Sequence[str] = CANDIDATE_INPUTS, duration_nd: float = 50.0) -> dict:
     """Spatial covariance (unit trace, over the sensors) of the response to an impulsive load at each input.
@@ -253,42 +226,8 @@ def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Seq
         u[0, 0] = 1.0
         acc = forced_response(params, [(a, tuple(b), f) for a, b, f in locations], u, sample_rate=rate_nd,
                               inputs=(name,)).accelerations
-        out[name] = _covariance(acc)
+        out[name] = normalised_covariance(acc)
     return out
-
-
-def _covariance(x: np.ndarray) -> np.ndarray:
-    c = np.asarray(x, float) @ np.asarray(x, float).T
-    tr = np.trace(c)
-    return c / tr if tr > 0 else c
-
-
-def _similarity(a: np.ndarray, b: np.ndarray) -> float:
-    den = np.linalg.norm(a) * np.linalg.norm(b)
-    return float(np.sum(a * b) / den) if den > 0 else 0.0
-
-
-def _signature(x: np.ndarray) -> np.ndarray:
-    u, _, _ = np.linalg.svd(np.asarray(x, float), full_matrices=False)
-    v = u[:, 0]
-    return v if v[np.argmax(np.abs(v))] >= 0 else -v
-
-
-def _place(template: np.ndarray, start: int, length: int) -> np.ndarray:
-    """``template`` shifted to begin at sample ``start`` of a zero window of ``length`` (wrapped: the window
-    is one cabin period, so a response running past its end belongs to the next period's start)."""
-    out = np.zeros((template.shape[0], length))
-    idx = (start + np.arange(template.shape[1])) % length
-    np.add.at(out, (slice(None), idx), template)
-    return out
-
-
-def residual_envelope(residual: np.ndarray, floor: np.ndarray, sample_rate_hz: float) -> np.ndarray:
-    """Channel-RMS of the residual in noise-floor standard deviations, smoothed over 50 ms, shape (n,)."""
-    z = residual / np.maximum(floor, 1e-30)[:, None]
-    env = np.sqrt(np.mean(z**2, axis=0))
-    k = max(1, int(0.05 * sample_rate_hz))
-    return np.convolve(env, np.ones(k) / k, mode="same")
 
 
 def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, own: tuple[float, float],
@@ -313,8 +252,8 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
             continue
         seg = residual[:, a:b]
         j = a + int(np.argmax(env[a:b]))
-        cov = _covariance(seg)
-        sim = {name: _similarity(cov, c) for name, c in signatures.items()}
+        cov = normalised_covariance(seg)
+        sim = {name: covariance_similarity(cov, c) for name, c in signatures.items()}
         mid = t[j]
         if own[0] <= mid <= own[1]:
             cause = "this transit"
@@ -322,82 +261,8 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
             best = max(sim, key=sim.get)
             cause = "frame" if best == "v_tip" else f"roller {best}"
         out.append(TransitEvent(float(t[a]), float(t[b - 1]), float(mid), float(np.max(np.abs(seg))),
-                                float(env[j]), _signature(seg), sim, cause))
+                                float(env[j]), principal_direction(seg), sim, cause))
     return tuple(out)
-
-
-def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, data: np.ndarray,
-               *, tolerance_s: float = 1.0, window_s: float = 3.0) -> tuple[list[int], list[list[int]]]:
-    """Split detected transit starts into this battery's own transits and the other trains.
-
-    By size first: when the peak absolute accelerations (within ``window_s`` of
-    each start) fall in two groups more than a factor 2 apart, the larger (at
-    least 3 events and a quarter of them) are this battery's own crossings. This holds when the true cabin period differs
-    from the manifest's (a cable speed 1 % off moves the phase by 0.2 s per
-    cabin). Otherwise by phase in the cabin period: trains whose phases lie
-    within ``tolerance_s`` of each other, the one with the largest median event
-    being this battery's. The other trains are events that repeat with every
-    cabin elsewhere in the period (e.g. the cabins on the other battery).
-
-    Returns
-    -------
-    (main, others) : list of int, list of list of int
-    """
-    fs = float(sample_rate_hz)
-    st = sorted(int(s) for s in starts)
-    if not st:
-        return [], []
-    w = int(window_s * fs)
-
-    def peak(s: int) -> float:
-        x = np.asarray(data[:, s : s + w], float)
-        if x.size == 0 or not np.isfinite(x).any():
-            return 0.0
-        return float(np.nanmax(np.abs(x - np.nanmean(x, axis=1, keepdims=True))))
-
-    size = np.array([peak(s) for s in st])
-    logs = np.sort(np.log(np.maximum(size, 1e-300)))
-    if logs.size >= 2:
-        gaps = np.diff(logs)
-        k = int(np.argmax(gaps))
-        cut = np.exp(0.5 * (logs[k] + logs[k + 1]))
-        main = [s for s, z in zip(st, size) if z > cut]
-        # a few outsized events (a knock on a sensor) are not a train
-        if gaps[k] > np.log(2.0) and len(main) >= max(3, len(st) // 4):
-            return main, [[s for s, z in zip(st, size) if z <= cut]]
-    ph = np.array([(s / fs) % period_s for s in st])
-    order = np.argsort(ph)
-    groups: list[list[int]] = [[st[order[0]]]]
-    for a, b in zip(order[:-1], order[1:]):
-        if ph[b] - ph[a] > tolerance_s:
-            groups.append([])
-        groups[-1].append(st[b])
-    # the circle closes: the first and last groups may be one
-    if len(groups) > 1 and (ph[order[0]] + period_s - ph[order[-1]]) <= tolerance_s:
-        groups[0] = groups.pop() + groups[0]
-    by_start = dict(zip(st, size))
-    # a train repeats: groups of fewer than 3 events (a knock, a gust) are not candidates
-    sizes = [float(np.median([by_start[s] for s in g])) if len(g) >= 3 or max(map(len, groups)) < 3 else -1.0
-             for g in groups]
-    k = int(np.argmax(sizes))
-    return sorted(groups[k]), [sorted(g) for i, g in enumerate(groups) if i != k]
-
-
-def _refine_entries(data: np.ndarray, fs: float, guesses: Sequence[int], template: np.ndarray,
-                    search: int) -> list[int]:
-    """Grip entries: each guess moved to the best cross-correlation with the model's crossing."""
-    tmpl = template - template.mean(axis=1, keepdims=True)
-    out = []
-    for g in guesses:
-        a, b = g - search, g + search + tmpl.shape[1]
-        if a < 0 or b > data.shape[1]:
-            continue
-        w = np.asarray(data[:, a:b], float)
-        if not np.all(np.isfinite(w)):
-            continue
-        c = sum(signal.correlate(w[ch] - w[ch].mean(), tmpl[ch], mode="valid") for ch in range(w.shape[0]))
-        out.append(a + int(np.argmax(c)))
-    return out
 
 
 def diagnose_transits(
@@ -458,11 +323,11 @@ def diagnose_transits(
         raise ValueError(f"cabin period {period_s:.2f} s too short for the analysis window")
     # the detected interval starts half a second before the onset; search +-1.5 s around it
     guesses, _ = main_train(transit_starts, fs, period_s, data)
-    entries = _refine_entries(data, fs, guesses, crossing[:, : min(crossing.shape[1], int((crossing_s + 0.5) * fs))],
+    entries = align_on_template(data, fs, guesses, crossing[:, : min(crossing.shape[1], int((crossing_s + 0.5) * fs))],
                               int(1.5 * fs))
     measured, floor, used = synchronous_average(data, fs, entries, before=before, length=L)
     t = (np.arange(L) - before) / fs
-    model = _place(crossing, before, L)
+    model = place_periodic(crossing, before, L)
     model = model - model.mean(axis=1, keepdims=True)
     own = (-0.2, crossing_s + own_tail_s)
     resid = measured - model
@@ -486,10 +351,10 @@ def diagnose_transits(
             opposite = opposite()
         # delay: the best correlation of the residual with the other battery's response, over the period
         R = np.fft.rfft(resid, axis=1)
-        T = np.fft.rfft(_place(opposite, 0, L), axis=1)
+        T = np.fft.rfft(place_periodic(opposite, 0, L), axis=1)
         cc = np.fft.irfft(np.sum(R * np.conj(T), axis=0), L)
         shift = int(np.argmax(cc))
-        ext_t = _place(opposite, shift, L)
+        ext_t = place_periodic(opposite, shift, L)
         ext_t = ext_t - ext_t.mean(axis=1, keepdims=True)
         coupling = float(np.sum(resid * ext_t) / np.sum(ext_t**2))
         delay = float(((shift - before) / fs) % period_s)

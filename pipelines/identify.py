@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -36,17 +36,19 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters, compute_modes, load_parameters
-from oma.identify import METHODS, IdentificationResult, identify_modes
-from oma.logdec import LogDecrementResult, log_decrement
-from oma.modes import Mode, ModeSet
+from oma.identify import IdentificationResult, identify_modes
+from oma.logdec import log_decrement
+from oma.modes import Body, Method, Mode, ModeSet
 from pipelines import __version__
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
+from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.results import modes_frame, shapes_frame, write_json
-from pipelines.transit_simulation import TransitScales, opposite_transit_at_sensors, transit_at_sensors
-from sensors import Dump, DumpError, DumpWarning, Fault, load_manifest, read_dump
+from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
 __all__ = [
+    "REPORT_FORMATS",
     "AnalysisError",
     "IdentifySettings",
     "CabinResult",
@@ -57,167 +59,6 @@ __all__ = [
     "write_outputs",
     "run_identify",
 ]
-
-REPORT_FORMATS = ("html", "pdf")
-
-
-class AnalysisError(RuntimeError):
-    """The dump was read but cannot be analysed (no battery sensor, nothing usable, ...)."""
-
-
-@dataclass(frozen=True)
-class IdentifySettings:
-    """Options of ``oma identify``.
-
-    Attributes
-    ----------
-    band_hz : (float, float), optional
-        Search band of the battery modes (Hz); default 2 Hz to 0.4 x the sample rate.
-    frequencies_hz : tuple of float
-        Manual peak picking at these frequencies (Hz) instead of automatic.
-    params_file : Path, optional
-        Model parameters (TOML) overriding the paper's defaults.
-    segment_length : int, optional
-        Welch segment (samples); default from the record length (:func:`auto_segment_length`).
-    exclude_transits : bool
-        Leave the detected cabin transits out of the modal identification.
-    align : bool
-        Correct the loggers' clock walk.
-    report_formats : tuple of str
-        Any of ``"html"``, ``"pdf"``.
-    n_model_modes : int
-        How many model modes to compare with.
-    max_mode_frequency_nd : float
-        Without ``band_hz``, peaks above ``f t_c`` = this are not reported as battery
-        modes (listed apart): the paper's battery modes lie in [0, 0.4], the band
-        above holds the cable's wire-pitch lines (searched all the same, so that
-        forcing lines are flagged).
-    min_mpc : float
-        Smallest modal phase collinearity of a reported mode: a proportionally
-        damped structure has nearly real shapes, a transit artefact does not.
-    method : {"ssi-cov", "efdd"}
-        How frequency, damping and shape of each battery mode are estimated
-        once FDD has picked the peaks and set the forcing lines apart
-        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default) from
-        the stable poles of covariance-driven SSI over the mode band, with
-        EFDD where no stable pole matches; ``"efdd"`` the paper's procedure
-        alone. The EFDD values are written to ``modes.csv`` either way.
-    diagnose : bool
-        Compare the cabin-synchronous response with the model's transit and
-        diagnose what it misses (:mod:`pipelines.discrepancy`; operational
-        records with at least four transits).
-    """
-
-    band_hz: tuple[float, float] | None = None
-    frequencies_hz: tuple[float, ...] = ()
-    params_file: Path | None = None
-    segment_length: int | None = None
-    exclude_transits: bool = True
-    align: bool = True
-    report_formats: tuple[str, ...] = REPORT_FORMATS
-    n_model_modes: int = 12
-    max_mode_frequency_nd: float = 0.45
-    min_mpc: float = 0.9
-    method: str = "ssi-cov"
-    diagnose: bool = True
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        bad = [f for f in self.report_formats if f not in REPORT_FORMATS]
-        if bad:
-            raise ValueError(f"unknown report format(s) {bad}; choose from {REPORT_FORMATS}")
-        if self.band_hz is not None and not (0 <= self.band_hz[0] < self.band_hz[1]):
-            raise ValueError(f"band must be FMIN < FMAX in Hz, got {self.band_hz}")
-        if any(not f > 0 for f in self.frequencies_hz):
-            raise ValueError(f"manual frequencies must be > 0 Hz, got {self.frequencies_hz}")
-
-
-@dataclass(frozen=True)
-class CabinResult:
-    """Cabin modes: log decrement (free-oscillation test) or FDD (operational).
-
-    Attributes
-    ----------
-    method : str
-        ``"log-decrement"``, ``"fdd"`` or ``"none"``.
-    modes : ModeSet
-        Cabin modes (Hz), shapes over the cabin channels (FDD) or none.
-    decay : LogDecrementResult or None
-    decay_signal : ndarray or None
-        The signal the decrement was measured on (rad/s or m/s^2).
-    channel : str
-        Which channel (e.g. ``"S14.gyro.lateral"``).
-    note : str
-        Why nothing was identified, when so.
-    """
-
-    method: str
-    modes: ModeSet
-    decay: LogDecrementResult | None = None
-    decay_signal: np.ndarray | None = None
-    sample_rate_hz: float = float("nan")
-    channel: str = ""
-    note: str = ""
-
-
-@dataclass(frozen=True)
-class IdentifyOutcome:
-    """Everything ``oma identify`` found (what the files and the report are made of).
-
-    Attributes
-    ----------
-    dump : Dump
-    settings : IdentifySettings
-    parameters : ModelParameters
-        The model used for the comparison (phi_R signed by the acquisition direction).
-    battery : IdentificationResult
-        Battery identification (modes at the battery sensors, normal component).
-    battery_channels : tuple of str
-        Sensor names of the battery channels, in the order of the shapes.
-    cabin : CabinResult
-    model_modes : ModeSet
-        The model's modes at the battery sensors (Hz).
-    comparison : DataFrame
-        ``comparison.csv``.
-    faults : tuple of Fault
-    timings_s : dict
-        Wall time of each step (s).
-    warnings : tuple of str
-    above_band : tuple of Mode
-        Peaks identified above the battery mode band (not in ``battery.modes``).
-    battery_locations : tuple of (sensor, model points, fraction)
-        Where each battery channel sits on the model, in the order of ``battery_channels``.
-    discrepancy : DiscrepancyResult or None
-        The transit diagnosis (:mod:`pipelines.discrepancy`).
-    discrepancy_note : str
-        Why there is none, when so.
-    """
-
-    dump: Dump
-    settings: IdentifySettings
-    parameters: ModelParameters
-    battery: IdentificationResult
-    battery_channels: tuple[str, ...]
-    cabin: CabinResult
-    model_modes: ModeSet
-    comparison: pd.DataFrame
-    faults: tuple[Fault, ...]
-    timings_s: dict = field(default_factory=dict)
-    warnings: tuple[str, ...] = ()
-    above_band: tuple[Mode, ...] = ()
-    battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
-    discrepancy: DiscrepancyResult | None = None
-    discrepancy_note: str = ""
-
-    @property
-    def time_scale_s(self) -> float:
-        return float(self.dump.manifest.scales.time_s)
-
-    @property
-    def length_scale_m(self) -> float:
-        return float(self.dump.manifest.scales.length_m)
-
 
 def battery_inclination_deg(params: ModelParameters, direction: str) -> float:
     """The battery's inclination (degrees) for the acquisition direction: phi_R < 0 uphill, > 0 downhill."""
@@ -251,7 +92,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
                       progress: Callable[[str], None]):
     mc = dump.channels("acc", "normal", bodies=["battery"], align=settings.align)
     if mc.n_channels == 0:
-        raise AnalysisError(f"{dump.path}: no battery sensor with data; the battery modes need at least one")
+        return None, (), (), None
     names = tuple(c.name for c in mc.channels)
     fs = mc.sample_rate_hz
     band = settings.band_hz or (2.0, 0.4 * fs)
@@ -260,10 +101,13 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
     seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=period_s)
     progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
+    crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
     kwargs = dict(
         valid=mc.valid,
         channel_names=names,
         band=band,
+        transit_period_s=period_s if acq.kind == "operational" else None,
+        crossing_s=crossing_s,
         frequencies=list(settings.frequencies_hz) or None,
         exclude_transits=settings.exclude_transits,
         cable_speed_m_s=acq.cable_speed_m_s,
@@ -284,15 +128,10 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     except ValueError as exc:
         raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
     above: tuple[Mode, ...] = ()
-    if settings.band_hz is None:
-        f_max = settings.max_mode_frequency_nd / dump.manifest.scales.time_s
-        keep = [i for i, m in enumerate(result.modes) if m.frequency_hz <= f_max]
-        above = tuple(m for i, m in enumerate(result.modes) if i not in keep)
-        if above:
-            result = replace(result, modes=ModeSet(tuple(result.modes[i] for i in keep), result.modes.points,
-                                                   result.modes.source),
-                             efdd=tuple(result.efdd[i] for i in keep),
-                             ssi_estimates=tuple(result.ssi_estimates[i] for i in keep) if result.ssi_estimates else ())
+    f_max = settings.max_mode_frequency_nd / dump.manifest.scales.time_s if settings.band_hz is None else np.inf
+    keep = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz <= f_max)
+    above = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz > f_max)
+    result = replace(result, modes=ModeSet(keep, result.modes.points, result.modes.source))
     locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
     return result, locations, above, mc
 
@@ -319,8 +158,8 @@ def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[
         except ValueError as exc:
             return CabinResult("none", ModeSet((), (), "cabin"), note=f"log decrement failed on S{sid:02d}: {exc}")
         mode = Mode(res.frequency_hz, res.damping_ratio, frequency_std_hz=res.frequency_std_hz,
-                    damping_std=res.damping_std, frequency_method="log-decrement",
-                    damping_method="log-decrement", label="cabin pendulum")
+                    damping_std=res.damping_std, method=Method.LOG_DECREMENT, found_by=Method.LOG_DECREMENT,
+                    body=Body.CABIN, label="pendulum (free decay)")
         return CabinResult("log-decrement", ModeSet((mode,), (), "cabin"), res, x, mc.sample_rate_hz,
                            mc.channels[0].label)
     return _cabin_fdd(dump, cabin_ids, settings, progress)
@@ -385,17 +224,14 @@ def _cabin_fdd(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings,
         # so the uncertainty is a single logger's, not the loggers' scatter over sqrt(n)
         f_std = float(np.nanmedian([m.frequency_std_hz for _, m in group]))
         z_std = float(np.nanmedian([m.damping_std for _, m in group]))
+        methods = [m.method for _, m in group if m.method is not None]
         modes.append(Mode(float(np.median(f)), float(np.nanmedian(z)), frequency_std_hz=f_std, damping_std=z_std,
                           mpc=float(np.nanmedian([m.mpc for _, m in group])),
-                          frequency_method=_most_common([m.frequency_method for _, m in group]),
-                          damping_method=_most_common([m.damping_method for _, m in group]),
-                          label=f"cabin ({len(group)} of {len(used)} loggers)"))
+                          method=max(sorted(set(methods)), key=methods.count) if methods else None,
+                          found_by=Method.FDD_PEAK, body=Body.CABIN,
+                          label=f"{len(group)} of {len(used)} loggers"))
     return CabinResult("fdd", ModeSet(tuple(modes), (), "cabin"), sample_rate_hz=dump.sample_rate_hz,
                        channel=", ".join(used), note="; ".join(notes))
-
-
-def _most_common(values: Sequence[str]) -> str:
-    return max(sorted(set(values)), key=list(values).count)
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int]:
@@ -434,14 +270,20 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
+    has_cabin = any(dump.recordings[s].placement.body == "cabin" and dump.recordings[s].n_valid > 0
+                    for s in dump.sensor_ids)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
     names = tuple(loc[0] for loc in locations)
+    if battery is None:
+        if not has_cabin:
+            raise AnalysisError(f"{dump.path}: no battery or cabin sensor with data: nothing to identify")
+        notes.append("no battery sensor with data: the battery part of the analysis is left out")
     timings["identify_battery"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    discrepancy, discrepancy_note = None, ""
-    if settings.diagnose:
+    discrepancy, discrepancy_note = None, "no transit diagnosis: no battery sensor" if battery is None else ""
+    if settings.diagnose and battery is not None:
         discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress)
     del channels
     timings["diagnosis"] = time.perf_counter() - t1
@@ -451,14 +293,20 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["identify_cabin"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    progress("model eigenanalysis and comparison")
-    model_modes = compute_modes(params).to_modeset(locations, time_scale_s=manifest.scales.time_s,
-                                                   n_modes=settings.n_model_modes)
-    comparison = comparison_table(battery.modes, model_modes, manifest.scales.time_s)
+    battery_modes = battery.modes if battery is not None else ModeSet((), names, "identified")
+    modes = ModeSet(battery_modes.modes, names, "identified").merged(cabin.modes)
+    model_modes = ModeSet((), names, "model")
+    comparison = comparison_table(modes, model_modes, manifest.scales.time_s)
+    if battery is not None:
+        progress("model eigenanalysis and comparison")
+        model_modes = compute_modes(params).to_modeset(locations, time_scale_s=manifest.scales.time_s,
+                                                       n_modes=settings.n_model_modes)
+        comparison = comparison_table(modes, model_modes, manifest.scales.time_s)
     timings["model"] = time.perf_counter() - t1
-    return IdentifyOutcome(dump, settings, params, battery, names, cabin, model_modes, comparison,
-                           tuple(dump.faults), timings, tuple(notes) + tuple(battery.warnings), above, locations,
-                           discrepancy, discrepancy_note)
+    return IdentifyOutcome(dump, settings, params, modes, battery, names, cabin, model_modes, comparison,
+                           tuple(dump.faults), timings,
+                           tuple(notes) + (tuple(battery.warnings) if battery is not None else ()), above,
+                           locations, discrepancy, discrepancy_note)
 
 
 def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
@@ -469,8 +317,11 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
         return None, "no transit diagnosis: not an operational acquisition"
     if not (acq.cable_speed_m_s and acq.cabin_spacing_m):
         return None, "no transit diagnosis: the manifest gives no cable speed or cabin spacing"
-    if len(battery.transits) < 4:
-        return None, f"no transit diagnosis: {len(battery.transits)} transit(s) detected, at least 4 are needed"
+    search = battery.transit_search
+    # onsets of the train when the period found it, else the starts of the level detector's intervals
+    guesses = list(search.entries) if search is not None and search.entries else [a for a, _ in battery.transits]
+    if len(guesses) < 4:
+        return None, f"no transit diagnosis: {len(guesses)} transit(s) detected, at least 4 are needed"
     progress("transit diagnosis: the model's crossing against the cabin-synchronous average")
     sc = dump.manifest.scales
     scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, channels.sample_rate_hz)
@@ -478,7 +329,7 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
     signatures = input_signatures(params, locations, scales.rate_nd)
     try:
         res = diagnose_transits(
-            channels.data, channels.sample_rate_hz, [a for a, _ in battery.transits],
+            channels.data, channels.sample_rate_hz, guesses,
             period_s=acq.cabin_spacing_m / acq.cable_speed_m_s, crossing=crossing, crossing_s=crossing_s,
             opposite=lambda: opposite_transit_at_sensors(params, locations, scales), signatures=signatures,
             channel_names=[loc[0] for loc in locations])
@@ -488,27 +339,17 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
 
 
 def _forcing_frame(outcome: IdentifyOutcome) -> pd.DataFrame:
+    lines = outcome.battery.forcing if outcome.battery is not None else ()
     rows = [{"frequency_hz": f.frequency_hz, "source": f.source, "order": f.order, "evidence": f.evidence}
-            for f in outcome.battery.forcing]
+            for f in lines]
     return pd.DataFrame(rows, columns=["frequency_hz", "source", "order", "evidence"])
-
-
-def _all_modes(outcome: IdentifyOutcome) -> ModeSet:
-    """Battery modes (shapes at the battery sensors) and cabin modes (no battery shape) in one set."""
-    modes = list(outcome.battery.modes.modes)
-    n = len(outcome.battery_channels)
-    for m in outcome.cabin.modes:
-        label = m.label or "cabin"
-        modes.append(Mode(m.frequency_hz, m.damping_ratio, np.full(n, np.nan), m.frequency_std_hz, m.damping_std,
-                          m.mpc, m.frequency_method or outcome.cabin.method, m.damping_method or outcome.cabin.method,
-                          label if label.startswith("cabin") else f"cabin {label}"))
-    return ModeSet(tuple(modes), outcome.battery_channels, "identified")
 
 
 def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
     """The ``summary.json`` payload (also the ``--json`` output of the CLI)."""
     acq = outcome.dump.manifest.acquisition
     align = outcome.dump.alignment if outcome.settings.align else None
+    bat = outcome.battery
     return {
         "tool": {"name": "ropeway-oma", "version": __version__},
         "dump": str(outcome.dump.path),
@@ -524,21 +365,29 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
         ],
         "faults": [f.to_dict() for f in outcome.faults],
         "battery_channels": list(outcome.battery_channels),
-        "n_modes": len(outcome.battery.modes),
-        "modes_hz": [m.frequency_hz for m in outcome.battery.modes],
+        "n_modes": len(outcome.modes),
+        "modes": [{"mode": i, "body": m.body.value if m.body else None, "frequency_hz": m.frequency_hz,
+                   "damping_ratio": m.damping_ratio, "method": m.method.value if m.method else None,
+                   "flags": list(m.flags)} for i, m in outcome.modes.numbered()],
+        "n_battery_modes": len(outcome.battery_modes),
+        "modes_hz": [m.frequency_hz for m in outcome.battery_modes],
         "cabin": {"method": outcome.cabin.method, "modes_hz": [m.frequency_hz for m in outcome.cabin.modes],
                   "damping": [m.damping_ratio for m in outcome.cabin.modes], "note": outcome.cabin.note},
-        "forcing_hz": [f.frequency_hz for f in outcome.battery.forcing],
+        "forcing_hz": [f.frequency_hz for f in (bat.forcing if bat else ())],
         "above_mode_band_hz": [m.frequency_hz for m in outcome.above_band],
-        "transits": [list(t) for t in outcome.battery.transits],
-        "used_fraction": outcome.battery.used_fraction,
-        "n_segments_used": outcome.battery.n_segments_used,
-        "n_segments_skipped": outcome.battery.n_segments_skipped,
-        "n_segments_excluded": outcome.battery.n_segments_excluded,
+        "transits": [list(t) for t in (bat.transits if bat else ())],
+        "transit_search": ({"expected": bat.transit_search.expected, "found": bat.transit_search.found,
+                            "entries": list(bat.transit_search.entries), "period_s": bat.transit_search.period_s,
+                            "train_snr": bat.transit_search.train_snr, "note": bat.transit_search.note}
+                           if bat and bat.transit_search else None),
+        "used_fraction": bat.used_fraction if bat else None,
+        "n_segments_used": bat.n_segments_used if bat else None,
+        "n_segments_skipped": bat.n_segments_skipped if bat else None,
+        "n_segments_excluded": bat.n_segments_excluded if bat else None,
         "comparison": outcome.comparison.to_dict(orient="records"),
         "discrepancy": (outcome.discrepancy.summary() if outcome.discrepancy is not None
                         else {"note": outcome.discrepancy_note}),
-        "settings": {k: v for k, v in outcome.battery.settings.items() if _jsonable(v)},
+        "settings": {k: v for k, v in (bat.settings.items() if bat else ()) if _jsonable(v)},
         "warnings": list(outcome.warnings),
         "timings_s": outcome.timings_s,
         "files": {k: str(v) for k, v in files.items()},
@@ -556,14 +405,9 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
-    all_modes = _all_modes(outcome)
-    # a mode only SSI-cov separated has no EFDD bell of its own
-    efdd_values = [None if m.label == "ssi" else (r.frequency_hz, r.damping_ratio)
-                   for m, r in zip(outcome.battery.modes, outcome.battery.efdd)]
-    frame = modes_frame(all_modes, outcome.time_scale_s, efdd=efdd_values + [None] * (len(all_modes) - len(efdd_values)))
-    frame.to_csv(out / "modes.csv", index=False)
+    modes_frame(outcome.modes, outcome.time_scale_s).to_csv(out / "modes.csv", index=False)
     files["modes"] = out / "modes.csv"
-    shapes_frame(outcome.battery.modes).to_csv(out / "shapes.csv", index=False)
+    shapes_frame(outcome.modes).to_csv(out / "shapes.csv", index=False)
     files["shapes"] = out / "shapes.csv"
     forcing = _forcing_frame(outcome)
     forcing.to_csv(out / "forcing.csv", index=False)

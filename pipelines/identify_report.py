@@ -17,8 +17,10 @@ from pipelines.figures import (
     plot_transit_diagnosis,
     plot_transit_excerpt,
 )
-from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS, residual_envelope
-from pipelines.identify import IdentifyOutcome
+from oma.averaging import residual_envelope
+from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
+from oma.modes import Body, Method
+from pipelines.outcome import IdentifyOutcome
 from pipelines.report import Report
 
 __all__ = ["build_identify_report", "paper_bands_hz", "sensor_positions"]
@@ -98,6 +100,27 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
     for w in outcome.warnings:
         rep.add_text(w, warning=True)
 
+    if bat is not None:
+        _battery_sections(rep, outcome)
+        _transit_section(rep, outcome)
+    else:
+        rep.add_heading("Battery")
+        rep.add_text("No battery sensor with data in this dump: the battery part of the analysis is left out.")
+    _cabin_section(rep, outcome)
+    if bat is not None:
+        st = bat.settings
+        rep.add_heading("Settings")
+        rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
+                      caption="Identification settings in effect")
+    return rep
+
+
+def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
+    """Spectra, modes, SSI, forcing lines and the model comparison of the battery."""
+    dump = outcome.dump
+    tc = outcome.time_scale_s
+    bat = outcome.battery
+    numbered = [(i, m) for i, m in outcome.modes.numbered() if m.body is Body.BATTERY]
     # -- spectra -------------------------------------------------------------------------
     rep.add_heading("Spectral-density matrix: singular values")
     sp = bat.spectra
@@ -106,7 +129,8 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         f"Battery channels (normal component): {', '.join(outcome.battery_channels)}. Welch averaging with "
         f"{st.get('segment_length', '?')}-sample segments ({bat.n_segments_used} used, "
         f"{bat.n_segments_skipped} skipped for missing samples, {bat.n_segments_excluded} excluded as transits); "
-        f"{len(bat.transits)} cabin transit(s) detected and left out; {100 * bat.used_fraction:.0f} % of the record used."
+        f"{len(bat.transits)} interval(s) with cabin transits left out; {100 * bat.used_fraction:.0f} % of the record used."
+        + (f" Transits: {bat.transit_search.note}." if bat.transit_search is not None else "")
     )
     fs = dump.sample_rate_hz
     fig = plot_singular_values(sp.frequencies_hz, sp.values, bands_hz=paper_bands_hz(tc, fs / 2),
@@ -117,22 +141,24 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
 
     # -- modes ---------------------------------------------------------------------------
     rep.add_heading("Identified modes")
-    if len(bat.modes):
+    if numbered:
         rep.add_table(pd.DataFrame([{
             "mode": i, "f [Hz]": m.frequency_hz, "f t_c [-]": m.frequency_hz * tc,
             "std f [Hz]": m.frequency_std_hz, "damping [%]": _fmt_pct(m.damping_ratio),
-            "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc, "method": m.damping_method,
-            "EFDD f [Hz]": np.nan if m.label == "ssi" else r.frequency_hz,
-            "EFDD damping [%]": np.nan if m.label == "ssi" else _fmt_pct(r.damping_ratio),
-        } for i, (m, r) in enumerate(zip(bat.modes, bat.efdd), start=1)]),
+            "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc,
+            "method": m.method.value if m.method else "",
+            "EFDD f [Hz]": e.frequency_hz if (e := m.estimate(Method.EFDD)) else np.nan,
+            "EFDD damping [%]": _fmt_pct(e.damping_ratio) if e else np.nan,
+            "flags": "; ".join(m.flags),
+        } for i, m in numbered]),
             caption="Battery modes (standard deviations from independent blocks of the record: the statistical "
                     "part of the error only); the paper's EFDD estimates beside them")
     else:
         rep.add_text("No battery mode was identified.", warning=True)
     if bat.ssi is not None:
         P = bat.ssi
-        n_ssi = sum(e is not None for e in bat.ssi_estimates)
-        added = sum(m.label == "ssi" for m in bat.modes)
+        n_ssi = sum(m.method is Method.SSI_COV for m in bat.modes)
+        added = sum(m.found_by is Method.SSI_COV for m in bat.modes)
         rep.add_text(
             f"Covariance-driven SSI: output correlations of all the valid sample pairs (transits and gaps left "
             f"out pair by pair) at {P.sample_rate_hz:.4g} Hz, {P.block_rows} block rows, model orders "
@@ -169,7 +195,7 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         rep.add_figure(plot_frequency_errors(comp), caption="Model frequency error per paired mode")
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
-        rep.add_figure(plot_mac_matrix(macs, [str(i) for i in range(1, len(bat.modes) + 1)],
+        rep.add_figure(plot_mac_matrix(macs, [str(i) for i, _ in numbered],
                                        [str(j) for j in range(1, len(mm) + 1)]),
                        caption=f"MAC between identified and model modes on {len(common)} sensors")
     if len(bat.modes):
@@ -177,7 +203,7 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         by_mode = {int(r["mode"]): int(r["model_mode"]) for _, r in comp.iterrows()}
         ident, model = [], []
         sub = mm.subset(list(outcome.battery_channels))
-        for i, m in enumerate(bat.modes, start=1):
+        for i, m in numbered:
             ident.append((f"identified {i}: {m.frequency_hz:.2f} Hz", m.shape))
             j = by_mode.get(i)
             model.append(None if j is None else (f"model {j}: {sub[j - 1].frequency_hz:.2f} Hz",
@@ -186,8 +212,11 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
                        caption="Mode shapes (normal component) on the battery geometry, identified beside the paired "
                                "model mode; grey circles rollers, triangles hinges")
 
-    _transit_section(rep, outcome)
 
+
+def _cabin_section(rep: Report, outcome: IdentifyOutcome) -> None:
+    """Cabin modes: the free-decay fit or the operational FDD table."""
+    tc = outcome.time_scale_s
     # -- cabin ---------------------------------------------------------------------------
     rep.add_heading("Cabin")
     cab = outcome.cabin
@@ -202,15 +231,14 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
                                       d.peak_amplitudes, d.frequency_hz, d.damping_ratio),
                        caption="Cabin free decay, successive peaks and the fitted envelope")
     elif cab.method == "fdd" and len(cab.modes):
-        rep.add_table(pd.DataFrame([{"f [Hz]": m.frequency_hz, "damping [%]": _fmt_pct(m.damping_ratio),
-                                     "MPC": m.mpc} for m in cab.modes]), caption=f"Cabin modes by FDD ({cab.channel})")
+        rep.add_table(pd.DataFrame([{"mode": i, "f [Hz]": m.frequency_hz,
+                                     "damping [%]": _fmt_pct(m.damping_ratio), "MPC": m.mpc,
+                                     "method": m.method.value if m.method else "", "loggers": m.label,
+                                     "flags": "; ".join(m.flags)}
+                                    for i, m in outcome.modes.numbered() if m.body is Body.CABIN]),
+                      caption=f"Cabin modes by FDD ({cab.channel})")
     else:
         rep.add_text(cab.note or "No cabin mode identified.")
-
-    rep.add_heading("Settings")
-    rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
-                  caption="Identification settings in effect")
-    return rep
 
 
 def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:

@@ -2,10 +2,11 @@
 
 One folder per acquisition::
 
-    modes.csv        mode, frequency_hz, frequency_nd, damping_ratio, frequency_std_hz,
-                     damping_std, damping_method, mpc (+ frequency_method, label,
-                     frequency_efdd_hz, damping_efdd: the paper's EFDD values)
-    shapes.csv       mode, sensor, value   (real, unit-normalised, along the body normal)
+    modes.csv        mode, body, frequency_hz, frequency_nd, damping_ratio, frequency_std_hz,
+                     damping_std, mpc, method, found_by, frequency_efdd_hz, damping_efdd,
+                     frequency_ssi_hz, damping_ssi, flags, label
+    shapes.csv       mode, sensor, value   (real, unit-normalised; battery sensors along
+                     the body normal, cabin channels named SENSOR.acc.COMPONENT)
     forcing.csv      frequency_hz, source  (cabin_spacing | roller_spacing | wire_pitch | harmonic)
     comparison.csv   mode, model_mode, frequency_nd, frequency_model_nd, frequency_error_pct, mac
     summary.json     acquisition metadata, counts, settings, the files written
@@ -17,12 +18,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from oma.modes import Mode, ModeSet
+from oma.modes import Estimate, Method, Mode, ModeSet
 
 __all__ = [
     "MODES_COLUMNS",
@@ -38,64 +39,71 @@ __all__ = [
 
 MODES_COLUMNS = (
     "mode",
+    "body",
     "frequency_hz",
     "frequency_nd",
     "damping_ratio",
     "frequency_std_hz",
     "damping_std",
-    "damping_method",
     "mpc",
-    "frequency_method",
-    "label",
+    "method",
+    "found_by",
     "frequency_efdd_hz",
     "damping_efdd",
+    "frequency_ssi_hz",
+    "damping_ssi",
+    "flags",
+    "label",
 )
-#: written since the SSI-cov estimates: older folders may lack them
-MODES_OPTIONAL_COLUMNS = ("frequency_efdd_hz", "damping_efdd")
+#: the columns a results folder must have to be read back
+MODES_REQUIRED_COLUMNS = ("mode", "body", "frequency_hz", "damping_ratio")
 SHAPES_COLUMNS = ("mode", "sensor", "value")
 FORCING_COLUMNS = ("frequency_hz", "source")
 FORCING_SOURCES = ("cabin_spacing", "roller_spacing", "wire_pitch", "harmonic")
 
 
-def modes_frame(modes: ModeSet, time_scale_s: float,
-                efdd: Sequence[tuple[float, float] | None] | None = None) -> pd.DataFrame:
-    """``modes.csv`` content: one row per mode by frequency (damping as a fraction).
+def modes_frame(modes: ModeSet, time_scale_s: float) -> pd.DataFrame:
+    """``modes.csv`` content: one row per mode, numbered as the set orders them (damping as a fraction).
 
-    ``efdd`` gives, per mode, the EFDD frequency (Hz) and damping (fraction) of
-    the paper's procedure (columns ``frequency_efdd_hz``, ``damping_efdd``;
-    empty where None), next to the reported values of ``damping_method``.
+    Each row carries its own estimates: ``frequency_efdd_hz``/``damping_efdd``
+    (the paper's EFDD) and ``frequency_ssi_hz``/``damping_ssi`` (SSI-cov),
+    empty where that estimator gave none, beside the reported values of
+    ``method``.
     """
     rows = []
-    efdd = list(efdd) if efdd is not None else [None] * len(modes)
-    if len(efdd) != len(modes):
-        raise ValueError(f"{len(efdd)} EFDD entries for {len(modes)} modes")
-    for i, (m, e) in enumerate(zip(modes, efdd), start=1):
+    for i, m in modes.numbered():
+        efdd, ssi = m.estimate(Method.EFDD), m.estimate(Method.SSI_COV)
         rows.append(
             {
                 "mode": i,
+                "body": m.body.value if m.body else "",
                 "frequency_hz": m.frequency_hz,
                 "frequency_nd": m.frequency_hz * time_scale_s,
                 "damping_ratio": m.damping_ratio,
                 "frequency_std_hz": m.frequency_std_hz,
                 "damping_std": m.damping_std,
-                "damping_method": m.damping_method,
                 "mpc": m.mpc,
-                "frequency_method": m.frequency_method,
+                "method": m.method.value if m.method else "",
+                "found_by": m.found_by.value if m.found_by else "",
+                "frequency_efdd_hz": efdd.frequency_hz if efdd else float("nan"),
+                "damping_efdd": efdd.damping_ratio if efdd else float("nan"),
+                "frequency_ssi_hz": ssi.frequency_hz if ssi else float("nan"),
+                "damping_ssi": ssi.damping_ratio if ssi else float("nan"),
+                "flags": "; ".join(m.flags),
                 "label": m.label,
-                "frequency_efdd_hz": e[0] if e is not None else float("nan"),
-                "damping_efdd": e[1] if e is not None else float("nan"),
             }
         )
     return pd.DataFrame(rows, columns=list(MODES_COLUMNS))
 
 
 def shapes_frame(modes: ModeSet) -> pd.DataFrame:
-    """``shapes.csv`` content: long format, one row per mode and sensor."""
+    """``shapes.csv`` content: long format, one row per mode and measured point (same numbers as ``modes.csv``)."""
     rows = [
         {"mode": i, "sensor": p, "value": float(v)}
-        for i, m in enumerate(modes, start=1)
+        for i, m in modes.numbered()
         if m.shape.size
         for p, v in zip(modes.points, m.shape)
+        if np.isfinite(v)
     ]
     return pd.DataFrame(rows, columns=list(SHAPES_COLUMNS))
 
@@ -148,35 +156,56 @@ class ResultsFolder:
 
     @property
     def name(self) -> str:
+        """The acquisition's name (free text: several folders may share it)."""
         return str(self.summary.get("acquisition", {}).get("name") or self.path.name)
+
+    @property
+    def key(self) -> str:
+        """What identifies this folder among others: its path."""
+        return str(self.path)
 
     @property
     def cable_speed_m_s(self) -> float:
         v = self.summary.get("acquisition", {}).get("cable_speed_m_s")
         return float("nan") if v is None else float(v)
 
-    def mode_set(self) -> ModeSet:
-        """The identified modes with their shapes, as a :class:`ModeSet`."""
-        sensors = tuple(dict.fromkeys(self.shapes["sensor"].astype(str))) if len(self.shapes) else ()
+    def mode_set(self, body: str | None = "battery") -> ModeSet:
+        """The identified modes of ``body`` (all bodies: None) with their shapes, as a :class:`ModeSet`."""
+        rows = self.modes if body is None else self.modes[self.modes["body"].astype(str) == body]
+        numbers = set(rows["mode"].astype(int))
+        shapes = self.shapes[self.shapes["mode"].astype(int).isin(numbers)]
+        sensors = tuple(dict.fromkeys(shapes["sensor"].astype(str))) if len(shapes) else ()
         modes = []
-        for _, r in self.modes.iterrows():
-            sub = self.shapes[self.shapes["mode"] == r["mode"]]
-            shape = (
-                sub.set_index("sensor")["value"].reindex(list(sensors)).to_numpy(float) if len(sub) else np.zeros(0)
-            )
+        for _, r in rows.iterrows():
+            sub = shapes[shapes["mode"].astype(int) == int(r["mode"])]
+            shape = sub.set_index("sensor")["value"].reindex(list(sensors)).to_numpy(float) if len(sub) else np.zeros(0)
+            estimates = [Estimate(meth, float(r[fc]), float(r[zc])) for meth, fc, zc in
+                         ((Method.EFDD, "frequency_efdd_hz", "damping_efdd"),
+                          (Method.SSI_COV, "frequency_ssi_hz", "damping_ssi"))
+                         if fc in r and pd.notna(r[fc])]
+            flags = str(r["flags"]) if "flags" in r and pd.notna(r["flags"]) else ""
             modes.append(
                 Mode(
                     float(r["frequency_hz"]),
                     float(r["damping_ratio"]),
                     shape,
-                    float(r["frequency_std_hz"]),
-                    float(r["damping_std"]),
-                    float(r["mpc"]),
-                    str(r.get("frequency_method", "") if pd.notna(r.get("frequency_method", "")) else ""),
-                    str(r["damping_method"]) if pd.notna(r["damping_method"]) else "",
+                    float(r.get("frequency_std_hz", np.nan)),
+                    float(r.get("damping_std", np.nan)),
+                    float(r.get("mpc", np.nan)),
+                    method=_text(r, "method") or None,
+                    found_by=_text(r, "found_by") or None,
+                    body=_text(r, "body") or None,
+                    estimates=tuple(estimates),
+                    flags=tuple(f.strip() for f in flags.split(";") if f.strip()),
+                    label=_text(r, "label"),
                 )
             )
         return ModeSet(tuple(modes), sensors, self.name)
+
+
+def _text(row: pd.Series, key: str) -> str:
+    v = row.get(key, "")
+    return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else str(v)
 
 
 def read_results(path: str | Path) -> ResultsFolder:
@@ -191,7 +220,7 @@ def read_results(path: str | Path) -> ResultsFolder:
     """
     path = Path(path)
     needed = {"summary.json": None,
-              "modes.csv": tuple(c for c in MODES_COLUMNS if c not in MODES_OPTIONAL_COLUMNS), "shapes.csv": SHAPES_COLUMNS,
+              "modes.csv": MODES_REQUIRED_COLUMNS, "shapes.csv": SHAPES_COLUMNS,
               "forcing.csv": FORCING_COLUMNS}
     for name in needed:
         if not (path / name).is_file():

@@ -121,8 +121,8 @@ def test_roller_battery_ssi_cov(seed):
                          method="ssi-cov", ssi_band=(2, 40))
     # Measured (seeds 1-3): |df| <= 0.38 %, damping within 9 %, MAC >= 0.992.
     _check(rec, res, min_found=8, f_tol_pct=0.5, z_tol=0.15, mac_min=0.98, damped=True)
-    assert res.ssi is not None and all(e is not None for e in res.ssi_estimates)
-    assert {m.damping_method for m in res.modes} == {"ssi-cov"}
+    assert res.ssi is not None and all(m.estimate("ssi-cov") is not None for m in res.modes)
+    assert {m.method.value for m in res.modes} == {"ssi-cov"}
 
 
 def test_roller_battery_ssi_cov_between_transits():

@@ -28,7 +28,7 @@ def test_all_modes_found_with_tolerances(standard_record, standard_result):
         # Damping within 15 % relative (20-minute record).
         assert abs(m.damping_ratio / ZETAS[i] - 1) < 0.15, (FREQS[i], m.damping_ratio, ZETAS[i])
         assert p.mac >= 0.98, (FREQS[i], p.mac)
-        assert m.damping_method == "efdd"
+        assert m.method.value == "efdd" and m.estimate("efdd").damping_ratio == m.damping_ratio
         assert np.isfinite(m.frequency_std_hz) and m.frequency_std_hz > 0
         assert np.isfinite(m.damping_std) and m.damping_std > 0
         assert 0.9 < m.mpc <= 1.0 + 1e-12
@@ -58,7 +58,7 @@ def test_result_bookkeeping(standard_result):
     assert res.used_fraction > 0.98
     assert res.n_segments_skipped == 0 and res.n_segments_used > 100
     assert res.spectra.values.shape[0] == res.spectra.frequencies_hz.shape[0]
-    assert len(res.efdd) == len(res.modes)
+    assert all(m.estimate("efdd") is not None for m in res.modes)
     assert res.settings["segment_length"] == 16384
     df = res.modes.to_dataframe()
     assert len(df) == len(FREQS)

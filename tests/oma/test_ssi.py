@@ -148,7 +148,7 @@ def test_identify_with_ssi_on_the_standard_record(standard_record):
     truth = rec.truth
     assert len(res.modes) == len(truth)
     for m, t in zip(res.modes, truth):
-        assert m.damping_method == "ssi-cov"
+        assert m.method.value == "ssi-cov"
         assert m.frequency_hz == pytest.approx(t.frequency_hz * np.sqrt(1 - t.damping_ratio**2), rel=0.005)
         assert m.damping_ratio == pytest.approx(t.damping_ratio, rel=0.15)
         assert mac(m.shape, t.shape) > 0.98

@@ -2,7 +2,7 @@
 
 import pytest
 
-from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
 
 @pytest.fixture(scope="session")

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from pipelines.discrepancy import main_train, synchronous_average
+from oma.averaging import main_train, synchronous_average
 from pipelines.identify import IdentifySettings, run_identify
-from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 from sensors import paper_layout
 
 PLACEMENTS = tuple(p for p in paper_layout() if p.body in ("battery", "tower"))

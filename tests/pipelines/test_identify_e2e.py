@@ -33,7 +33,7 @@ def test_every_file_has_the_documented_columns(identified):
     shapes = pd.read_csv(files["shapes"])
     assert set(shapes["sensor"]) == {f"S{i:02d}" for i in range(1, 11)}  # the battery sensors
     res = read_results(files["modes"].parent)
-    assert len(res.mode_set()) == len(modes)
+    assert len(res.mode_set(None)) == len(modes)
 
 
 def test_identified_modes_are_true_modes(identified):
@@ -95,7 +95,8 @@ def test_free_oscillation_cabin_log_decrement(free_oscillation_dump, tmp_path):
     assert mode.frequency_hz == pytest.approx(pend.frequency_hz * np.sqrt(1 - pend.damping_ratio**2), rel=0.02)
     assert mode.damping_ratio == pytest.approx(pend.damping_ratio, rel=0.10)
     modes = pd.read_csv(files["modes"])
-    assert "log-decrement" in set(modes["damping_method"])
+    assert "log-decrement" in set(modes["method"])
+    assert modes.loc[modes["method"] == "log-decrement", "body"].tolist() == ["cabin"]
 
 
 def test_auto_segment_length():
@@ -136,7 +137,7 @@ def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path):
 def test_speeds_natural_frequencies_stay_forcing_moves(tmp_path):
     """Three acquisitions at three cable speeds: the batch report tells modes from forcing."""
     from pipelines.batch import batch_report, mode_tracking_table, speed_rows
-    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
 
     battery = tuple(p for p in paper_layout() if p.body == "battery")
@@ -190,15 +191,14 @@ def test_sample_data_result(tmp_path):
     res = runner.invoke(app, ["identify", str(sample), "--out", str(tmp_path), "--quiet"])
     assert res.exit_code == 0, res.output
     results = read_results(tmp_path)
-    found = results.mode_set()
-    battery = ModeSet(tuple(m for m in found if np.all(np.isfinite(m.shape))), found.points, "identified")
+    battery = results.mode_set("battery")
     # 120 s with six transits: FDD picks 8.0, 10.1 and 23.9 Hz; SSI-cov adds the columns of stable poles
     # at 5.2, 13.2 and 16.0 Hz that FDD does not separate in so short a record (measured: 6 of the 8 modes)
     assert len(battery) >= 6
     pairs = compare_modes(battery, true_set, max_frequency_error=0.03)
     assert len(pairs) == len(battery)
     for p in pairs:
-        by_fdd = battery[p.index_a].label.startswith("sv")
+        by_fdd = battery[p.index_a].found_by.value == "fdd-peak"
         # measured: FDD-picked within 0.33 %, MAC >= 0.999; SSI-only within 2.05 % (5.2 Hz, 5.3 % damped), MAC >= 0.977
         assert abs(p.frequency_error_pct) < (1.0 if by_fdd else 2.5), p
         assert p.mac > (0.99 if by_fdd else 0.95), p
@@ -210,20 +210,67 @@ def test_sample_data_result(tmp_path):
 
 def test_operational_cabin_modes_by_fdd(tmp_path):
     """Long enough operational records: the cabin channels get their own FDD (suspension bounce found)."""
-    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
 
     placements = tuple(p for p in paper_layout() if p.body in ("cabin", "battery"))
     truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
         duration_s=200.0, placements=placements, faults=False, transits=False, seed=3))
-    outcome, _ = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=(), diagnose=False))
+    outcome, files = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=(), diagnose=False))
     assert outcome.cabin.method == "fdd"
-    suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
+    suspension = [m for m in truth.cabin_modes if m.label == "suspension"][0]
     found = [m for m in outcome.cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
     assert found
     # SSI-cov, median over the three cabin loggers: measured 7.29 % against 7 % (EFDD alone 9.15 %)
-    assert found[0].damping_method == "ssi-cov"
+    assert found[0].method.value == "ssi-cov" and found[0].body.value == "cabin"
     assert found[0].damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
+    _check_files_join(files, truth)
+
+
+def _check_files_join(files, truth):
+    from sensors import paper_layout
+
+    """The files read as a user reads them: merged on ``mode``, every battery row has its own shape and EFDD values.
+
+    Before one numbering (issue #9), cabin rows were numbered among the battery rows in modes.csv but not in
+    shapes.csv and comparison.csv: the join gave each battery mode another mode's shape (MAC 0.00-0.37).
+    """
+    modes = pd.read_csv(files["modes"])
+    shapes = pd.read_csv(files["shapes"])
+    comparison = pd.read_csv(files["comparison"])
+    assert set(modes["body"]) == {"battery", "cabin"}
+    assert list(modes["mode"]) == list(range(1, len(modes) + 1))
+    wide = shapes.pivot(index="mode", columns="sensor", values="value")
+    battery = modes[modes["body"] == "battery"].merge(wide, left_on="mode", right_index=True, how="left")
+    points = list(truth.modes.points)
+    n_checked = 0
+    for _, row in battery.iterrows():
+        k = int(np.argmin(np.abs(truth.modes.frequencies_hz / row["frequency_hz"] - 1)))
+        if abs(truth.modes.frequencies_hz[k] / row["frequency_hz"] - 1) > 0.02:
+            continue
+        phi = row[points].to_numpy(float)
+        mac = float(np.dot(phi, truth.modes[k].shape) ** 2 / (phi @ phi))
+        assert mac > 0.95, (row["mode"], row["frequency_hz"], mac)
+        if np.isfinite(row["frequency_efdd_hz"]):
+            # each row's EFDD estimate is of its own mode, not of a row shifted by the cabin modes
+            assert abs(row["frequency_efdd_hz"] / row["frequency_hz"] - 1) < 0.03, row
+        n_checked += 1
+    assert n_checked >= 3
+    cabin_numbers = set(modes.loc[modes["body"] == "cabin", "mode"])
+    assert not cabin_numbers & set(comparison["mode"])
+    joined = comparison.merge(modes, on="mode")
+    np.testing.assert_allclose(joined["frequency_nd_x"], joined["frequency_nd_y"])
+    assert not cabin_numbers & set(shapes["mode"]) or all(
+        str(s).split(".")[0] in {p.name for p in paper_layout() if p.body == "cabin"}
+        for s in shapes.loc[shapes["mode"].isin(cabin_numbers), "sensor"])
+    import shutil
+
+    folder = files["modes"].parent
+    again = shutil.copytree(folder, folder.parent / "again")
+    out = folder.parent / "together.html"
+    res = runner.invoke(app, ["report", str(folder), str(again), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert out.is_file() and "[again]" in out.read_text()
 
 
 def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
@@ -235,7 +282,7 @@ def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
     import warnings
 
     from pipelines.identify import _identify_cabin
-    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout, read_dump
 
     placements = tuple(p for p in paper_layout() if p.body == "cabin")
@@ -245,9 +292,9 @@ def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cabin = _identify_cabin(read_dump(truth.path), IdentifySettings(report_formats=()), lambda msg: None)
-    suspension = [m for m in truth.cabin_modes if m.label == "cabin suspension"][0]
+    suspension = [m for m in truth.cabin_modes if m.label == "suspension"][0]
     (mode,) = [m for m in cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
     # measured 3.6299 Hz, 6.79 % against 3.6449 Hz, 7 %
-    assert mode.label == "cabin (3 of 3 loggers)"
+    assert mode.label == "3 of 3 loggers" and mode.body.value == "cabin"
     assert mode.damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
     assert abs(mode.frequency_hz - suspension.frequency_hz) < 3 * mode.frequency_std_hz + 0.005 * suspension.frequency_hz

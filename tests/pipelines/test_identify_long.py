@@ -10,7 +10,7 @@ import pytest
 
 from oma.modes import compare_modes
 from pipelines.identify import IdentifySettings, analyse_dump
-from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 from sensors import paper_layout
 
 
@@ -52,7 +52,7 @@ def test_modes_within_oma_tolerances(long_run):
         assert modes[p.index_a].frequency_hz == pytest.approx(damped, rel=0.005), p
         assert modes[p.index_a].damping_ratio == pytest.approx(true.damping_ratio, rel=0.15), p
         assert p.mac >= 0.98, p
-        assert modes[p.index_a].damping_method == "ssi-cov"
+        assert modes[p.index_a].method.value == "ssi-cov"
     # the wire-pitch line is flagged, not reported as a mode
     wire = [f for f, src in truth.forcing_hz if src == "wire_pitch"][0]
     assert any(abs(f.frequency_hz - wire) / wire < 0.01 for f in outcome.battery.forcing)

@@ -182,7 +182,7 @@ def _relative_ppm(truth, s, ref):
 @pytest.fixture(scope="module")
 def structural_dump_120s(tmp_path_factory):
     """The sample-data settings (paper layout, 120 s, transits, forcing lines, faults)."""
-    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     truth = make_synthetic_dump(tmp_path_factory.mktemp("xs") / "d120", SyntheticDumpSettings())
     with pytest.warns(Warning):
@@ -211,7 +211,7 @@ def test_spectral_alignment_on_structural_data_120s(structural_dump_120s):
 
 
 def test_spectral_alignment_battery_600s(tmp_path):
-    from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
 
     pls = tuple(p for p in paper_layout() if p.body == "battery")

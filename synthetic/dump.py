@@ -39,16 +39,19 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from model import ModelParameters, compute_modes
-from model.transit import simulate_transits
-from oma.modes import Mode, ModeSet
+from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 from oma.synthetic import modal_response
-from pipelines.transit_simulation import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
 
 __all__ = [
     "TABLE3_DAMPING",
+    "TABLE3_FREQUENCIES_ND",
+    "TABLE3_SHAPES",
+    "MOUNTING_ERRORS",
+    "mounted_axes",
     "TRUE_CONTACT_FACTORS",
     "SyntheticDumpSettings",
     "SyntheticDumpTruth",
@@ -58,6 +61,21 @@ __all__ = [
 
 #: damping ratios identified in the paper (Table 3), modes 1-8, as fractions
 TABLE3_DAMPING = (0.05290, 0.03877, 0.04408, 0.04669, 0.04137, 0.03754, 0.03833, 0.02173)
+#: the paper's identified nondimensional frequencies f t_c (Table 3), modes 1-8
+TABLE3_FREQUENCIES_ND = (0.058, 0.098, 0.113, 0.139, 0.170, 0.197, 0.251, 0.291)
+#: the paper's normalised first-SVD shapes at S1..S10 (Table 3), modes 1-8: measured shapes, not the model's
+TABLE3_SHAPES = (
+    (-0.715, -0.483, -0.298, -0.021, 0.504, 1.000, -0.729, 0.289, -0.616, 0.023),
+    (-0.684, 0.963, -0.245, -1.000, -0.084, 0.046, -0.079, -0.524, 0.077, 0.037),
+    (-0.870, -0.917, -1.000, -0.078, -0.699, -0.974, -0.704, -0.566, -0.643, -0.376),
+    (-0.209, 0.385, 1.000, 0.088, -0.070, 0.318, -0.154, 0.016, 0.378, 0.104),
+    (-1.000, -0.425, 0.080, -0.873, -0.887, -0.789, -0.408, -0.632, 0.016, 0.112),
+    (-1.000, -0.644, 0.121, -0.524, 0.609, 0.718, -0.064, 0.021, -0.035, -0.055),
+    (-0.198, 1.000, -0.742, 0.586, 0.818, 0.533, -0.321, 0.396, -0.028, 0.052),
+    (-1.000, -0.659, -0.599, 0.339, -0.817, -0.286, 0.043, -0.243, 0.334, 0.419),
+)
+#: how a logger may be mounted otherwise than its manifest says
+MOUNTING_ERRORS = ("upside-down", "rotated-180")
 #: the "true" structure's roller contact stiffnesses, as factors on the model's K_i
 TRUE_CONTACT_FACTORS = (1.12, 0.93, 1.06, 0.90, 1.04, 1.10, 0.95, 1.02)
 #: the cabin pendulum measured in the paper (nondimensional frequency, damping ratio)
@@ -96,12 +114,38 @@ class SyntheticDumpSettings:
         Add the model's cabin transits.
     first_transit_s : float
         Time of the first grip entry (s).
+    transit_gain : float
+        Scale of the model's transit response (1 = the model's; a few
+        hundredths make transits that barely stand out of the ambient).
+    transit_jitter_s : float
+        Standard deviation of each cabin's arrival about the cabin period (s;
+        the grips of a detachable line do not keep exact time).
     wire_pitch_amplitude_m_s2, roller_spacing_amplitude_m_s2 : float
         Amplitudes of the cable's forcing lines on the battery sensors (m/s^2).
+    roller_comb : {"sine", "pulses", "none"}
+        The roller-passage line ``V / (2 d_A)``: a steady sinusoid of
+        ``roller_spacing_amplitude_m_s2`` (``"sine"``), or what a grip does,
+        a short load on each roller as the grip passes under it, during every
+        transit only (``"pulses"``: the model's response to a 10 ms half-sine
+        load of ``roller_pulse_nd`` on each roller in turn).
+    roller_pulse_nd : float
+        Peak of each roller pulse (nondimensional force, EI / L_b^2 units;
+        the default gives half the RMS of the model's crossing at S01-S10).
+        Scaled by ``transit_gain`` with the rest of the transit.
+    mode_source : {"model", "table3"}
+        The battery's ambient modes: the perturbed model's (``"model"``), or
+        the paper's measured ones (Table 3 frequencies, damping and shapes at
+        S1..S10: shapes that are not the model's; needs the paper's ten
+        battery sensors).
+    mounting_errors : tuple of (int, str)
+        Loggers mounted otherwise than the manifest says: ``(sensor id,
+        "upside-down")`` (turned 180 degrees about its along axis: normal and
+        lateral reversed) or ``"rotated-180"`` (about its normal axis: along
+        and lateral reversed). The manifest keeps the nominal mounting.
     opposite_coupling : float
         Share of the load of a cabin crossing the tower's other battery that the
         hoisting frame passes to this one (0 = none, the paper's model;
-        :func:`pipelines.transit_simulation.opposite_transit_at_sensors`).
+        :func:`model.sensor_response.opposite_transit_at_sensors`).
     opposite_delay_s : float, optional
         Time from each grip entry here to the entry of the cabin on the other
         side (s); default 0.4 of the cabin period.
@@ -130,6 +174,12 @@ class SyntheticDumpSettings:
     noise_ratio: float = 0.05
     transits: bool = True
     first_transit_s: float = 6.0
+    transit_gain: float = 1.0
+    transit_jitter_s: float = 0.0
+    roller_comb: str = "sine"
+    roller_pulse_nd: float = 1e-4
+    mode_source: str = "model"
+    mounting_errors: tuple[tuple[int, str], ...] = ()
     wire_pitch_amplitude_m_s2: float = 0.02
     roller_spacing_amplitude_m_s2: float = 0.01
     opposite_coupling: float = 0.0
@@ -154,6 +204,13 @@ class SyntheticDumpSettings:
             raise ValueError("contact_factors needs one factor per roller (8)")
         if self.duration_s <= 0 or self.sample_rate_hz <= 0:
             raise ValueError("duration_s and sample_rate_hz must be > 0")
+        if self.roller_comb not in ("sine", "pulses", "none"):
+            raise ValueError(f"roller_comb must be 'sine', 'pulses' or 'none', got {self.roller_comb!r}")
+        if self.mode_source not in ("model", "table3"):
+            raise ValueError(f"mode_source must be 'model' or 'table3', got {self.mode_source!r}")
+        for sid, kind in self.mounting_errors:
+            if kind not in MOUNTING_ERRORS:
+                raise ValueError(f"mounting error of S{sid:02d} must be one of {MOUNTING_ERRORS}, got {kind!r}")
 
     @property
     def transit_scales(self) -> TransitScales:
@@ -192,10 +249,32 @@ class SyntheticDumpTruth:
         Mounting tilt of each logger from its nominal axes (degrees).
     faults : tuple of (int, str)
         Injected faults (sensor id, description).
+    roller_comb : {"sine", "pulses", "none"}
+        The roller-passage line ``V / (2 d_A)``: a steady sinusoid of
+        ``roller_spacing_amplitude_m_s2`` (``"sine"``), or what a grip does,
+        a short load on each roller as the grip passes under it, during every
+        transit only (``"pulses"``: the model's response to a 10 ms half-sine
+        load of ``roller_pulse_nd`` on each roller in turn).
+    roller_pulse_nd : float
+        Peak of each roller pulse (nondimensional force, EI / L_b^2 units;
+        the default gives half the RMS of the model's crossing at S01-S10).
+        Scaled by ``transit_gain`` with the rest of the transit.
+    mode_source : {"model", "table3"}
+        The battery's ambient modes: the perturbed model's (``"model"``), or
+        the paper's measured ones (Table 3 frequencies, damping and shapes at
+        S1..S10: shapes that are not the model's; needs the paper's ten
+        battery sensors).
+    mounting_errors : tuple of (int, str)
+        Loggers mounted otherwise than the manifest says: ``(sensor id,
+        "upside-down")`` (turned 180 degrees about its along axis: normal and
+        lateral reversed) or ``"rotated-180"`` (about its normal axis: along
+        and lateral reversed). The manifest keeps the nominal mounting.
     opposite_coupling : float
         Coupling of the other battery's transits (0 = none).
     opposite_delay_s : float
         Their delay after each grip entry here (s; NaN without them).
+    mounting_errors : dict
+        Sensor id -> how it is mounted otherwise than the manifest says.
     """
 
     path: Path
@@ -211,6 +290,7 @@ class SyntheticDumpTruth:
     faults: tuple[tuple[int, str], ...] = ()
     opposite_coupling: float = 0.0
     opposite_delay_s: float = float("nan")
+    mounting_errors: dict = field(default_factory=dict)
 
 
 def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
@@ -258,8 +338,11 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     if s.kind == "operational":
         wire_hz = s.cable_speed_m_s / (params.L_per * s.length_m)
         roller_hz = s.cable_speed_m_s / (2 * params.d_A * s.length_m)
+        roller_amp = s.roller_spacing_amplitude_m_s2 if s.roller_comb == "sine" else 0.0
+        if s.roller_comb == "pulses" and s.transits:
+            forcing.append((roller_hz, "roller_spacing"))
         for f_hz, amp, src in ((wire_hz, s.wire_pitch_amplitude_m_s2, "wire_pitch"),
-                               (roller_hz, s.roller_spacing_amplitude_m_s2, "roller_spacing")):
+                               (roller_hz, roller_amp, "roller_spacing")):
             if amp > 0 and f_hz < 0.45 * fs:
                 harmonics.append((f_hz, amp, _unit(rng.normal(size=len(battery)))))
                 forcing.append((f_hz, src))
@@ -297,13 +380,19 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
         if s.opposite_coupling > 0:
             delay_s = 0.4 * period if s.opposite_delay_s is None else float(s.opposite_delay_s) % period
             opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.transit_scales)
-        t0 = s.first_transit_s
-        while t0 < s.duration_s - 1.0:
+        if s.roller_comb == "pulses":
+            tr_acc = tr_acc + _roller_pulses(params, locs, s, tr_acc.shape[1])
+        tr_acc, tr_rate = s.transit_gain * tr_acc, s.transit_gain * tr_rate
+        t_nominal = s.first_transit_s
+        while t_nominal < s.duration_s - 1.0:
+            # the jitter is drawn from its own stream: a dump without jitter keeps its bytes
+            t0 = t_nominal + (float(np.random.default_rng([s.seed, len(transit_starts)]).normal(scale=s.transit_jitter_s))
+                              if s.transit_jitter_s > 0 else 0.0)
             transit_starts.append(t0)
             _add_at(dyn, gyro, battery, tr_acc, tr_rate, int(round(t0 * fs)) + pad, n_sig)
             if opp is not None:
                 _add_at(dyn, None, battery, opp, None, int(round((t0 + delay_s) * fs)) + pad, n_sig)
-            t0 += period
+            t_nominal += period
 
     if cabin_ids:
         _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig)
@@ -318,6 +407,7 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
 
     phi_deg = math.degrees(params.phi_R)
     cards, ppm, tilts = [], {}, {}
+    errors = dict(s.mounting_errors)
     for p in placements:
         ppm[p.id] = float(rng.uniform(-s.ppm_max, s.ppm_max))
         tilts[p.id] = float(rng.uniform(0.5, s.tilt_max_deg))
@@ -326,9 +416,10 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
         # the logger's n-th sample is taken at true time n / (fs (1 + ppm)); cubic, not linear,
         # interpolation so that the clock walk does not filter the signal
         t_log = np.arange(n_ref) / (fs * (1 + ppm[p.id] * 1e-6))
-        acc_s = body_to_sensor(CubicSpline(t_sig, dyn[p.id], axis=1)(t_log), p.axis_normal, p.axis_along,
+        axis_normal, axis_along = mounted_axes(p.axis_normal, p.axis_along, errors.get(p.id))
+        acc_s = body_to_sensor(CubicSpline(t_sig, dyn[p.id], axis=1)(t_log), axis_normal, axis_along,
                                inclination_deg=incl, **mounting)
-        gyro_s = body_to_sensor(CubicSpline(t_sig, gyro[p.id], axis=1)(t_log), p.axis_normal, p.axis_along,
+        gyro_s = body_to_sensor(CubicSpline(t_sig, gyro[p.id], axis=1)(t_log), axis_normal, axis_along,
                                 add_gravity=False, **mounting)
         temp = 4.0 + 1.5 * np.sin(2 * np.pi * t_log / 3600.0 + p.id) + rng.normal(scale=0.05, size=n_ref)
         cards.append(CardSpec(p.id, acc_s, gyro_s, temp, options={"faults": []}))
@@ -342,7 +433,7 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
                length_m=s.length_m, time_s=s.time_s)
     cabin_modes = _cabin_modes(cabin_ids, pend_hz, susp_hz)
     return SyntheticDumpTruth(path, s, truth_modes, params, cabin_modes, tuple(forcing), tuple(transit_starts),
-                              crossing_s, ppm, tilts, tuple(injected), s.opposite_coupling, delay_s)
+                              crossing_s, ppm, tilts, tuple(injected), s.opposite_coupling, delay_s, errors)
 
 
 def _add_at(dyn: dict, gyro: dict | None, battery: Sequence[SensorPlacement], acc: np.ndarray,
@@ -357,6 +448,42 @@ def _add_at(dyn: dict, gyro: dict | None, battery: Sequence[SensorPlacement], ac
             gyro[p.id][2, i0:i1] += rate[k, : i1 - i0]
 
 
+def mounted_axes(axis_normal: str, axis_along: str, error: str | None) -> tuple[str, str]:
+    """The sensor axes along the body's normal and along directions of a logger mounted with ``error``."""
+    flip = {"+": "-", "-": "+"}
+    if error is None:
+        return axis_normal, axis_along
+    if error == "upside-down":  # 180 degrees about the along axis
+        return flip[axis_normal[0]] + axis_normal[1], axis_along
+    if error == "rotated-180":  # 180 degrees about the normal axis
+        return axis_normal, flip[axis_along[0]] + axis_along[1]
+    raise ValueError(f"unknown mounting error {error!r}; choose from {MOUNTING_ERRORS}")
+
+
+def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings, n: int) -> np.ndarray:
+    """The battery's response (m/s^2) to a short load on each roller as the grip passes under it, sample 0 at entry."""
+    from model.ambient import forced_response
+    from model.kinematics import POINT_NAMES, reference_positions
+
+    sc = s.transit_scales
+    rate_nd = sc.rate_nd
+    ref = reference_positions(params)
+    x_c = {name: float(ref[i][0]) for i, name in enumerate(POINT_NAMES)}
+    width = max(2, int(round(0.010 * s.sample_rate_hz)))
+    pulse = np.sin(np.pi * (np.arange(width) + 0.5) / width)
+    out = np.zeros((len(locations), n))
+    for i in range(1, 9):
+        # the grip enters at the S1 end, L_S1 before P1; P1 is the roller of largest e1 (uphill)
+        dist = params.L_S1 + (x_c["P1"] - x_c[f"P{i}"])
+        k0 = int(round(dist * s.length_m / s.cable_speed_m_s * s.sample_rate_hz))
+        u = np.zeros((1, n))
+        if k0 + width >= n:
+            continue
+        u[0, k0:k0 + width] = s.roller_pulse_nd * pulse
+        out += forced_response(params, list(locations), u, sample_rate=rate_nd, inputs=(f"P{i}",)).accelerations
+    return out * sc.acc_scale
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
@@ -365,8 +492,18 @@ def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
                    battery: Sequence[SensorPlacement]) -> ModeSet:
     if not battery:
         return ModeSet((), (), "truth")
+    if s.mode_source == "table3":
+        names = tuple(p.name for p in battery)
+        paper = tuple(f"S{i:02d}" for i in range(1, 11))
+        if set(names) - set(paper):
+            raise ValueError(f"mode_source='table3' gives shapes at S01..S10 only, not at {sorted(set(names) - set(paper))}")
+        idx = [paper.index(n) for n in names]
+        modes = tuple(Mode(f / s.time_s, z, normalise_shape(np.asarray(phi)[idx]), method=Method.TRUTH,
+                           body=Body.BATTERY, label="Table 3")
+                      for f, z, phi in zip(TABLE3_FREQUENCIES_ND[: s.n_modes], TABLE3_DAMPING, TABLE3_SHAPES))
+        return ModeSet(modes, names, "truth")
     mm = compute_modes(params).to_modeset(sensor_locations(battery), time_scale_s=s.time_s, n_modes=s.n_modes)
-    modes = tuple(replace(m, damping_ratio=TABLE3_DAMPING[i], damping_method="truth", frequency_method="truth")
+    modes = tuple(replace(m, damping_ratio=TABLE3_DAMPING[i], method=Method.TRUTH, found_by=None, body=Body.BATTERY)
                   for i, m in enumerate(mm.modes))
     return ModeSet(modes, mm.points, "truth")
 
@@ -408,9 +545,9 @@ def _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig) 
 
 
 def _cabin_modes(cabin_ids, pend_hz: float, susp_hz: float) -> ModeSet:
-    names = tuple(p.name for p in cabin_ids)
-    return ModeSet((Mode(pend_hz, CABIN_PENDULUM_DAMPING, label="cabin pendulum"),
-                    Mode(susp_hz, SUSPENSION_DAMPING, label="cabin suspension")), (), "truth")
+    return ModeSet((Mode(pend_hz, CABIN_PENDULUM_DAMPING, method=Method.TRUTH, body=Body.CABIN, label="pendulum"),
+                    Mode(susp_hz, SUSPENSION_DAMPING, method=Method.TRUTH, body=Body.CABIN, label="suspension")),
+                   (), "truth")
 
 
 def _inject_faults(cards: list[CardSpec], n: int) -> list[tuple[int, str]]:
