@@ -1,6 +1,17 @@
-"""The report of one ``oma identify`` run: what the paper shows, generated."""
+"""The report of one ``oma identify`` run: what the paper shows, generated.
+
+The first page summarises the result (:func:`add_summary`): the battery modes
+with their damping and their agreement with the model, the card faults, what
+the diagnosis found and the forcing lines; the sections after it give the
+evidence. Every figure built here is shown (none is computed for nothing),
+and each is rendered once for both the HTML and the PDF
+(:meth:`pipelines.report.Report.add_figure`).
+"""
 
 from __future__ import annotations
+
+from collections import Counter
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -21,10 +32,13 @@ from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS, residual_envelo
 from pipelines.identify import IdentifyOutcome
 from pipelines.report import Report
 
-__all__ = ["build_identify_report", "paper_bands_hz", "sensor_positions"]
+__all__ = ["build_identify_report", "add_summary", "summary_items", "diagnosis_findings", "modes_summary_table",
+           "paper_bands_hz", "sensor_positions"]
 
 #: the paper's Fig. 9 bands, nondimensional (f t_c)
 PAPER_BANDS_ND = ((0.0, 0.4), (0.4, 1.4))
+#: mode shapes drawn per figure (three rows fit under the report's tallest figure at their own size)
+MODES_PER_FIGURE = 3
 
 
 def paper_bands_hz(time_scale_s: float, nyquist_hz: float) -> list[tuple[float, float]]:
@@ -53,14 +67,152 @@ def _fmt_pct(x: float) -> float:
     return 100 * x if np.isfinite(x) else np.nan
 
 
-def build_identify_report(outcome: IdentifyOutcome) -> Report:
-    """Assemble the :class:`Report` of one identification."""
+def modes_summary_table(outcome: IdentifyOutcome) -> pd.DataFrame:
+    """One row per battery mode: frequency, damping, and the paired model mode with its error and MAC.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``mode``, ``f [Hz]``, ``damping [%]``, ``model mode``,
+        ``model f [Hz]``, ``model error [%]`` (model against measured) and
+        ``MAC [-]``; the model columns are empty for an unpaired mode.
+    """
+    tc = outcome.time_scale_s
+    paired = {int(r["mode"]): r for _, r in outcome.comparison.iterrows()}
+    rows = []
+    for i, m in enumerate(outcome.battery.modes, start=1):
+        r = paired.get(i)
+        rows.append({
+            "mode": i, "f [Hz]": m.frequency_hz, "damping [%]": _fmt_pct(m.damping_ratio),
+            "model mode": "" if r is None else str(int(r["model_mode"])),
+            "model f [Hz]": np.nan if r is None else float(r["frequency_model_nd"]) / tc,
+            "model error [%]": np.nan if r is None else float(r["frequency_error_pct"]),
+            "MAC [-]": np.nan if r is None else float(r["mac"]),
+        })
+    return pd.DataFrame(rows, columns=["mode", "f [Hz]", "damping [%]", "model mode", "model f [Hz]",
+                                       "model error [%]", "MAC [-]"])
+
+
+def diagnosis_findings(outcome: IdentifyOutcome) -> list[tuple[str, str]]:
+    """What the transit diagnosis (``outcome.discrepancy``) found, as short (title, text) items."""
+    d = outcome.discrepancy
+    if d is None:
+        return [("Transit diagnosis", outcome.discrepancy_note or "Not run.")]
+    out = []
+    own = [e for e in d.events if e.cause == "this transit"]
+    unexplained = d.unexplained
+    base = (f"{d.n_periods} cabin periods of {d.period_s:.2f} s averaged; the model's crossing of this battery "
+            f"leaves {100 * d.residual_model:.1f} % of the average's energy.")
+    if not unexplained:
+        out.append(("Transit response", base + " Nothing the model leaves out repeats with the cabins outside "
+                                               "this battery's crossing."))
+    else:
+        out.append(("Transit response", base + f" {len(unexplained)} event(s) outside the crossing."))
+    for e in unexplained:
+        if e.cause == "frame":
+            text = (f"An event {e.peak_s:.2f} s after each grip entry ({e.snr:.0f} σ) moves the battery as a load "
+                    f"through the hoisting frame does (similarity {e.similarity.get('v_tip', np.nan):.2f}): a cabin "
+                    f"crossing the tower's other battery.")
+            if d.extended is not None:
+                text += (f" Adding that crossing to the model (delay {d.delay_s:.2f} s, coupling {d.coupling:.3g}) "
+                         f"explains {100 * d.gain:.0f} % of the events' residual energy.")
+            out.append(("Other battery, through the frame", text))
+        else:
+            out.append(("Unexplained event", f"{e.peak_s:.2f} s after each grip entry ({e.snr:.0f} σ), most like a "
+                                              f"load on {INPUT_LABELS.get(e.cause.split()[-1], e.cause)}."))
+    if own:
+        e = max(own, key=lambda e: e.snr)
+        out.append(("Within the crossing", f"The residual peaks at {e.peak_m_s2:.2g} m/s² {e.peak_s:.2f} s after the "
+                                           f"grip entry ({e.snr:.0f} σ): the model's own error (its parameters)."))
+    return out
+
+
+def summary_items(outcome: IdentifyOutcome,
+                  findings: Sequence[tuple[str, str]] | None = None) -> list[tuple[str, str]]:
+    """The (title, text) items of the first page: card faults, findings, forcing lines, cabin, record used.
+
+    Parameters
+    ----------
+    outcome : IdentifyOutcome
+    findings : sequence of (title, text), optional
+        What the diagnosis found; :func:`diagnosis_findings` of ``outcome``
+        when None. Pass that list extended to add items.
+    """
+    items = []
+    faults = outcome.faults
+    if faults:
+        kinds = Counter(f.kind for f in faults)
+        cards = sorted({f.sensor for f in faults if f.sensor})
+        items.append(("Card faults", f"{len(faults)} on {len(cards)} card(s) ("
+                      + ", ".join(f"S{s:02d}" for s in cards) + "): "
+                      + ", ".join(f"{k.replace('_', ' ')} {n}" for k, n in sorted(kinds.items()))
+                      + ". The good data around each fault is used."))
+    else:
+        items.append(("Card faults", "None."))
+    items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
+    forcing = outcome.battery.forcing
+    if forcing:
+        items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
+            f"{f.frequency_hz:.2f} Hz {f.source.replace('_', ' ')}"
+            + (f" (order {f.order:g})" if f.order else "") for f in forcing) + "."))
+    else:
+        items.append(("Forcing lines", "None flagged."))
+    cab = outcome.cabin
+    if cab.method == "log-decrement" and cab.decay is not None:
+        items.append(("Cabin", f"Free decay: {cab.decay.frequency_hz:.4f} Hz, damping "
+                               f"{100 * cab.decay.damping_ratio:.2f} %."))
+    elif len(cab.modes):
+        items.append(("Cabin", "; ".join(f"{m.frequency_hz:.4f} Hz, damping {_fmt_pct(m.damping_ratio):.2f} %"
+                                         for m in cab.modes) + f" ({cab.channel})."))
+    else:
+        items.append(("Cabin", cab.note or "No cabin mode identified."))
+    bat = outcome.battery
+    items.append(("Record", f"{100 * bat.used_fraction:.0f} % used: {len(bat.transits)} cabin transit(s) left out, "
+                            f"{bat.n_segments_skipped} Welch segment(s) skipped for missing samples."
+                  + (f" {len(outcome.warnings)} note(s) in the sections below." if outcome.warnings else "")))
+    return items
+
+
+def add_summary(rep: Report, outcome: IdentifyOutcome,
+                findings: Sequence[tuple[str, str]] | None = None) -> None:
+    """The summary section (the first page of the PDF): the modes table and :func:`summary_items`."""
+    rep.add_heading("Summary")
+    modes = modes_summary_table(outcome)
+    if len(modes):
+        err = modes["model error [%]"].to_numpy(float)
+        mac = modes["MAC [-]"].to_numpy(float)
+        paired = np.isfinite(err)
+        text = (f"{len(modes)} battery mode(s) from {modes['f [Hz]'].min():.2f} to {modes['f [Hz]'].max():.2f} Hz, "
+                f"{int(paired.sum())} paired with the model")
+        if paired.any():
+            text += (f": frequency error within {np.max(np.abs(err[paired])):.1f} %, "
+                     f"MAC {np.min(mac[paired]):.2f} or more")
+        rep.add_text(text + ".")
+        rep.add_table(modes, caption="Battery modes and the paired model modes", float_format="{:.4g}")
+    else:
+        rep.add_text("No battery mode was identified.", warning=True)
+    rep.add_items(summary_items(outcome, findings))
+    rep.add_page_break()
+
+
+def build_identify_report(outcome: IdentifyOutcome,
+                          findings: Sequence[tuple[str, str]] | None = None) -> Report:
+    """Assemble the :class:`Report` of one identification.
+
+    Parameters
+    ----------
+    outcome : IdentifyOutcome
+    findings : sequence of (title, text), optional
+        The diagnosis findings of the summary (see :func:`summary_items`).
+    """
     dump = outcome.dump
     acq = dump.manifest.acquisition
     tc = outcome.time_scale_s
     bat = outcome.battery
     rep = Report(f"Modal identification: {acq.name}",
-                 subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}")
+                 subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}",
+                 header=f"{acq.name}: {acq.kind}, {acq.direction}")
+    add_summary(rep, outcome, findings)
 
     # -- acquisition ---------------------------------------------------------------------
     rep.add_heading("Acquisition")
@@ -182,9 +334,13 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
             j = by_mode.get(i)
             model.append(None if j is None else (f"model {j}: {sub[j - 1].frequency_hz:.2f} Hz",
                                                  _align_sign(sub[j - 1].shape, m.shape)))
-        rep.add_figure(plot_mode_shapes(geometry, positions, ident, model),
-                       caption="Mode shapes (normal component) on the battery geometry, identified beside the paired "
-                               "model mode; grey circles rollers, triangles hinges")
+        # a few modes per figure: one figure of every mode would be a page tall and shrink to fit
+        for k in range(0, len(ident), MODES_PER_FIGURE):
+            last = min(k + MODES_PER_FIGURE, len(ident))
+            which = f"mode {k + 1}" if last == k + 1 else f"modes {k + 1}-{last}"
+            rep.add_figure(plot_mode_shapes(geometry, positions, ident[k:last], model[k:last]),
+                           caption=f"Mode shapes, {which} (normal component) on the battery geometry, identified "
+                                   "beside the paired model mode; grey circles rollers, triangles hinges")
 
     _transit_section(rep, outcome)
 

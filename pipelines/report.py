@@ -2,8 +2,36 @@
 
 The HTML file is self-contained (figures are embedded PNG data URIs, the style
 sheet is inline, no script), so it reads offline and can be mailed to a
-client. The PDF is produced by matplotlib alone (:class:`PdfPages`): text and
-tables are typeset on A4 pages, figures get a page each.
+client.
+
+The PDF is the same HTML printed by headless Chromium where a Chromium is
+installed, and typeset by matplotlib otherwise. Why Chromium:
+
+* it is a well-kept engine for paged media: CSS fragmentation
+  (``break-inside: avoid`` keeps a figure with its caption and a short table
+  whole, ``break-after: avoid`` keeps a heading with what follows, ``thead``
+  repeats on every page of a long table, orphans and widows) and the ``@page``
+  margin boxes that carry the running header and "page N of M";
+* one layout for both formats: the print style sheet is the only difference
+  between what the browser shows and what is printed, so the two cannot drift
+  apart, and no second typesetter has to be kept in step with the first;
+* figures are drawn once: each matplotlib figure is rendered to PNG when it is
+  added, and that one PNG is what the HTML embeds and what the PDF prints (the
+  fallback places the same PNG on its pages), so writing both formats costs
+  one rendering per figure.
+
+Alternatives that were not taken: WeasyPrint (a Python dependency with Pango
+underneath, not on every machine, and it would lay the document out a second
+time in an engine the HTML is never viewed with) and LaTeX (a large
+toolchain for a table-and-figure report). Debian's ``chromium`` package is
+what the test suite already uses to check that the HTML renders.
+
+Where no Chromium is installed, :class:`_FlowLayout` typesets the blocks on A4
+pages with matplotlib: the same running header and page numbers, a heading
+never left alone at the bottom of a page, a figure and its caption on one page
+(shrunk by up to a quarter to fill the page it starts on rather than leaving
+the page half empty), short tables whole and long ones split between rows with
+their header repeated.
 """
 
 from __future__ import annotations
@@ -11,11 +39,16 @@ from __future__ import annotations
 import base64
 import html
 import io
-import textwrap
+import os
+import shutil
+import struct
+import subprocess
+import tempfile
+import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Sequence
 
 import matplotlib
 
@@ -26,10 +59,27 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.table import Table  # noqa: E402
 
-__all__ = ["Report"]
+from pipelines.browser_check import find_chromium  # noqa: E402
 
-_A4 = (8.27, 11.69)
+__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf"]
+
+#: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
+PDF_ENGINES = ("auto", "chromium", "matplotlib")
+
+_A4_MM = (210.0, 297.0)
+_A4 = (_A4_MM[0] / 25.4, _A4_MM[1] / 25.4)
+#: page margins (mm): top, right, bottom, left; the running header and footer sit inside them
+_MARGIN_MM = (18.0, 15.0, 17.0, 15.0)
+#: a table with at most this many rows is kept on one page (at most about half a page: moved whole to the
+#: next page, it leaves the page before it more than a third full)
+_KEEP_TABLE_ROWS = 30
+#: a figure is printed at most this tall (mm), 4/7 of the page's body: a page that ends early because
+#: the next figure does not fit on it is still more than a third full
+_MAX_FIGURE_MM = 150.0
 
 _CSS = """
 body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; max-width: 62em; margin: 2em auto;
@@ -37,6 +87,7 @@ body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; max-width: 62em
 h1 { border-bottom: 2px solid #333; padding-bottom: .2em; }
 h2 { border-bottom: 1px solid #999; margin-top: 2em; }
 table { border-collapse: collapse; margin: 1em 0; font-size: 90%; }
+caption { text-align: left; font-weight: bold; font-size: 95%; padding-bottom: .3em; }
 th, td { border: 1px solid #999; padding: .25em .6em; text-align: right; }
 th { background: #e8e8e8; }
 td.text, th.text { text-align: left; }
@@ -45,12 +96,55 @@ figure img { max-width: 100%; border: 1px solid #ccc; }
 figcaption { font-size: 90%; color: #333; }
 .meta { color: #555; font-size: 90%; }
 .warning { background: #f3f3f3; border-left: 4px solid #333; padding: .5em 1em; }
+dl.items { margin: 1em 0; }
+dl.items dt { font-weight: bold; margin-top: .6em; }
+dl.items dd { margin: .15em 0 0 1.5em; }
+"""
+
+# Paged media: what Chromium prints. The margin boxes carry the running header
+# and the page numbers; the fragmentation properties keep things together.
+_PRINT_CSS = """
+@page {
+  size: A4;
+  margin: %(mt)smm %(mr)smm %(mb)smm %(ml)smm;
+  @top-left { content: %(header)s; font: 7.5pt "DejaVu Sans", sans-serif; color: #444;
+              vertical-align: bottom; padding-bottom: 2.5mm; }
+  @top-right { content: %(title)s; font: 7.5pt "DejaVu Sans", sans-serif; color: #444;
+               vertical-align: bottom; padding-bottom: 2.5mm; }
+  @bottom-left { content: %(footer)s; font: 7.5pt "DejaVu Sans", sans-serif; color: #444;
+                 vertical-align: top; padding-top: 2.5mm; }
+  @bottom-right { content: "page " counter(page) " of " counter(pages); font: 7.5pt "DejaVu Sans", sans-serif;
+                  color: #444; vertical-align: top; padding-top: 2.5mm; }
+}
+@media print {
+  html { font-size: 9pt; }
+  body { max-width: none; margin: 0; padding: 0; line-height: 1.3; }
+  h1 { font-size: 16pt; margin: 0 0 .3em; }
+  h2 { font-size: 12.5pt; margin: 1.1em 0 .45em; break-after: avoid; }
+  h3, h4 { font-size: 10.5pt; margin: .9em 0 .35em; break-after: avoid; }
+  section:first-of-type > h2 { margin-top: .4em; }
+  p { margin: .35em 0; orphans: 3; widows: 3; }
+  .warning { padding: .3em .8em; }
+  figure { margin: .7em 0; break-inside: avoid; }
+  figure img { border: none; max-height: %(maxfig)smm; display: block; margin: 0 auto; }
+  figcaption { break-before: avoid; }
+  table { font-size: 7.5pt; margin: .6em 0; }
+  table.keep { break-inside: avoid; }
+  caption { break-after: avoid; }
+  thead { display: table-header-group; }
+  tr { break-inside: avoid; }
+  th, td { padding: .15em .45em; }
+  td { overflow-wrap: break-word; }
+  dl.items dt { break-after: avoid; }
+  dl.items dd { orphans: 2; widows: 2; }
+  .page-break { break-after: page; }
+}
 """
 
 
 @dataclass
 class _Block:
-    kind: Literal["heading", "text", "table", "figure"]
+    kind: Literal["heading", "text", "table", "figure", "items", "page_break"]
     title: str = ""
     text: str = ""
     table: pd.DataFrame | None = None
@@ -58,6 +152,8 @@ class _Block:
     figure: Figure | None = None
     level: int = 2
     css_class: str = ""
+    size_in: tuple[float, float] = (0.0, 0.0)
+    items: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass
@@ -67,9 +163,12 @@ class Report:
     Parameters
     ----------
     title : str
-        Report title (first heading, PDF title page).
+        Report title (first heading; running header of the PDF, right).
     subtitle : str
         One line under the title (e.g. the acquisition name).
+    header : str
+        Running header of the PDF, left (e.g. the acquisition name); the
+        subtitle, else the title, when empty.
 
     Examples
     --------
@@ -84,6 +183,19 @@ class Report:
     subtitle: str = ""
     blocks: list[_Block] = field(default_factory=list)
     created: datetime = field(default_factory=lambda: datetime.now(timezone.utc))
+    header: str = ""
+    #: which engine wrote the last PDF (``"chromium"`` or ``"matplotlib"``), empty before
+    pdf_engine: str = ""
+
+    @property
+    def running_header(self) -> str:
+        """The text at the top left of every PDF page."""
+        return self.header or self.subtitle or self.title
+
+    @property
+    def sections(self) -> list[str]:
+        """Titles of the level-2 headings, in order (the sections of the report)."""
+        return [b.title for b in self.blocks if b.kind == "heading" and b.level <= 2]
 
     def add_heading(self, title: str, level: int = 2) -> None:
         """Start a section (``level`` 2) or subsection (3)."""
@@ -102,29 +214,52 @@ class Report:
         self.blocks.append(_Block("table", title=caption, table=formatted.astype(str)))
 
     def add_figure(self, fig: Figure, caption: str = "", dpi: int = 110) -> None:
-        """Add a matplotlib figure; it is rendered to PNG at once and closed after saving."""
+        """Add a matplotlib figure, rendered to PNG at once (the one rendering both formats use).
+
+        The figure stays open until :meth:`close_figures`; it is not drawn again.
+        """
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-        self.blocks.append(_Block("figure", title=caption, png=buf.getvalue(), figure=fig))
+        png = buf.getvalue()
+        w_px, h_px = _png_size(png)
+        self.blocks.append(_Block("figure", title=caption, png=png, figure=fig,
+                                  size_in=(w_px / dpi, h_px / dpi)))
+
+    def add_items(self, items: Sequence[tuple[str, str]]) -> None:
+        """Add a list of (title, text) items, e.g. the findings of a summary."""
+        self.blocks.append(_Block("items", items=tuple((str(t), str(x)) for t, x in items)))
+
+    def add_page_break(self) -> None:
+        """End the PDF page here (no effect on screen)."""
+        self.blocks.append(_Block("page_break"))
 
     # -- HTML ---------------------------------------------------------------------------------
 
     def to_html(self) -> str:
-        """The whole report as one self-contained HTML document."""
+        """The whole report as one self-contained HTML document (with its print style sheet)."""
+        print_css = _PRINT_CSS % {
+            "mt": _MARGIN_MM[0], "mr": _MARGIN_MM[1], "mb": _MARGIN_MM[2], "ml": _MARGIN_MM[3],
+            "header": _css_string(self.running_header), "title": _css_string(self.title),
+            "footer": _css_string(self._footer()), "maxfig": _MAX_FIGURE_MM,
+        }
         parts = [
             "<!DOCTYPE html>",
             '<html lang="en"><head><meta charset="utf-8">',
             f"<title>{html.escape(self.title)}</title>",
-            f"<style>{_CSS}</style></head><body>",
-            f"<h1>{html.escape(self.title)}</h1>",
+            f"<style>{_CSS}{print_css}</style></head><body>",
+            f'<header><h1>{html.escape(self.title)}</h1>',
         ]
         if self.subtitle:
             parts.append(f'<p class="meta">{html.escape(self.subtitle)}</p>')
-        parts.append(f'<p class="meta">Generated {self.created:%Y-%m-%d %H:%M} UTC by ropeway-oma.</p>')
+        parts.append(f'<p class="meta">Generated {self.created:%Y-%m-%d %H:%M} UTC by ropeway-oma.</p></header>')
         n_fig = n_tab = 0
+        in_section = False
         for b in self.blocks:
             if b.kind == "heading":
                 lvl = min(max(b.level, 2), 4)
+                if lvl == 2:
+                    parts.append(("</section>" if in_section else "") + "<section>")
+                    in_section = True
                 parts.append(f"<h{lvl}>{html.escape(b.title)}</h{lvl}>")
             elif b.kind == "text":
                 cls = f' class="{b.css_class}"' if b.css_class else ""
@@ -132,15 +267,25 @@ class Report:
                     parts.append(f"<p{cls}>{html.escape(para)}</p>")
             elif b.kind == "table":
                 n_tab += 1
-                parts.append(_html_table(b.table, f"Table {n_tab}. {b.title}" if b.title else ""))
+                parts.append(_html_table(b.table, f"Table {n_tab}. {b.title}" if b.title else "",
+                                         keep=len(b.table) <= _KEEP_TABLE_ROWS))
             elif b.kind == "figure":
                 n_fig += 1
                 data = base64.b64encode(b.png).decode("ascii")
                 cap = html.escape(f"Figure {n_fig}. {b.title}" if b.title else f"Figure {n_fig}")
+                # the figure's own size (inches) caps it, so its lettering keeps the size it was drawn at
                 parts.append(
-                    f'<figure><img src="data:image/png;base64,{data}" alt="{cap}">'
+                    f'<figure><img src="data:image/png;base64,{data}" alt="{cap}" '
+                    f'style="max-width: min(100%, {b.size_in[0]:.2f}in)">'
                     f"<figcaption>{cap}</figcaption></figure>"
                 )
+            elif b.kind == "items":
+                parts.append('<dl class="items">' + "".join(
+                    f"<dt>{html.escape(t)}</dt><dd>{html.escape(x)}</dd>" for t, x in b.items) + "</dl>")
+            elif b.kind == "page_break":
+                parts.append('<div class="page-break"></div>')
+        if in_section:
+            parts.append("</section>")
         parts.append("</body></html>")
         return "\n".join(parts)
 
@@ -152,38 +297,49 @@ class Report:
 
     # -- PDF ----------------------------------------------------------------------------------
 
-    def save_pdf(self, path: str | Path) -> Path:
-        """Write the report as a PDF (text and tables typeset, one page per figure)."""
+    def save_pdf(self, path: str | Path, *, engine: str = "auto", timeout_s: float = 120.0) -> Path:
+        """Write the report as an A4 PDF and return the path.
+
+        Parameters
+        ----------
+        path : str or Path
+        engine : {"auto", "chromium", "matplotlib"}
+            ``"chromium"`` prints :meth:`to_html` with headless Chromium;
+            ``"matplotlib"`` typesets the blocks with matplotlib; ``"auto"``
+            takes Chromium when one is installed, and falls back to matplotlib
+            (with a warning) if the print fails. :attr:`pdf_engine` says which
+            one wrote the file.
+        timeout_s : float
+            Longest wait for Chromium (s).
+
+        Raises
+        ------
+        ValueError
+            On an unknown ``engine``.
+        FileNotFoundError
+            With ``engine="chromium"`` and no Chromium installed.
+        RuntimeError
+            With ``engine="chromium"`` when the print fails.
+        """
+        if engine not in PDF_ENGINES:
+            raise ValueError(f"save_pdf: engine {engine!r} is not one of {PDF_ENGINES}")
         path = Path(path)
-        with PdfPages(path, metadata={"Title": self.title, "Creator": "ropeway-oma"}) as pdf:
-            page = _PdfPage(pdf)
-            page.write(self.title, size=18, weight="bold")
-            if self.subtitle:
-                page.write(self.subtitle, size=11)
-            page.write(f"Generated {self.created:%Y-%m-%d %H:%M} UTC by ropeway-oma.", size=9)
-            page.skip(0.2)
-            n_fig = n_tab = 0
-            for b in self.blocks:
-                if b.kind == "heading":
-                    page.skip(0.15)
-                    page.write(b.title, size=14 if b.level <= 2 else 12, weight="bold")
-                elif b.kind == "text":
-                    for para in b.text.split("\n\n"):
-                        page.write(para, size=10, wrap=95)
-                elif b.kind == "table":
-                    n_tab += 1
-                    page.table(b.table, f"Table {n_tab}. {b.title}" if b.title else "")
-                elif b.kind == "figure":
-                    n_fig += 1
-                    page.flush()
-                    fig = b.figure
-                    if fig is not None:
-                        if b.title:
-                            # below the axes: bbox_inches="tight" grows the page to include it
-                            fig.text(0.5, -0.02, textwrap.fill(f"Figure {n_fig}. {b.title}", 100),
-                                     ha="center", va="top", fontsize=8)
-                        pdf.savefig(fig, bbox_inches="tight")
-            page.flush()
+        if engine in ("auto", "chromium"):
+            exe = find_chromium()
+            if exe is None and engine == "chromium":
+                raise FileNotFoundError("save_pdf: no chromium executable on PATH (Debian package 'chromium')")
+            if exe is not None:
+                try:
+                    print_html_to_pdf(self.to_html(), path, chromium=exe, timeout_s=timeout_s)
+                    self.pdf_engine = "chromium"
+                    return path
+                except (RuntimeError, subprocess.TimeoutExpired, OSError) as exc:
+                    if engine == "chromium":
+                        raise RuntimeError(f"save_pdf: chromium could not print {path}: {exc}") from exc
+                    warnings.warn(f"chromium could not print {path} ({exc}); typeset with matplotlib instead",
+                                  stacklevel=2)
+        _FlowLayout(self).save(path)
+        self.pdf_engine = "matplotlib"
         return path
 
     def close_figures(self) -> None:
@@ -192,111 +348,462 @@ class Report:
             if b.figure is not None:
                 plt.close(b.figure)
 
+    def _footer(self) -> str:
+        return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
 
-def _html_table(frame: pd.DataFrame, caption: str) -> str:
-    def cls(v: str) -> str:
-        try:
-            float(v)
-            return ""
-        except ValueError:
-            return ' class="text"'
 
-    rows = ["<table>"]
+def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None = None,
+                      timeout_s: float = 120.0) -> Path:
+    """Print an HTML document to ``path`` with headless Chromium (page size and margins from its CSS).
+
+    Chromium's own header and footer (date, file URL) are switched off: the
+    document's ``@page`` margin boxes carry its own.
+
+    Raises
+    ------
+    FileNotFoundError
+        If no Chromium is installed.
+    RuntimeError
+        If Chromium wrote no PDF.
+    """
+    exe = chromium or find_chromium()
+    if exe is None:
+        raise FileNotFoundError("no chromium executable on PATH (Debian package 'chromium')")
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="oma-print-") as tmp:
+        page = Path(tmp) / "report.html"
+        page.write_text(document, encoding="utf-8")
+        out = Path(tmp) / "report.pdf"
+        cmd = [
+            exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--disable-extensions", "--no-first-run",
+            "--mute-audio", f"--user-data-dir={Path(tmp) / 'profile'}",
+            # the first is today's name, the second the name before Chromium 120 (unknown flags are ignored)
+            "--no-pdf-header-footer", "--print-to-pdf-no-header",
+            f"--print-to-pdf={out}", page.as_uri(),
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
+                              env={**os.environ, "LANG": os.environ.get("LANG", "C.UTF-8")})
+        if not out.exists() or out.stat().st_size == 0 or out.read_bytes()[:5] != b"%PDF-":
+            tail = " | ".join(proc.stderr.strip().splitlines()[-3:])
+            raise RuntimeError(f"chromium wrote no PDF (exit {proc.returncode}): {tail}")
+        shutil.move(str(out), path)
+    return path
+
+
+def _css_string(text: str) -> str:
+    """``text`` as a CSS string literal that is also safe inside a ``<style>`` element."""
+    out = []
+    for ch in text:
+        if ch in "\\\"<>&" or ord(ch) < 32:
+            out.append(f"\\{ord(ch):x} ")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _png_size(png: bytes) -> tuple[int, int]:
+    """(width, height) in pixels from a PNG's IHDR chunk."""
+    if png[:8] != b"\x89PNG\r\n\x1a\n":
+        raise ValueError("not a PNG image")
+    return struct.unpack(">II", png[16:24])
+
+
+def _is_number(v: str) -> bool:
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return False
+
+
+def _html_table(frame: pd.DataFrame, caption: str, *, keep: bool = True) -> str:
+    rows = ['<table class="keep">' if keep else "<table>"]
     if caption:
         rows.append(f"<caption>{html.escape(caption)}</caption>")
-    rows.append("<thead><tr>" + "".join(f"<th>{html.escape(str(c))}</th>" for c in frame.columns) + "</tr></thead>")
+    # a column is text (left-aligned, its header too) unless every cell is a number or empty
+    text_col = [not all(_is_number(str(v)) or not str(v).strip() for v in frame.iloc[:, k])
+                for k in range(frame.shape[1])]
+    heads = (('<th class="text">' if t else "<th>") + html.escape(str(c)) + "</th>"
+             for c, t in zip(frame.columns, text_col))
+    rows.append("<thead><tr>" + "".join(heads) + "</tr></thead>")
     rows.append("<tbody>")
-    for _, r in frame.iterrows():
-        rows.append("<tr>" + "".join(f"<td{cls(str(v))}>{html.escape(str(v))}</td>" for v in r.values) + "</tr>")
+    for r in frame.itertuples(index=False):
+        cells = (("<td>" if _is_number(str(v)) else '<td class="text">') + html.escape(str(v)) + "</td>" for v in r)
+        rows.append("<tr>" + "".join(cells) + "</tr>")
     rows.append("</tbody></table>")
     return "\n".join(rows)
 
 
-class _PdfPage:
-    """Flowing text on A4 pages of a :class:`PdfPages`, in inches from the top."""
+# -- the matplotlib fallback ------------------------------------------------------------------
 
-    _top = 0.8
-    _bottom = 0.8
-    _left = 0.8
 
-    def __init__(self, pdf: PdfPages) -> None:
-        self.pdf = pdf
-        self.fig: Figure | None = None
-        self.y = self._top
+class _Metrics:
+    """Advance widths of DejaVu Sans, the fallback's font, to wrap text and size table columns (inches)."""
 
-    def _ensure(self, height: float) -> None:
-        if self.fig is None or self.y + height > _A4[1] - self._bottom:
-            self.flush()
-            self.fig = plt.figure(figsize=_A4)
-            self.y = self._top
+    def __init__(self) -> None:
+        from matplotlib.font_manager import FontProperties, findfont, get_font
 
-    def skip(self, inches: float) -> None:
-        self.y += inches
+        self._fonts = {}
+        for bold in (False, True):
+            font = get_font(findfont(FontProperties(family="DejaVu Sans", weight="bold" if bold else "normal")))
+            font.set_size(100, 72)
+            self._fonts[bold] = font
+        self._em: dict[tuple[str, bool], float] = {}
 
-    def write(self, text: str, size: float = 10, weight: str = "normal", wrap: int | None = None) -> None:
-        lines = textwrap.wrap(text, wrap) if wrap else [text]
-        for line in lines or [""]:
-            h = size / 72 * 1.45
-            self._ensure(h)
-            self.fig.text(self._left / _A4[0], 1 - (self.y + h * 0.8) / _A4[1], line,
-                          fontsize=size, weight=weight, family="DejaVu Sans")
-            self.y += h
-        self.y += 0.06
+    def _advance(self, ch: str, bold: bool) -> float:
+        key = (ch, bold)
+        if key not in self._em:
+            # linearHoriAdvance: unhinted advance in 1/65536 pixel, at 100 px per em
+            self._em[key] = self._fonts[bold].load_char(ord(ch)).linearHoriAdvance / 65536 / 100
+        return self._em[key]
 
-    def table(self, frame: pd.DataFrame, caption: str) -> None:
-        if caption:
-            self.write(caption, size=9, weight="bold", wrap=100)
-        n_cols = max(len(frame.columns), 1)
-        font = 8 if n_cols <= 7 else max(5.5, 8 - (n_cols - 7) * 0.5)
-        width = _A4[0] - 2 * self._left
-        # column widths follow the longest text (wrapped at a cap), so long messages do not overlap
-        cap = 38
-        texts = [[str(c) for c in frame.columns]] + [[str(v) for v in row] for row in frame.values.tolist()]
-        lens = np.array([[min(len(t), cap) for t in row] for row in texts], float)
-        col_w = np.maximum(lens.max(axis=0), 3.0) + 2.0
-        col_w = col_w / col_w.sum()
-        wrap_at = np.maximum((col_w * width * 72 / (font * 0.6)).astype(int), 4)
-        wrapped = [[textwrap.fill(t, int(w)) for t, w in zip(row, wrap_at)] for row in texts]
-        lines = [max(cell.count("\n") + 1 for cell in row) for row in wrapped]
-        line_h = font / 72 * 1.5
-        header, body, body_lines = wrapped[0], wrapped[1:], lines[1:]
-        start = 0
-        while start < max(len(body), 1):
-            avail = _A4[1] - self._bottom - max(self.y, self._top) - (lines[0] + 0.6) * line_h
-            if self.fig is None or avail < 3 * line_h:
-                self.flush()
-                self._ensure(0)
-                avail = _A4[1] - self._bottom - self._top - (lines[0] + 0.6) * line_h
-            stop, used = start, 0.0
-            while stop < len(body) and used + (body_lines[stop] + 0.6) * line_h <= avail:
-                used += (body_lines[stop] + 0.6) * line_h
+    def width(self, text: str, size: float, bold: bool = False) -> float:
+        """Width of one line of ``text`` at ``size`` points, in inches."""
+        return sum(self._advance(ch, bold) for ch in text) * size / 72
+
+    def wrap(self, text: str, size: float, width: float, bold: bool = False) -> list[str]:
+        """``text`` broken into lines at most ``width`` inches long (between words; inside a word too long)."""
+        lines: list[str] = []
+        for para in text.split("\n"):
+            line = ""
+            for word in para.split():
+                trial = f"{line} {word}" if line else word
+                if self.width(trial, size, bold) <= width:
+                    line = trial
+                    continue
+                if line:
+                    lines.append(line)
+                line = word
+                while self.width(line, size, bold) > width and len(line) > 1:
+                    cut = len(line) - 1
+                    while cut > 1 and self.width(line[:cut], size, bold) > width:
+                        cut -= 1
+                    lines.append(line[:cut])
+                    line = line[cut:]
+            lines.append(line)
+        return lines or [""]
+
+
+_METRICS: _Metrics | None = None
+
+
+def _metrics() -> _Metrics:
+    global _METRICS
+    if _METRICS is None:
+        _METRICS = _Metrics()
+    return _METRICS
+
+
+@dataclass
+class _Piece:
+    """Something placed on a page: ``draw(fig, top_in, height_in)`` is called when the page is drawn."""
+
+    height: float
+    kind: str
+    payload: object = None
+
+
+class _FlowLayout:
+    """The report's blocks flowed onto A4 pages with matplotlib (lengths in inches from the page top).
+
+    Pagination runs first, so the number of pages is known for "page N of M"
+    when the pages are drawn.
+    """
+
+    _font = "DejaVu Sans"
+
+    def __init__(self, report: Report) -> None:
+        self.report = report
+        self.top = _MARGIN_MM[0] / 25.4
+        self.bottom = _A4[1] - _MARGIN_MM[2] / 25.4
+        self.left = _MARGIN_MM[3] / 25.4
+        self.width = _A4[0] - (_MARGIN_MM[1] + _MARGIN_MM[3]) / 25.4
+        self.body = self.bottom - self.top
+        self.pages: list[list[tuple[float, _Piece]]] = [[]]
+        self.y = self.top
+
+    # -- measuring ------------------------------------------------------------------------
+
+    def _wrap(self, text: str, size: float, width: float | None = None, bold: bool = False) -> list[str]:
+        return _metrics().wrap(text, size, width or self.width, bold)
+
+    @staticmethod
+    def _line(size: float) -> float:
+        return size / 72 * 1.4
+
+    def _text_pieces(self, text: str, size: float, weight: str = "normal", gap: float = 0.06,
+                     indent: float = 0.0, boxed: bool = False) -> list[_Piece]:
+        lines = self._wrap(text, size, self.width - indent - (0.2 if boxed else 0.0), weight == "bold")
+        h = self._line(size)
+        pieces = [_Piece(h, "line", (ln, size, weight, indent, boxed)) for ln in lines]
+        pieces[-1].height += gap
+        return pieces
+
+    # -- pagination -----------------------------------------------------------------------
+
+    def _room(self) -> float:
+        return self.bottom - self.y
+
+    def _new_page(self) -> None:
+        if self.pages[-1]:
+            self.pages.append([])
+        self.y = self.top
+
+    def _put(self, piece: _Piece) -> None:
+        self.pages[-1].append((self.y, piece))
+        self.y += piece.height
+
+    def _put_lines(self, pieces: list[_Piece], keep: int = 2) -> None:
+        """Lines of a paragraph, broken between pages leaving at least ``keep`` lines on each side."""
+        i = 0
+        while i < len(pieces):
+            fit = 0
+            room = self._room()
+            while i + fit < len(pieces) and pieces[i + fit].height <= room + 1e-9:
+                room -= pieces[i + fit].height
+                fit += 1
+            left = len(pieces) - i - fit
+            if fit < len(pieces) - i:
+                if left < keep:
+                    fit -= keep - left
+                if fit < keep:
+                    fit = 0
+            if fit <= 0:
+                if not self.pages[-1] or self.y == self.top:
+                    fit = 1  # taller than a page: place it anyway
+                else:
+                    self._new_page()
+                    continue
+            for p in pieces[i:i + fit]:
+                self._put(p)
+            i += fit
+            if i < len(pieces):
+                self._new_page()
+
+    def _min_start(self, block: _Block | None) -> float:
+        """Height of the smallest start of ``block`` that may follow a heading on the same page."""
+        if block is None:
+            return 0.0
+        if block.kind == "text":
+            return 2 * self._line(9.5)
+        if block.kind == "table":
+            t = _TableLayout(block.table, self.width)
+            n = len(t.rows) if len(block.table) <= _KEEP_TABLE_ROWS else min(3, len(t.rows))
+            return self._line(8.5) * 1.2 + t.header_h + sum(t.heights[:n])
+        if block.kind == "figure":
+            return self._figure_size(block, self.body)[1] * 0.75
+        if block.kind == "items":
+            return 3 * self._line(9.5)
+        return 0.0
+
+    def _figure_size(self, block: _Block, room: float) -> tuple[float, float, float]:
+        """(width, image height, caption height) of a figure at its own size, within the column and page."""
+        w, h = block.size_in
+        scale = min(1.0, self.width / w, (_MAX_FIGURE_MM / 25.4) / h)
+        cap = len(self._wrap(block.title, 8)) * self._line(8) + 0.12
+        return w * scale, h * scale, cap
+
+    def paginate(self) -> None:
+        blocks = self.report.blocks
+        rep = self.report
+        self._put_lines(self._text_pieces(rep.title, 16, "bold", gap=0.05))
+        if rep.subtitle:
+            self._put_lines(self._text_pieces(rep.subtitle, 9.5))
+        self._put_lines(self._text_pieces(f"Generated {rep.created:%Y-%m-%d %H:%M} UTC by ropeway-oma.", 8.5))
+        self._put(_Piece(0.08, "rule"))
+        self.y += 0.1
+        n_fig = n_tab = 0
+        for k, b in enumerate(blocks):
+            nxt = blocks[k + 1] if k + 1 < len(blocks) else None
+            if b.kind == "heading":
+                size = 12.5 if b.level <= 2 else 10.5
+                above = 0.18 if b.level <= 2 else 0.1
+                pieces = self._text_pieces(b.title, size, "bold", gap=0.06)
+                need = above + sum(p.height for p in pieces) + self._min_start(nxt)
+                if need > self._room() and self.y > self.top:
+                    self._new_page()
+                if self.y > self.top:
+                    self.y += above
+                for p in pieces:
+                    self._put(p)
+            elif b.kind == "text":
+                for para in b.text.split("\n\n"):
+                    boxed = b.css_class == "warning"
+                    self._put_lines(self._text_pieces(para, 9.5, gap=0.09 if boxed else 0.06, boxed=boxed))
+            elif b.kind == "items":
+                for title, text in b.items:
+                    head = self._text_pieces(title, 9.5, "bold", gap=0.0)
+                    body = self._text_pieces(text, 9.5, gap=0.07, indent=0.25)
+                    self._put_lines(head + body, keep=len(head) + min(2, len(body)))
+            elif b.kind == "table":
+                n_tab += 1
+                self._put_table(b, f"Table {n_tab}. {b.title}" if b.title else "")
+            elif b.kind == "figure":
+                n_fig += 1
+                self._put_figure(b, f"Figure {n_fig}. {b.title}" if b.title else f"Figure {n_fig}")
+            elif b.kind == "page_break":
+                self._new_page()
+
+    def _put_figure(self, b: _Block, caption: str) -> None:
+        w, h, cap = self._figure_size(b, self.body)
+        room = self._room() - cap - 0.1
+        if h > room:
+            # shrink by up to a quarter to fill this page rather than leave it half empty
+            if room >= 0.75 * h and self.y > self.top:
+                w, h = w * room / h, room
+            elif self.y > self.top:
+                self._new_page()
+        self._put(_Piece(h + 0.05, "image", (b.png, w)))
+        self._put_lines([_Piece(self._line(8), "line", (ln, 8, "normal", 0.0, False))
+                         for ln in self._wrap(caption, 8)], keep=99)
+        self.y += 0.15
+
+    def _put_table(self, b: _Block, caption: str) -> None:
+        t = _TableLayout(b.table, self.width)
+        cap_lines = self._wrap(caption, 8.5, bold=True) if caption else []
+        cap_h = len(cap_lines) * self._line(8.5) + (0.04 if caption else 0.0)
+        total = cap_h + t.header_h + sum(t.heights)
+        keep = len(b.table) <= _KEEP_TABLE_ROWS
+        if (keep and total > self._room() and total <= self.body) or \
+                (cap_h + t.header_h + sum(t.heights[:3]) > self._room()):
+            self._new_page()
+        start, first = 0, True
+        while True:
+            room = self._room() - (cap_h if first else self._line(8.5)) - t.header_h
+            stop = start
+            while stop < len(t.rows) and t.heights[stop] <= room + 1e-9:
+                room -= t.heights[stop]
                 stop += 1
-            stop = max(stop, start + 1) if body else 0
-            part_lines = [lines[0]] + body_lines[start:stop]
-            heights = [(n + 0.6) * line_h for n in part_lines]
-            height = float(sum(heights))
-            self._ensure(height + 0.1)
-            ax = self.fig.add_axes([self._left / _A4[0], 1 - (self.y + height) / _A4[1],
-                                    width / _A4[0], height / _A4[1]])
-            ax.axis("off")
-            cells = body[start:stop]
-            if cells:
-                tab = ax.table(cellText=cells, colLabels=header, loc="upper left", cellLoc="right",
-                               colWidths=list(col_w), bbox=[0, 0, 1, 1])
-                tab.auto_set_font_size(False)
-                tab.set_fontsize(font)
-                for (r, c), cell in tab.get_celld().items():
-                    cell.set_linewidth(0.4)
-                    cell.set_height(heights[r] / height)
-                    if r == 0:
-                        cell.set_facecolor("#e8e8e8")
-            self.y += height + 0.15
+            stop = max(stop, start + 1) if t.rows else 0
+            if first and caption:
+                for ln in cap_lines:
+                    self._put(_Piece(self._line(8.5), "line", (ln, 8.5, "bold", 0.0, False)))
+                self.y += 0.04
+            elif not first:
+                self._put(_Piece(self._line(8.5), "line", (f"{caption or 'Table'} (continued)", 8.5, "bold",
+                                                           0.0, False)))
+            self._put(_Piece(t.header_h + sum(t.heights[start:stop]), "table", (t, start, stop)))
+            first = False
             start = stop
-            if not body:
+            if start >= len(t.rows):
                 break
+            self._new_page()
+        self.y += 0.14
 
-    def flush(self) -> None:
-        if self.fig is not None:
-            self.pdf.savefig(self.fig)
-            plt.close(self.fig)
-            self.fig = None
+    # -- drawing --------------------------------------------------------------------------
+
+    def save(self, path: Path) -> None:
+        self.paginate()
+        n = len(self.pages)
+        rep = self.report
+        with matplotlib.rc_context({"pdf.fonttype": 42}), \
+                PdfPages(path, metadata={"Title": rep.title, "Creator": "ropeway-oma"}) as pdf:
+            for i, page in enumerate(self.pages, start=1):
+                fig = plt.figure(figsize=_A4)
+                try:
+                    self._draw_frame(fig, i, n)
+                    for top, piece in page:
+                        self._draw(fig, top, piece)
+                    pdf.savefig(fig)
+                finally:
+                    plt.close(fig)
+
+    def _xy(self, x_in: float, y_in: float) -> tuple[float, float]:
+        return x_in / _A4[0], 1 - y_in / _A4[1]
+
+    def _draw_frame(self, fig: Figure, page: int, n_pages: int) -> None:
+        rep = self.report
+        style = dict(fontsize=7.5, color="0.27", family=self._font)
+        y_head = self.top - 0.12
+        fig.text(*self._xy(self.left, y_head), rep.running_header, ha="left", va="bottom", **style)
+        fig.text(*self._xy(self.left + self.width, y_head), rep.title, ha="right", va="bottom", **style)
+        y_foot = self.bottom + 0.12
+        fig.text(*self._xy(self.left, y_foot), rep._footer(), ha="left", va="top", **style)
+        fig.text(*self._xy(self.left + self.width, y_foot), f"page {page} of {n_pages}", ha="right", va="top",
+                 **style)
+
+    def _draw(self, fig: Figure, top: float, piece: _Piece) -> None:
+        if piece.kind == "line":
+            text, size, weight, indent, boxed = piece.payload[:5]
+            x = self.left + indent + (0.1 if boxed else 0.0)
+            if boxed:
+                fig.patches.append(Rectangle(
+                    self._xy(self.left, top + piece.height), 0.04 / _A4[0], piece.height / _A4[1],
+                    transform=fig.transFigure, color="0.2"))
+            fig.text(*self._xy(x, top + self._line(size) * 0.78), text, fontsize=size, weight=weight,
+                     family=self._font)
+        elif piece.kind == "rule":
+            fig.add_artist(Line2D([self.left / _A4[0], (self.left + self.width) / _A4[0]],
+                                                   [1 - (top + 0.04) / _A4[1]] * 2, color="0.2", lw=1.2))
+        elif piece.kind == "image":
+            png, w = piece.payload
+            h = piece.height - 0.05
+            x0 = self.left + (self.width - w) / 2
+            ax = fig.add_axes([x0 / _A4[0], 1 - (top + h) / _A4[1], w / _A4[0], h / _A4[1]])
+            ax.axis("off")
+            # the PNG the HTML embeds, placed as it is (interpolation "none": no resampling)
+            ax.imshow(plt.imread(io.BytesIO(png), format="png"), interpolation="none", aspect="auto")
+        elif piece.kind == "table":
+            t, start, stop = piece.payload
+            t.draw(fig, self.left, top, start, stop)
+
+
+class _TableLayout:
+    """Column widths and wrapped cells of a table, drawn a range of rows at a time (lengths in inches)."""
+
+    _pad = 0.045  # cell padding left and right
+    _widest = 2.4  # a column is wrapped beyond this width unless the page has room
+
+    def __init__(self, frame: pd.DataFrame, width: float) -> None:
+        n_cols = max(len(frame.columns), 1)
+        self.font = 7.5 if n_cols <= 8 else max(5.5, 7.5 - (n_cols - 8) * 0.4)
+        m = _metrics()
+        texts = [[str(c) for c in frame.columns]] + [[str(v) for v in row] for row in frame.values.tolist()]
+        need = np.array([max(m.width(row[c], self.font, bold=(r == 0)) for r, row in enumerate(texts))
+                         for c in range(n_cols)]) if frame.shape[1] else np.ones(1)
+        need = np.minimum(need, self._widest) + 2 * self._pad
+        if need.sum() > width:
+            # the widest columns give way first, down to the width of the others
+            excess = need.sum() - width
+            lo, hi = 0.0, float(need.max())
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if np.maximum(need - mid, 0).sum() > excess else (lo, mid)
+            need = np.minimum(need, hi)
+        # as wide as the longest cells need (like the HTML table), at most the column of text
+        self.width = float(min(width, need.sum()))
+        self.col_w = need / need.sum()
+        inner = self.col_w * self.width - 2 * self._pad + 1e-6
+        wrapped = [["\n".join(m.wrap(t, self.font, inner[c], bold=(r == 0))) or " " for c, t in enumerate(row)]
+                   for r, row in enumerate(texts)]
+        line_h = self.font / 72 * 1.25
+        heights = [max(cell.count("\n") + 1 for cell in row) * line_h + 0.07 for row in wrapped]
+        self.header, self.rows = wrapped[0], wrapped[1:]
+        self.header_h, self.heights = heights[0], heights[1:]
+        # a column is text (left-aligned, header too) unless every body cell is a number or empty
+        self.numeric = [all(_is_number(r[c].replace("\n", "")) or not r[c].strip() for r in self.rows)
+                        for c in range(len(self.header))]
+
+    def draw(self, fig: Figure, left: float, top: float, start: int, stop: int) -> None:
+        heights = [self.header_h] + self.heights[start:stop]
+        height = float(sum(heights))
+        ax = fig.add_axes([left / _A4[0], 1 - (top + height) / _A4[1], self.width / _A4[0], height / _A4[1]])
+        ax.axis("off")
+        cells = self.rows[start:stop]
+        if not cells:
+            return
+        tab = Table(ax, bbox=[0, 0, 1, 1])
+        for r, row in enumerate([self.header] + cells):
+            for c, text in enumerate(row):
+                right = self.numeric[c] and (r == 0 or _is_number(text.replace("\n", "")))
+                cell = tab.add_cell(r, c, width=self.col_w[c], height=heights[r] / height, text=text,
+                                    loc="right" if right else "left",
+                                    facecolor="#e8e8e8" if r == 0 else "white", edgecolor="0.45")
+                cell.set_linewidth(0.4)
+                cell.PAD = self._pad / (self.col_w[c] * self.width)  # Cell.PAD is a fraction of its width
+                if r == 0:
+                    cell.get_text().set_fontweight("bold")
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(self.font)
+        ax.add_table(tab)

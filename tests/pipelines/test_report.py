@@ -34,8 +34,15 @@ def test_html_is_self_contained(tmp_path):
     assert "<script" not in text and "http://" not in text and "https://" not in text
 
 
-def test_pdf_pages(tmp_path):
-    path = _report(n_rows=120).save_pdf(tmp_path / "r.pdf")
+@pytest.mark.parametrize("engine", ["chromium", "matplotlib"])
+def test_pdf_pages(tmp_path, engine):
+    if engine == "chromium" and find_chromium() is None:
+        if _REQUIRE:
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    rep = _report(n_rows=120)
+    path = rep.save_pdf(tmp_path / "r.pdf", engine=engine)
+    assert rep.pdf_engine == engine
     head = path.read_bytes()[:5]
     assert head == b"%PDF-"
     if shutil.which("pdfinfo") is None:
@@ -44,10 +51,66 @@ def test_pdf_pages(tmp_path):
         pytest.skip("pdfinfo not installed")
     info = subprocess.run(["pdfinfo", str(path)], capture_output=True, text=True, check=True).stdout
     pages = int(next(l for l in info.splitlines() if l.startswith("Pages:")).split()[1])
-    assert pages >= 3  # title/table pages flow over, the figure gets its own page
+    # 120 rows do not fit on one A4 page, and take at most three
+    assert 2 <= pages <= 4
+    assert "A4" in info
     out = tmp_path / "page"
     subprocess.run(["pdftoppm", "-png", "-r", "30", "-f", "1", "-l", "1", str(path), str(out)], check=True)
     assert any(p.name.startswith("page") and p.suffix == ".png" for p in tmp_path.iterdir())
+
+
+def test_each_figure_is_rendered_once_for_both_formats(tmp_path, monkeypatch):
+    """add_figure renders the PNG; neither the HTML nor the PDF (either engine) draws the figure again."""
+    from matplotlib.figure import Figure
+
+    rep = _report()
+    fig2, ax = plt.subplots(figsize=(4, 3))
+    ax.plot([0, 1], [1, 0])
+    calls = []
+    original = Figure.savefig
+    mine = {id(b.figure) for b in rep.blocks if b.figure is not None} | {id(fig2)}
+
+    def counting(self, *args, **kwargs):
+        if id(self) in mine:
+            calls.append(id(self))
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", counting)
+    rep.add_figure(fig2, caption="second")
+    assert calls == [id(fig2)]
+    html_text = rep.to_html()
+    rep.save_html(tmp_path / "r.html")
+    rep.save_pdf(tmp_path / "r.pdf", engine="matplotlib")
+    if find_chromium() is not None:
+        rep.save_pdf(tmp_path / "c.pdf", engine="chromium")
+    assert calls == [id(fig2)]
+    assert html_text.count("data:image/png;base64,") == 2
+    rep.close_figures()
+
+
+def test_print_css_and_running_header_are_escaped(tmp_path):
+    rep = Report('Tower "5" </style><script>', header="acq \\ </style> 'x'")
+    rep.add_heading("Section")
+    rep.add_text("text")
+    text = rep.to_html()
+    assert "@page" in text and "counter(pages)" in text and "break-inside: avoid" in text
+    assert "break-after: avoid" in text
+    style = text[text.index("<style>"):text.index("</style>")]
+    assert "<" not in style[len("<style>"):]  # nothing in the style sheet can close it
+    assert "<script" not in text
+
+
+def test_auto_falls_back_to_matplotlib_when_chromium_fails(tmp_path, monkeypatch):
+    import pipelines.report as report_module
+
+    monkeypatch.setattr(report_module, "find_chromium", lambda: shutil.which("false") or "/bin/false")
+    rep = _report()
+    with pytest.warns(UserWarning, match="chromium could not print"):
+        path = rep.save_pdf(tmp_path / "r.pdf")
+    assert rep.pdf_engine == "matplotlib" and path.read_bytes()[:5] == b"%PDF-"
+    with pytest.raises(RuntimeError, match="chromium could not print"):
+        rep.save_pdf(tmp_path / "r2.pdf", engine="chromium")
+    rep.close_figures()
 
 
 @pytest.mark.browser

@@ -1,0 +1,286 @@
+"""The PDF checked by rendering its pages: filled, captions with their figures, headers on every page.
+
+Pages are rendered with poppler (``pdftoppm``, at a low resolution) and their
+text read with ``pdftotext``. A page's *fill* is the fraction of the pixel
+rows between the page margins (the running header and footer left out) that
+carry ink. A page may be under a third full only when it is a section's last
+page: the next page starts with a section heading, or it is the last page.
+
+Without chromium or poppler the tests skip, unless ``OMA_REQUIRE_BROWSER=1``
+(CI), where they fail.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+from types import SimpleNamespace
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from pipelines.browser_check import find_chromium
+from pipelines.report import _MARGIN_MM, Report
+
+_REQUIRE = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
+#: the least fill of a page that is not a section's last page
+MIN_FILL = 1 / 3
+_DPI = 30
+_ENGINES = ["chromium", "matplotlib"]
+
+
+def _need(engine: str) -> None:
+    missing = [t for t in ("pdftoppm", "pdftotext", "pdfimages") if shutil.which(t) is None]
+    if engine == "chromium" and find_chromium() is None:
+        missing.append("chromium")
+    if missing:
+        if _REQUIRE:
+            pytest.fail(f"{', '.join(missing)} required (OMA_REQUIRE_BROWSER=1)")
+        pytest.skip(f"{', '.join(missing)} not installed")
+
+
+def page_fill(pdf, tmp_path) -> list[float]:
+    """Fraction of the pixel rows inside the margins with a non-white pixel, per page."""
+    stem = tmp_path / "fill"
+    subprocess.run(["pdftoppm", "-r", str(_DPI), "-gray", "-png", str(pdf), str(stem)], check=True)
+    fills = []
+    for png in sorted(tmp_path.glob("fill-*.png"), key=lambda p: int(p.stem.split("-")[-1])):
+        a = np.asarray(Image.open(png).convert("L"))
+        px_mm = a.shape[0] / 297.0
+        body = a[int(np.ceil(_MARGIN_MM[0] * px_mm)): int(a.shape[0] - np.ceil(_MARGIN_MM[2] * px_mm))]
+        fills.append(float(np.mean((body < 200).any(axis=1))))
+        png.unlink()
+    return fills
+
+
+def page_texts(pdf) -> list[str]:
+    """The text of each page (pdftotext separates pages with form feeds)."""
+    out = subprocess.run(["pdftotext", "-enc", "UTF-8", str(pdf), "-"], capture_output=True, text=True,
+                         check=True).stdout
+    pages = out.split("\f")
+    return pages[:-1] if pages and not pages[-1].strip() else pages
+
+
+def body_lines(text: str, rep: Report) -> list[str]:
+    """The page's lines without the running header and footer."""
+    frame = (rep.running_header, rep.title, rep._footer())
+    return [ln.strip() for ln in text.splitlines()
+            if ln.strip() and not any(f in ln for f in frame) and not re.fullmatch(r"page \d+ of \d+", ln.strip())]
+
+
+def underfilled_pages(fills: list[float], texts: list[str], rep: Report) -> list[int]:
+    """1-based numbers of the pages under :data:`MIN_FILL` that are not a section's last page."""
+    sections = set(rep.sections)
+    bad = []
+    for i, f in enumerate(fills):
+        if f >= MIN_FILL or i == len(fills) - 1:
+            continue
+        nxt = body_lines(texts[i + 1], rep)
+        if not (nxt and nxt[0] in sections):
+            bad.append(i + 1)
+    return bad
+
+
+def image_pages(pdf) -> list[int]:
+    """Page of each image, in document order (``pdfimages -list``)."""
+    out = subprocess.run(["pdfimages", "-list", str(pdf)], capture_output=True, text=True, check=True).stdout
+    return [int(ln.split()[0]) for ln in out.splitlines()[2:] if ln.strip() and ln.split()[2] == "image"]
+
+
+def _figure(w, h, label):
+    fig, ax = plt.subplots(figsize=(w, h))
+    x = np.linspace(0, 10, 200)
+    ax.plot(x, np.sin(x * h), color="0.2")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{label} [m/s²]")
+    ax.grid(True)
+    fig.tight_layout()
+    return fig
+
+
+def _long_report(header="tower-X: operational, uphill") -> Report:
+    """A report shaped like ``oma identify``'s: short and long tables, figures of every height, long text."""
+    rng = np.random.default_rng(3)
+    rep = Report("Layout test report", subtitle="synthetic content", header=header)
+    rep.add_heading("Summary")
+    rep.add_text("Six modes found. " * 12)
+    rep.add_table(pd.DataFrame({"mode": np.arange(1, 7), "f [Hz]": rng.uniform(5, 25, 6),
+                                "damping [%]": rng.uniform(1, 5, 6)}), caption="Summary of the modes")
+    rep.add_items([("Card faults", "3 on 3 cards."), ("Forcing lines", "2, not modes.")])
+    rep.add_page_break()
+    rep.add_heading("Acquisition")
+    rep.add_table(pd.DataFrame({"item": [f"item {i}" for i in range(8)], "value": [str(i) for i in range(8)]}),
+                  caption="Acquisition summary")
+    rep.add_table(pd.DataFrame({"sensor": [f"S{i:02d}" for i in range(1, 15)], "valid samples": 120000 - np.arange(14),
+                                "tilt [deg]": rng.normal(0, 5, 14)}), caption="Loggers")
+    rep.add_heading("Spectra")
+    rep.add_text("The singular values of the spectral-density matrix. " * 8)
+    rep.add_figure(_figure(8, 6.4, "sv"), caption="Singular values in two bands")
+    rep.add_figure(_figure(8, 4, "stab"), caption="Stabilisation diagram")
+    rep.add_heading("Modes")
+    rep.add_table(pd.DataFrame({"mode": np.arange(1, 10), "f [Hz]": rng.uniform(5, 25, 9),
+                                "note": ["a longer text cell " * 2] * 9}), caption="Identified modes")
+    rep.add_text("Covariance-driven SSI: " + "the stable poles are taken at each order. " * 10)
+    rep.add_figure(_figure(9, 11.4, "shapes"), caption="Mode shapes: a figure nearly a page tall")
+    rep.add_heading("Long table")
+    rep.add_table(pd.DataFrame({"row": np.arange(1, 81), "value": rng.normal(size=80),
+                                "text": [f"entry {i}" for i in range(80)]}), caption="Eighty rows")
+    rep.add_heading("Transit response")
+    rep.add_text("The cabin-synchronous average against the model. " * 6)
+    rep.add_figure(_figure(8, 5.2, "avg"), caption="Average and residual")
+    rep.add_figure(_figure(8, 3.0, "excerpt"), caption="Successive cabins")
+    rep.add_heading("Settings")
+    rep.add_table(pd.DataFrame({"setting": [f"s{i}" for i in range(24)], "value": [str(i) for i in range(24)]}),
+                  caption="Settings in effect")
+    return rep
+
+
+@pytest.fixture(scope="module")
+def long_report():
+    rep = _long_report()
+    yield rep
+    rep.close_figures()
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("engine", _ENGINES)
+def test_pages_are_filled_and_framed(long_report, engine, tmp_path):
+    _need(engine)
+    pdf = long_report.save_pdf(tmp_path / "r.pdf", engine=engine)
+    assert long_report.pdf_engine == engine
+    fills, texts = page_fill(pdf, tmp_path), page_texts(pdf)
+    n = len(texts)
+    assert len(fills) == n
+    # 5 figures, 80 + 50 table rows and the text: 5 to 9 full A4 pages, not one per figure
+    assert 5 <= n <= 9, n
+    assert underfilled_pages(fills, texts, long_report) == [], fills
+    for i, text in enumerate(texts, start=1):
+        assert long_report.running_header in text, f"page {i}: no running header"
+        assert f"page {i} of {n}" in text, f"page {i}: no page number"
+    # the summary is the first page and the next page starts the next section
+    assert "Summary" in texts[0] and body_lines(texts[1], long_report)[0] == "Acquisition"
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("engine", _ENGINES)
+def test_captions_stay_with_figures_and_tables_headings_with_text(long_report, engine, tmp_path):
+    _need(engine)
+    pdf = long_report.save_pdf(tmp_path / "r.pdf", engine=engine)
+    texts = page_texts(pdf)
+    caption_page = {}
+    for i, text in enumerate(texts, start=1):
+        for m in re.finditer(r"\b(Figure|Table) (\d+)\.", text):
+            caption_page.setdefault((m.group(1), int(m.group(2))), i)
+    figures = image_pages(pdf)
+    assert len(figures) == 5
+    for k, page in enumerate(figures, start=1):
+        assert caption_page[("Figure", k)] == page, f"figure {k} on page {page}, caption elsewhere"
+    # short tables (up to 30 rows) whole on their caption's page: the last row is on the same page
+    lasts = {1: "6", 2: "item 7", 3: "S14", 6: "s23"}
+    for k, last in lasts.items():
+        lines = [ln.strip() for ln in texts[caption_page[("Table", k)] - 1].splitlines()]
+        assert last in lines, f"table {k}: last row not on the caption's page"
+    # the 80-row table spans pages and its first rows stay with its caption
+    p5 = caption_page[("Table", 5)]
+    assert "entry 0" in texts[p5 - 1] and "entry 79" not in texts[p5 - 1]
+    # no heading is the last line of a page
+    for i, text in enumerate(texts, start=1):
+        lines = body_lines(text, long_report)
+        assert lines and lines[-1] not in long_report.sections, f"page {i} ends with heading {lines[-1]!r}"
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("engine", _ENGINES)
+def test_the_fill_check_fails_on_a_half_empty_page(engine, tmp_path):
+    """The check can fail: a page break in the middle of a section leaves a page nearly empty."""
+    _need(engine)
+    rep = Report("Bad layout", header="bad")
+    rep.add_heading("One")
+    rep.add_text("A short paragraph, then a forced page break in the middle of the section.")
+    rep.add_page_break()
+    rep.add_text("The rest of section one. " * 40)
+    rep.add_heading("Two")
+    rep.add_text("Section two. " * 40)
+    pdf = rep.save_pdf(tmp_path / "bad.pdf", engine=engine)
+    fills, texts = page_fill(pdf, tmp_path), page_texts(pdf)
+    assert len(texts) == 2
+    assert fills[0] < 0.1
+    assert underfilled_pages(fills, texts, rep) == [1]
+
+
+def test_pdf_engine_is_checked(tmp_path):
+    with pytest.raises(ValueError, match="engine"):
+        Report("x").save_pdf(tmp_path / "x.pdf", engine="latex")
+
+
+# -- the summary of an identification -------------------------------------------------------
+
+
+def _fake_outcome(discrepancy=None):
+    """The parts of an :class:`~pipelines.identify.IdentifyOutcome` the summary reads (known values)."""
+    from oma.forcing import ForcingLine
+    from sensors.faults import Fault
+
+    modes = [SimpleNamespace(frequency_hz=5.25, damping_ratio=0.0512),
+             SimpleNamespace(frequency_hz=7.99, damping_ratio=0.0504),
+             SimpleNamespace(frequency_hz=23.84, damping_ratio=0.0193)]
+    battery = SimpleNamespace(
+        modes=modes, used_fraction=0.494, transits=[object()] * 6, n_segments_skipped=4,
+        forcing=(ForcingLine(4.8039, "roller_spacing", 1.0, "1 x V/L"), ForcingLine(51.27, "wire_pitch", 1.0, "")))
+    faults = (Fault(3, "S03/LOG00001.BIN", 100, "bad_crc", 10, 20, "crc"),
+              Fault(7, "S07/LOG00001.BIN", None, "gap", 30, 40, "gap"),
+              Fault(7, "S07/LOG00002.BIN", None, "gap", 50, 60, "gap"),
+              Fault(14, "S14/LOG00003.BIN", 8, "truncated", None, None, "short"))
+    comparison = pd.DataFrame({"mode": [1, 3], "model_mode": [1, 8], "frequency_nd": [0.0609, 0.2758],
+                               "frequency_model_nd": [0.0597, 0.2766], "frequency_error_pct": [-2.04, 0.27],
+                               "mac": [0.9999, 0.998]})
+    cabin = SimpleNamespace(method="none", modes=[], decay=None, note="cabin records too short", channel="")
+    return SimpleNamespace(battery=battery, faults=faults, comparison=comparison, cabin=cabin,
+                           discrepancy=discrepancy, discrepancy_note="diagnosis off (--no-diagnosis)",
+                           warnings=("w1", "w2"), time_scale_s=0.01157)
+
+
+def test_summary_items_count_faults_and_take_findings():
+    from pipelines.identify_report import summary_items
+
+    items = dict(summary_items(_fake_outcome()))
+    assert items["Card faults"].startswith("4 on 3 card(s) (S03, S07, S14): bad crc 1, gap 2, truncated 1")
+    assert items["Transit diagnosis"] == "diagnosis off (--no-diagnosis)"
+    assert items["Forcing lines"].startswith("2, not modes: 4.80 Hz roller spacing (order 1); 51.27 Hz wire pitch")
+    assert items["Cabin"] == "cabin records too short"
+    assert items["Record"].startswith("49 % used: 6 cabin transit(s) left out, 4 Welch segment(s)")
+    fed = summary_items(_fake_outcome(), findings=[("Other battery", "through the frame"), ("Bolt", "loose")])
+    titles = [t for t, _ in fed]
+    assert titles == ["Card faults", "Other battery", "Bolt", "Forcing lines", "Cabin", "Record"]
+
+
+def test_modes_summary_table_pairs_model_modes():
+    from pipelines.identify_report import modes_summary_table
+
+    t = modes_summary_table(_fake_outcome())
+    assert list(t["mode"]) == [1, 2, 3]
+    np.testing.assert_allclose(t["damping [%]"], [5.12, 5.04, 1.93], rtol=1e-12)
+    assert list(t["model mode"]) == ["1", "", "8"]
+    np.testing.assert_allclose(t["model f [Hz]"].to_numpy()[[0, 2]], [0.0597 / 0.01157, 0.2766 / 0.01157])
+    assert np.isnan(t["MAC [-]"][1]) and t["MAC [-]"][2] == pytest.approx(0.998)
+
+
+def test_diagnosis_findings_name_the_other_battery():
+    from pipelines.discrepancy import DiscrepancyResult, TransitEvent
+    from pipelines.identify_report import diagnosis_findings
+
+    z = np.zeros((2, 4))
+    frame = TransitEvent(9.1, 9.9, 9.5, 0.2, 14.0, np.array([0.7, 0.7]), {"v_tip": 0.91, "P1": 0.3}, "frame")
+    own = TransitEvent(0.1, 3.1, 1.3, 3.8, 45.0, np.array([1.0, 0.0]), {"v_tip": 0.1, "P1": 0.6}, "this transit")
+    d = DiscrepancyResult(("a", "b"), 100.0, 20.4, 30, np.arange(4) / 100.0, z, z, z, np.ones(2), (own, frame), (),
+                          2.54, coupling=0.31, coupling_std=0.02, delay_s=9.4, residual_model=0.05,
+                          residual_extended=0.03, event_residual_model=0.04, event_residual_extended=0.01)
+    items = dict(diagnosis_findings(_fake_outcome(d)))
+    assert "30 cabin periods of 20.40 s" in items["Transit response"]
+    assert "1 event(s) outside the crossing" in items["Transit response"]
+    assert "9.50 s after each grip entry" in items["Other battery, through the frame"]
+    assert "explains 75 % of the events' residual energy" in items["Other battery, through the frame"]
+    assert "3.8 m/s² 1.30 s after the grip entry" in items["Within the crossing"]
