@@ -41,6 +41,7 @@ import html
 import io
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import tempfile
@@ -87,7 +88,9 @@ body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; max-width: 62em
 h1 { border-bottom: 2px solid #333; padding-bottom: .2em; }
 h2 { border-bottom: 1px solid #999; margin-top: 2em; }
 table { border-collapse: collapse; margin: 1em 0; font-size: 90%; }
-caption { text-align: left; font-weight: bold; font-size: 95%; padding-bottom: .3em; }
+figure.table { margin: 1em 0; }
+figure.table table { margin: 0; }
+figure.table figcaption { font-weight: bold; color: #111; padding-bottom: .3em; }
 th, td { border: 1px solid #999; padding: .25em .6em; text-align: right; }
 th { background: #e8e8e8; }
 td.text, th.text { text-align: left; }
@@ -128,9 +131,10 @@ _PRINT_CSS = """
   figure { margin: .7em 0; break-inside: avoid; }
   figure img { border: none; max-height: %(maxfig)smm; display: block; margin: 0 auto; }
   figcaption { break-before: avoid; }
-  table { font-size: 7.5pt; margin: .6em 0; }
-  table.keep { break-inside: avoid; }
-  caption { break-after: avoid; }
+  table { font-size: 7.5pt; }
+  figure.table { margin: .6em 0; }
+  figure.table.split { break-inside: auto; }
+  figure.table figcaption { break-after: avoid; padding-bottom: .2em; }
   thead { display: table-header-group; }
   tr { break-inside: avoid; }
   th, td { padding: .15em .45em; }
@@ -185,7 +189,7 @@ class Report:
     created: datetime = field(default_factory=lambda: datetime.now(timezone.utc))
     header: str = ""
     #: which engine wrote the last PDF (``"chromium"`` or ``"matplotlib"``), empty before
-    pdf_engine: str = ""
+    pdf_engine: str = field(default="", compare=False)
 
     @property
     def running_header(self) -> str:
@@ -333,7 +337,7 @@ class Report:
                     print_html_to_pdf(self.to_html(), path, chromium=exe, timeout_s=timeout_s)
                     self.pdf_engine = "chromium"
                     return path
-                except (RuntimeError, subprocess.TimeoutExpired, OSError) as exc:
+                except (RuntimeError, OSError) as exc:
                     if engine == "chromium":
                         raise RuntimeError(f"save_pdf: chromium could not print {path}: {exc}") from exc
                     warnings.warn(f"chromium could not print {path} ({exc}); typeset with matplotlib instead",
@@ -370,7 +374,8 @@ def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None =
     if exe is None:
         raise FileNotFoundError("no chromium executable on PATH (Debian package 'chromium')")
     path = Path(path)
-    with tempfile.TemporaryDirectory(prefix="oma-print-") as tmp:
+    # the page and the profile next to the output: a confined (snap) Chromium may not see the system /tmp
+    with tempfile.TemporaryDirectory(prefix=".oma-print-", dir=path.parent) as tmp:
         page = Path(tmp) / "report.html"
         page.write_text(document, encoding="utf-8")
         out = Path(tmp) / "report.pdf"
@@ -382,10 +387,17 @@ def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None =
             "--no-pdf-header-footer", "--print-to-pdf-no-header",
             f"--print-to-pdf={out}", page.as_uri(),
         ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
-                              env={**os.environ, "LANG": os.environ.get("LANG", "C.UTF-8")})
+        # its own process group, so that a timeout ends the renderer and helper processes too
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            _, stderr = proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise RuntimeError(f"chromium did not print {path.name} within {timeout_s:g} s") from None
         if not out.exists() or out.stat().st_size == 0 or out.read_bytes()[:5] != b"%PDF-":
-            tail = " | ".join(proc.stderr.strip().splitlines()[-3:])
+            tail = " | ".join(stderr.strip().splitlines()[-3:])
             raise RuntimeError(f"chromium wrote no PDF (exit {proc.returncode}): {tail}")
         shutil.move(str(out), path)
     return path
@@ -418,9 +430,11 @@ def _is_number(v: str) -> bool:
 
 
 def _html_table(frame: pd.DataFrame, caption: str, *, keep: bool = True) -> str:
-    rows = ['<table class="keep">' if keep else "<table>"]
+    # a figure, not a <caption>: the caption may be wider than a narrow table
+    rows = ['<figure class="table">' if keep else '<figure class="table split">']
     if caption:
-        rows.append(f"<caption>{html.escape(caption)}</caption>")
+        rows.append(f"<figcaption>{html.escape(caption)}</figcaption>")
+    rows.append("<table>")
     # a column is text (left-aligned, its header too) unless every cell is a number or empty
     text_col = [not all(_is_number(str(v)) or not str(v).strip() for v in frame.iloc[:, k])
                 for k in range(frame.shape[1])]
@@ -431,7 +445,7 @@ def _html_table(frame: pd.DataFrame, caption: str, *, keep: bool = True) -> str:
     for r in frame.itertuples(index=False):
         cells = (("<td>" if _is_number(str(v)) else '<td class="text">') + html.escape(str(v)) + "</td>" for v in r)
         rows.append("<tr>" + "".join(cells) + "</tr>")
-    rows.append("</tbody></table>")
+    rows.append("</tbody></table></figure>")
     return "\n".join(rows)
 
 
@@ -497,7 +511,7 @@ def _metrics() -> _Metrics:
 
 @dataclass
 class _Piece:
-    """Something placed on a page: ``draw(fig, top_in, height_in)`` is called when the page is drawn."""
+    """Something placed on a page (a line of text, a rule, an image, rows of a table), ``height`` inches tall."""
 
     height: float
     kind: str

@@ -34,7 +34,7 @@ def test_html_is_self_contained(tmp_path):
     assert "<script" not in text and "http://" not in text and "https://" not in text
 
 
-@pytest.mark.parametrize("engine", ["chromium", "matplotlib"])
+@pytest.mark.parametrize("engine", [pytest.param("chromium", marks=pytest.mark.browser), "matplotlib"])
 def test_pdf_pages(tmp_path, engine):
     if engine == "chromium" and find_chromium() is None:
         if _REQUIRE:
@@ -138,3 +138,20 @@ def test_browser_check_detects_broken_image_and_console_error(tmp_path):
     assert check.n_images == 1 and check.n_broken == 1
     assert check.console_errors
     assert not check.ok
+
+
+def test_a_hanging_chromium_is_stopped(tmp_path):
+    """A browser that never prints is ended (with its process group) after the timeout."""
+    import time
+
+    from pipelines.report import print_html_to_pdf
+
+    fake = tmp_path / "fake-chromium"
+    fake.write_text("#!/bin/sh\nsleep 30 &\nwait\n")
+    fake.chmod(0o755)
+    t0 = time.perf_counter()
+    with pytest.raises(RuntimeError, match="did not print"):
+        print_html_to_pdf("<html></html>", tmp_path / "x.pdf", chromium=str(fake), timeout_s=1.0)
+    assert time.perf_counter() - t0 < 10
+    assert not (tmp_path / "x.pdf").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".oma-print-")]

@@ -29,7 +29,7 @@ _REQUIRE = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
 #: the least fill of a page that is not a section's last page
 MIN_FILL = 1 / 3
 _DPI = 30
-_ENGINES = ["chromium", "matplotlib"]
+_ENGINES = [pytest.param("chromium", marks=pytest.mark.browser), "matplotlib"]
 
 
 def _need(engine: str) -> None:
@@ -145,7 +145,6 @@ def long_report():
     rep.close_figures()
 
 
-@pytest.mark.browser
 @pytest.mark.parametrize("engine", _ENGINES)
 def test_pages_are_filled_and_framed(long_report, engine, tmp_path):
     _need(engine)
@@ -164,7 +163,6 @@ def test_pages_are_filled_and_framed(long_report, engine, tmp_path):
     assert "Summary" in texts[0] and body_lines(texts[1], long_report)[0] == "Acquisition"
 
 
-@pytest.mark.browser
 @pytest.mark.parametrize("engine", _ENGINES)
 def test_captions_stay_with_figures_and_tables_headings_with_text(long_report, engine, tmp_path):
     _need(engine)
@@ -192,7 +190,6 @@ def test_captions_stay_with_figures_and_tables_headings_with_text(long_report, e
         assert lines and lines[-1] not in long_report.sections, f"page {i} ends with heading {lines[-1]!r}"
 
 
-@pytest.mark.browser
 @pytest.mark.parametrize("engine", _ENGINES)
 def test_the_fill_check_fails_on_a_half_empty_page(engine, tmp_path):
     """The check can fail: a page break in the middle of a section leaves a page nearly empty."""
@@ -284,3 +281,48 @@ def test_diagnosis_findings_name_the_other_battery():
     assert "9.50 s after each grip entry" in items["Other battery, through the frame"]
     assert "explains 75 % of the events' residual energy" in items["Other battery, through the frame"]
     assert "3.8 m/s² 1.30 s after the grip entry" in items["Within the crossing"]
+
+
+# -- the report of the committed sample dump (slow: a whole identification) -----------------
+
+
+@pytest.fixture(scope="module")
+def sample_report():
+    from pathlib import Path
+
+    from pipelines.identify import IdentifySettings, analyse_dump
+    from pipelines.identify_report import build_identify_report
+
+    sample = Path(__file__).resolve().parents[2] / "sample_data" / "tower5-uphill"
+    outcome = analyse_dump(sample, IdentifySettings(report_formats=()))
+    rep = build_identify_report(outcome)
+    yield outcome, rep
+    rep.close_figures()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", _ENGINES)
+def test_sample_identify_report_pages(sample_report, engine, tmp_path):
+    _need(engine)
+    outcome, rep = sample_report
+    pdf = rep.save_pdf(tmp_path / "report.pdf", engine=engine)
+    fills, texts = page_fill(pdf, tmp_path), page_texts(pdf)
+    n = len(texts)
+    # measured: 8 pages with either engine (the matplotlib PDF of before was 13, 7 of them one figure each)
+    assert 6 <= n <= 10, n
+    assert underfilled_pages(fills, texts, rep) == [], fills
+    for i, text in enumerate(texts, start=1):
+        assert rep.running_header in text and f"page {i} of {n}" in text, f"page {i}: header or page number"
+    n_figures = sum(b.kind == "figure" for b in rep.blocks)
+    pages_of_images = image_pages(pdf)
+    assert len(pages_of_images) == n_figures
+    for k, page in enumerate(pages_of_images, start=1):
+        assert f"Figure {k}." in texts[page - 1], f"figure {k}: caption not on its page"
+    # the first page is the summary: every mode's frequency, the faults by kind, the forcing lines
+    first = " ".join(texts[0].split())  # lines joined: a wrapped line is not a missing word
+    assert body_lines(texts[1], rep)[0] == "Acquisition"
+    for m in outcome.battery.modes:
+        assert f"{m.frequency_hz:.4g}" in first
+    assert "bad crc 1, gap 1, truncated 1" in first
+    for f in outcome.battery.forcing:
+        assert f"{f.frequency_hz:.2f} Hz" in first
