@@ -711,7 +711,8 @@ class _FlowLayout:
         self.paginate()
         n = len(self.pages)
         rep = self.report
-        with matplotlib.rc_context({"pdf.fonttype": 42}), \
+        # Type 3 fonts (matplotlib's default): subsetting TrueType (42) through fontTools doubles the time
+        with matplotlib.rc_context({"pdf.fonttype": 3}), \
                 PdfPages(path, metadata={"Title": rep.title, "Creator": "ropeway-oma"}) as pdf:
             for i, page in enumerate(self.pages, start=1):
                 fig = plt.figure(figsize=_A4)

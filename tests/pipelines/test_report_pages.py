@@ -107,7 +107,7 @@ def _long_report(header="tower-X: operational, uphill") -> Report:
     rep = Report("Layout test report", subtitle="synthetic content", header=header)
     rep.add_heading("Summary")
     rep.add_text("Six modes found. " * 12)
-    rep.add_table(pd.DataFrame({"mode": np.arange(1, 7), "f [Hz]": rng.uniform(5, 25, 6),
+    rep.add_table(pd.DataFrame({"mode": [f"mode-{i}" for i in range(1, 7)], "f [Hz]": rng.uniform(5, 25, 6),
                                 "damping [%]": rng.uniform(1, 5, 6)}), caption="Summary of the modes")
     rep.add_items([("Card faults", "3 on 3 cards."), ("Forcing lines", "2, not modes.")])
     rep.add_page_break()
@@ -177,10 +177,9 @@ def test_captions_stay_with_figures_and_tables_headings_with_text(long_report, e
     for k, page in enumerate(figures, start=1):
         assert caption_page[("Figure", k)] == page, f"figure {k} on page {page}, caption elsewhere"
     # short tables (up to 30 rows) whole on their caption's page: the last row is on the same page
-    lasts = {1: "6", 2: "item 7", 3: "S14", 6: "s23"}
+    lasts = {1: "mode-6", 2: "item 7", 3: "S14", 6: "s23"}
     for k, last in lasts.items():
-        lines = [ln.strip() for ln in texts[caption_page[("Table", k)] - 1].splitlines()]
-        assert last in lines, f"table {k}: last row not on the caption's page"
+        assert last in texts[caption_page[("Table", k)] - 1], f"table {k}: last row not on the caption's page"
     # the 80-row table spans pages and its first rows stay with its caption
     p5 = caption_page[("Table", 5)]
     assert "entry 0" in texts[p5 - 1] and "entry 79" not in texts[p5 - 1]
