@@ -606,12 +606,12 @@ class _FlowLayout:
             n = len(t.rows) if len(block.table) <= _KEEP_TABLE_ROWS else min(3, len(t.rows))
             return self._line(8.5) * 1.2 + t.header_h + sum(t.heights[:n])
         if block.kind == "figure":
-            return self._figure_size(block, self.body)[1] * 0.75
+            return self._figure_size(block)[1] * 0.75
         if block.kind == "items":
             return 3 * self._line(9.5)
         return 0.0
 
-    def _figure_size(self, block: _Block, room: float) -> tuple[float, float, float]:
+    def _figure_size(self, block: _Block) -> tuple[float, float, float]:
         """(width, image height, caption height) of a figure at its own size, within the column and page."""
         w, h = block.size_in
         scale = min(1.0, self.width / w, (_MAX_FIGURE_MM / 25.4) / h)
@@ -660,7 +660,7 @@ class _FlowLayout:
                 self._new_page()
 
     def _put_figure(self, b: _Block, caption: str) -> None:
-        w, h, cap = self._figure_size(b, self.body)
+        w, h, cap = self._figure_size(b)
         room = self._room() - cap - 0.1
         if h > room:
             # shrink by up to a quarter to fill this page rather than leave it half empty
