@@ -142,12 +142,13 @@ def test_browser_check_detects_broken_image_and_console_error(tmp_path):
 
 def test_a_hanging_chromium_is_stopped(tmp_path):
     """A browser that never prints is ended (with its process group) after the timeout."""
+    import sys
     import time
 
     from pipelines.report import print_html_to_pdf
 
     fake = tmp_path / "fake-chromium"
-    fake.write_text("#!/bin/sh\nsleep 30 &\nwait\n")
+    fake.write_text(f"#!/bin/sh\n'{sys.executable}' -c 'import time; time.sleep(30)' &\nwait\n")
     fake.chmod(0o755)
     t0 = time.perf_counter()
     with pytest.raises(RuntimeError, match="did not print"):
