@@ -145,12 +145,19 @@ def long_report():
     rep.close_figures()
 
 
-@pytest.mark.parametrize("engine", _ENGINES)
-def test_pages_are_filled_and_framed(long_report, engine, tmp_path):
+@pytest.fixture(scope="module", params=_ENGINES)
+def long_pdf(long_report, request, tmp_path_factory):
+    """(report, PDF, page texts, page fills) of the long report by one engine (printed once for the tests)."""
+    engine = request.param
     _need(engine)
-    pdf = long_report.save_pdf(tmp_path / "r.pdf", engine=engine)
+    tmp = tmp_path_factory.mktemp(f"pages-{engine}")
+    pdf = long_report.save_pdf(tmp / "r.pdf", engine=engine)
     assert long_report.pdf_engine == engine
-    fills, texts = page_fill(pdf, tmp_path), page_texts(pdf)
+    return long_report, pdf, page_texts(pdf), page_fill(pdf, tmp)
+
+
+def test_pages_are_filled_and_framed(long_pdf):
+    long_report, pdf, texts, fills = long_pdf
     n = len(texts)
     assert len(fills) == n
     # 5 figures, 80 + 50 table rows and the text: 5 to 9 full A4 pages, not one per figure
@@ -163,11 +170,8 @@ def test_pages_are_filled_and_framed(long_report, engine, tmp_path):
     assert "Summary" in texts[0] and body_lines(texts[1], long_report)[0] == "Acquisition"
 
 
-@pytest.mark.parametrize("engine", _ENGINES)
-def test_captions_stay_with_figures_and_tables_headings_with_text(long_report, engine, tmp_path):
-    _need(engine)
-    pdf = long_report.save_pdf(tmp_path / "r.pdf", engine=engine)
-    texts = page_texts(pdf)
+def test_captions_stay_with_figures_and_tables_headings_with_text(long_pdf):
+    long_report, pdf, texts, _ = long_pdf
     caption_page = {}
     for i, text in enumerate(texts, start=1):
         for m in re.finditer(r"\b(Figure|Table) (\d+)\.", text):
