@@ -26,6 +26,15 @@ time in an engine the HTML is never viewed with) and LaTeX (a large
 toolchain for a table-and-figure report). Debian's ``chromium`` package is
 what the test suite already uses to check that the HTML renders.
 
+The command line print (``--print-to-pdf --no-pdf-header-footer``) is enough:
+the running header and page numbers are CSS ``@page`` margin boxes, which
+Chromium prints since version 131 (an older one prints the pages without
+them), so the DevTools protocol's header templates are not needed. CSS cannot
+shrink a figure to fit the rest of a page, so no figure is printed taller
+than 150 mm (4/7 of the page's body): a page that ends early because the next
+figure does not fit on it is still more than a third full; tables of up to
+30 rows (about half a page) are kept whole for the same reason.
+
 Where no Chromium is installed, :class:`_FlowLayout` typesets the blocks on A4
 pages with matplotlib: the same running header and page numbers, a heading
 never left alone at the bottom of a page, a figure and its caption on one page
