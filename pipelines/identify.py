@@ -421,6 +421,7 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
         from pipelines.identify_report import build_identify_report
 
         progress("writing the report")
+        t0 = time.perf_counter()
         rep = build_identify_report(outcome)
         try:
             if "html" in outcome.settings.report_formats:
@@ -429,6 +430,7 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
                 files["report_pdf"] = rep.save_pdf(out / "report.pdf")
         finally:
             rep.close_figures()
+        outcome.timings_s["report"] = time.perf_counter() - t0
     files["summary"] = out / "summary.json"
     write_json(out / "summary.json", summary_dict(outcome, files))
     return files

@@ -70,28 +70,29 @@ def _fmt_pct(x: float) -> float:
 
 
 def modes_summary_table(outcome: IdentifyOutcome) -> pd.DataFrame:
-    """One row per battery mode: frequency, damping, and the paired model mode with its error and MAC.
+    """One row per identified mode (every body, the numbers of ``modes.csv``), with the paired model mode.
 
     Returns
     -------
     DataFrame
-        Columns ``mode``, ``f [Hz]``, ``damping [%]``, ``model mode``,
+        Columns ``mode``, ``body``, ``f [Hz]``, ``damping [%]``, ``model mode``,
         ``model f [Hz]``, ``model error [%]`` (model against measured) and
         ``MAC [-]``; the model columns are empty for an unpaired mode.
     """
     tc = outcome.time_scale_s
     paired = {int(r["mode"]): r for _, r in outcome.comparison.iterrows()}
     rows = []
-    for i, m in enumerate(outcome.battery.modes, start=1):
+    for i, m in outcome.modes.numbered():
         r = paired.get(i)
         rows.append({
-            "mode": i, "f [Hz]": m.frequency_hz, "damping [%]": _fmt_pct(m.damping_ratio),
+            "mode": i, "body": m.body.value if m.body else "", "f [Hz]": m.frequency_hz,
+            "damping [%]": _fmt_pct(m.damping_ratio),
             "model mode": "" if r is None else str(int(r["model_mode"])),
             "model f [Hz]": np.nan if r is None else float(r["frequency_model_nd"]) / tc,
             "model error [%]": np.nan if r is None else float(r["frequency_error_pct"]),
             "MAC [-]": np.nan if r is None else float(r["mac"]),
         })
-    return pd.DataFrame(rows, columns=["mode", "f [Hz]", "damping [%]", "model mode", "model f [Hz]",
+    return pd.DataFrame(rows, columns=["mode", "body", "f [Hz]", "damping [%]", "model mode", "model f [Hz]",
                                        "model error [%]", "MAC [-]"])
 
 
@@ -152,7 +153,7 @@ def summary_items(outcome: IdentifyOutcome,
     else:
         items.append(("Card faults", "None."))
     items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
-    forcing = outcome.battery.forcing
+    forcing = outcome.battery.forcing if outcome.battery is not None else ()
     if forcing:
         items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
             f"{f.frequency_hz:.2f} Hz {f.source.replace('_', ' ')}"
@@ -169,9 +170,14 @@ def summary_items(outcome: IdentifyOutcome,
     else:
         items.append(("Cabin", cab.note or "No cabin mode identified."))
     bat = outcome.battery
-    items.append(("Record", f"{100 * bat.used_fraction:.0f} % used: {len(bat.transits)} cabin transit(s) left out, "
-                            f"{bat.n_segments_skipped} Welch segment(s) skipped for missing samples."
-                  + (f" {len(outcome.warnings)} note(s) in the sections below." if outcome.warnings else "")))
+    if bat is not None:
+        search = bat.transit_search
+        items.append(("Record", f"{100 * bat.used_fraction:.0f} % used: {len(bat.transits)} interval(s) with cabin "
+                                f"transits left out"
+                      + (f" ({search.found} of {search.expected} expected transits found one by one)"
+                         if search is not None and search.expected else "")
+                      + f", {bat.n_segments_skipped} Welch segment(s) skipped for missing samples."
+                      + (f" {len(outcome.warnings)} note(s) in the sections below." if outcome.warnings else "")))
     return items
 
 
@@ -180,19 +186,23 @@ def add_summary(rep: Report, outcome: IdentifyOutcome,
     """The summary section (the first page of the PDF): the modes table and :func:`summary_items`."""
     rep.add_heading("Summary")
     modes = modes_summary_table(outcome)
-    if len(modes):
-        err = modes["model error [%]"].to_numpy(float)
-        mac = modes["MAC [-]"].to_numpy(float)
+    battery = modes[modes["body"] == "battery"]
+    if len(battery):
+        err = battery["model error [%]"].to_numpy(float)
+        mac = battery["MAC [-]"].to_numpy(float)
         paired = np.isfinite(err)
-        text = (f"{len(modes)} battery mode(s) from {modes['f [Hz]'].min():.2f} to {modes['f [Hz]'].max():.2f} Hz, "
+        text = (f"{len(battery)} battery mode(s) from {battery['f [Hz]'].min():.2f} to "
+                f"{battery['f [Hz]'].max():.2f} Hz, "
                 f"{int(paired.sum())} paired with the model")
         if paired.any():
             text += (f": frequency error within {np.max(np.abs(err[paired])):.1f} %, "
                      f"MAC {np.min(mac[paired]):.2f} or more")
         rep.add_text(text + ".")
-        rep.add_table(modes, caption="Battery modes and the paired model modes", float_format="{:.4g}")
-    else:
+    elif outcome.battery is not None:
         rep.add_text("No battery mode was identified.", warning=True)
+    if len(modes):
+        rep.add_table(modes, caption="Identified modes (the numbers of modes.csv) and the paired model modes",
+                      float_format="{:.4g}")
     rep.add_items(summary_items(outcome, findings))
     rep.add_page_break()
 
