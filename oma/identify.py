@@ -47,6 +47,10 @@ METHODS = ("efdd", "ssi-cov")
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
 
+#: SSI block rows span this many periods of the lowest mode of the band. Two lost the 14.8 and 15.9 Hz modes of
+#: the independent simulator's 120 s dump (sample_data/foreign-example), which three separate (measured).
+BLOCK_PERIODS = 3.0
+
 #: An SSI pole damped less than this (fraction) on a known forcing line, or on where the line folds after the
 #: decimation, is that line. The battery's modes are 2-5 % damped (Table 3), the cable's ~1.5 %.
 UNDAMPED_POLE = 0.002
@@ -215,6 +219,7 @@ def identify_modes(
     method: str = "efdd",
     ssi_band: tuple[float, float] | None = None,
     ssi_options: dict[str, Any] | None = None,
+    confirm_by_ssi: bool = True,
 ) -> IdentificationResult:
     """Identify the modes of an ambient record by FDD/EFDD, separating forcing lines.
 
@@ -283,8 +288,15 @@ def identify_modes(
         Modes (Hz) refined by SSI. Default: from the lowest mode up to 10-30
         times its frequency (fewer channels, wider band). The decimation puts the
         anti-alias cut-off (0.4 of the decimated rate) 20 % above the highest
-        mode in the band, and the block rows span two periods of the lowest
+        mode in the band, and the block rows span three periods of the lowest
         (at most 1200 rows); the references are the first 16 channels.
+    confirm_by_ssi : bool
+        With ``method="ssi-cov"``, an automatic FDD peak in ``ssi_band`` that
+        no stable SSI pole matches is not reported (default): on ten battery
+        channels such peaks were bumps of the spectral estimate. With False it
+        keeps its EFDD values (few channels and heavy damping, e.g. one cabin
+        logger's 7 %-damped suspension on two channels, where the poles
+        scatter too much to be stable; other evidence must then decide).
     ssi_options : dict, optional
         Overrides: ``decimate``, ``block_rows``, ``orders``, ``references``
         (channel indices), ``tolerance``, ``min_mac``, ``min_orders``,
@@ -538,7 +550,8 @@ def identify_modes(
             found, ssi_poles, ssi_lines = _refine_by_ssi(
                 found, data, fs, valid, excl, nb, ssi_band, ssi_options or {}, warnings,
                 sp_a=sp_a, forcing_hz=[fl.frequency_hz for fl in forcing], min_mpc=min_mpc,
-                add_modes=frequencies is None, efdd_kw=efdd_kw, expected=expected, speed_tolerance=speed_tolerance)
+                add_modes=frequencies is None, efdd_kw=efdd_kw, expected=expected, speed_tolerance=speed_tolerance,
+                confirm=confirm_by_ssi)
             forcing.extend(ssi_lines)
         except ValueError as exc:
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
@@ -605,10 +618,10 @@ def _ssi_setup(freqs: np.ndarray, fs: float, n_ch: int,
     q = int(opts.get("decimate", max(1, int(fs / (3.2 * f_hi)))))
     fs2 = fs / q
     f_lo = float(freqs[sel].min())
-    # the Toeplitz matrix is (i n_ch) x (i n_refs): i block rows spanning two periods of the lowest mode
+    # the Toeplitz matrix is (i n_ch) x (i n_refs): i block rows spanning BLOCK_PERIODS periods of the lowest mode
     refs = np.asarray(opts.get("references", np.arange(min(n_ch, 16))), dtype=int)
     i_cap = max(8, 1200 // n_ch)
-    i = int(opts.get("block_rows", min(i_cap, max(8, int(np.ceil(2.0 * fs2 / f_lo))))))
+    i = int(opts.get("block_rows", min(i_cap, max(8, int(np.ceil(BLOCK_PERIODS * fs2 / f_lo))))))
     return band, sel, q, i, refs
 
 
@@ -616,7 +629,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
                    excl: list[tuple[int, int]], n_blocks: int, band: tuple[float, float] | None,
                    opts: dict[str, Any], warnings: list[str], *, sp_a: SingularSpectra, forcing_hz: Sequence[float],
                    min_mpc: float, add_modes: bool, efdd_kw: dict, expected: Sequence[tuple[float, str, float]] = (),
-                   speed_tolerance: float = 0.01) -> tuple[list, SsiPoles, list[ForcingLine]]:
+                   speed_tolerance: float = 0.01, confirm: bool = True) -> tuple[list, SsiPoles, list[ForcingLine]]:
     """Frequency, damping and shape of the modes in the SSI band from the matched stable SSI-cov poles.
 
     Columns of stable poles that no FDD peak took are modes FDD merged or
@@ -758,7 +771,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             drop.add(j)
             warnings.append(f"FDD peak at {mode.frequency_hz:.4f} Hz matches no stable SSI-cov pole but lies near SSI "
                             f"modes FDD did not separate: replaced by them")
-        elif add_modes:
+        elif add_modes and confirm:
             # a resonance in the SSI band that no stable pole confirms is a bump of the spectral estimate
             # (seen: 32.8 Hz, "6 %", MPC 0.89, on the flat floor above eight modes): report nothing rather than it
             drop.add(j)

@@ -28,6 +28,7 @@ __all__ = [
     "modal_phase_collinearity",
     "normalise_shape",
     "compare_modes",
+    "consensus_modes",
 ]
 
 
@@ -510,3 +511,72 @@ def compare_modes(
             ModePair(int(i), int(j), float(fa[i]), float(fb[j]), float(100 * (fb[j] - fa[i]) / fa[i]), m)
         )
     return sorted(pairs, key=lambda p: p.index_a)
+
+
+def consensus_modes(sets: Sequence[ModeSet], *, tolerance: float = 0.02,
+                    min_count: int | None = None) -> list[tuple[Mode, int]]:
+    """Modes that several independent identifications agree on (e.g. one per logger).
+
+    Modes of all sets are grouped when their frequencies lie within
+    ``tolerance`` (relative) of the group's lowest; a group is kept when it
+    holds modes of at least ``min_count`` different sets (default: a
+    majority, ``len(sets) // 2 + 1``). The kept mode has the median
+    frequency, damping and MPC of the group and the median of its standard
+    deviations: the sets are taken to observe the same structure (the loggers
+    ride the same cabin), so their scatter over sqrt(n) would understate the
+    uncertainty of any one of them.
+
+    Parameters
+    ----------
+    sets : sequence of ModeSet
+        One identification each (frequencies in Hz).
+    tolerance : float
+        Relative frequency tolerance of a group.
+    min_count : int, optional
+
+    Returns
+    -------
+    list of (Mode, int)
+        The consensus modes (no shape, ``method`` the most common, ``estimates``
+        the median of each method's) with the number of sets that found them.
+    """
+    need = len(sets) // 2 + 1 if min_count is None else int(min_count)
+    found = sorted(((k, m) for k, ms in enumerate(sets) for m in ms), key=lambda t: t[1].frequency_hz)
+    out: list[tuple[Mode, int]] = []
+    i = 0
+    while i < len(found):
+        j = i
+        while j + 1 < len(found) and found[j + 1][1].frequency_hz <= found[i][1].frequency_hz * (1 + tolerance):
+            j += 1
+        group = found[i : j + 1]
+        i = j + 1
+        count = len({k for k, _ in group})
+        if count < need:
+            continue
+        modes = [m for _, m in group]
+        methods = [m.method for m in modes if m.method is not None]
+        estimates = []
+        for meth in Method:
+            es = [e for m in modes if (e := m.estimate(meth)) is not None]
+            if es:
+                estimates.append(Estimate(meth, float(np.median([e.frequency_hz for e in es])),
+                                          _median([e.damping_ratio for e in es]),
+                                          _median([e.frequency_std_hz for e in es]),
+                                          _median([e.damping_std for e in es])))
+        mode = Mode(float(np.median([m.frequency_hz for m in modes])),
+                    _median([m.damping_ratio for m in modes]),
+                    frequency_std_hz=_median([m.frequency_std_hz for m in modes]),
+                    damping_std=_median([m.damping_std for m in modes]),
+                    mpc=_median([m.mpc for m in modes]),
+                    method=max(sorted(set(methods)), key=methods.count) if methods else None,
+                    found_by=modes[0].found_by, body=modes[0].body, estimates=tuple(estimates),
+                    flags=tuple(dict.fromkeys(f for m in modes for f in m.flags)))
+        out.append((mode, count))
+    return out
+
+
+def _median(values: Sequence[float]) -> float:
+    """Median of the finite values; NaN when there are none."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")

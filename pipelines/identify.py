@@ -37,9 +37,9 @@ import pandas as pd
 
 from model import ModelParameters, compute_modes, load_parameters
 from oma.identify import IdentificationResult, identify_modes
-from oma.logdec import log_decrement
-from oma.modes import Body, Method, Mode, ModeSet
+from oma.modes import Body, Mode, ModeSet
 from pipelines import __version__
+from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
@@ -136,112 +136,6 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     return result, locations, above, mc
 
 
-def _identify_cabin(dump: Dump, settings: IdentifySettings, progress: Callable[[str], None]) -> CabinResult:
-    cabin_ids = [s for s in dump.sensor_ids if dump.recordings[s].placement.body == "cabin"]
-    if not cabin_ids:
-        return CabinResult("none", ModeSet((), (), "cabin"), note="no cabin sensor in this dump")
-    # the sensor at the centre of mass G if there is one, as in the paper (S14)
-    at_g = [s for s in cabin_ids if "G" in dump.recordings[s].placement.at]
-    sid = (at_g or cabin_ids)[0]
-    if dump.manifest.acquisition.kind == "free-oscillation":
-        progress(f"cabin free decay: log decrement on S{sid:02d}")
-        mc = dump.channels("gyro", "lateral", sensors=[sid], align=False)
-        x = mc.data[0]
-        ok = np.isfinite(x)
-        if ok.sum() < 10 * mc.sample_rate_hz:
-            return CabinResult("none", ModeSet((), (), "cabin"), note=f"S{sid:02d}: fewer than 10 s of data")
-        # the longest contiguous valid run: the decrement needs an unbroken decay
-        start, stop = _longest_run(ok)
-        x = x[start:stop] - np.mean(x[start:stop])
-        try:
-            res = log_decrement(x, mc.sample_rate_hz)
-        except ValueError as exc:
-            return CabinResult("none", ModeSet((), (), "cabin"), note=f"log decrement failed on S{sid:02d}: {exc}")
-        mode = Mode(res.frequency_hz, res.damping_ratio, frequency_std_hz=res.frequency_std_hz,
-                    damping_std=res.damping_std, method=Method.LOG_DECREMENT, found_by=Method.LOG_DECREMENT,
-                    body=Body.CABIN, label="pendulum (free decay)")
-        return CabinResult("log-decrement", ModeSet((mode,), (), "cabin"), res, x, mc.sample_rate_hz,
-                           mc.channels[0].label)
-    return _cabin_fdd(dump, cabin_ids, settings, progress)
-
-
-def _cabin_fdd(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings,
-               progress: Callable[[str], None]) -> CabinResult:
-    """Operational cabin modes: FDD (+ SSI-cov) of each cabin logger alone, kept where most loggers agree.
-
-    The cabin loggers share no motion with the battery, so their clocks cannot
-    be aligned, and +-30 ppm between two of them is 0.1 s over an hour, a third
-    of a period at 3.6 Hz, which breaks their cross-spectra (measured: no cabin
-    mode on a 60-minute dump from the three cabin loggers together). Each
-    logger alone (normal and along components, one clock) gives the
-    suspension (measured 3.6449-3.6459 Hz, 6.99-7.01 % against 3.6449 Hz, 7 %
-    on the same dump); a mode is kept when a majority of the loggers find it
-    within 2 %, with the median of their values and of their standard
-    deviations (the loggers ride the same cabin: not independent estimates).
-    """
-    found: list[tuple[int, Mode]] = []
-    used: list[str] = []
-    notes: list[str] = []
-    for sid in cabin_ids:
-        mc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False)
-        fs = mc.sample_rate_hz
-        duration = float(np.sum(np.all(mc.valid, axis=0))) / fs if mc.valid is not None else mc.n_samples / fs
-        # 20 s segments (0.05 Hz lines) at a decimated rate, at least 8 of them: the 3-4 Hz suspension bounce;
-        # the ~0.2 Hz pendulum is not reliably found this way (a free-oscillation test gives it by log decrement)
-        if duration < 160:
-            notes.append(f"S{sid:02d}: {duration:.0f} s of data")
-            continue
-        progress(f"identifying cabin modes on S{sid:02d} (FDD, low band)")
-        q = int(max(1, fs // 50))
-        try:
-            res = identify_modes(mc.data, fs, valid=mc.valid, channel_names=mc.names, band=(0.05, 10.0),
-                                 exclude_transits=False, decimate=q, segment_length=int(20 * fs / q),
-                                 low_frequency_decimate=None, method=settings.method)
-        except ValueError as exc:
-            notes.append(f"S{sid:02d}: {exc}")
-            continue
-        used.append(f"S{sid:02d}")
-        found += [(sid, m) for m in res.modes]
-    if not used:
-        return CabinResult("none", ModeSet((), (), "cabin"),
-                           note="cabin records too short for the sub-hertz cabin pendulum by FDD (needs >= 160 s; "
-                                + "; ".join(notes) + "); run a free-oscillation test for the log decrement")
-    need = len(used) // 2 + 1
-    found.sort(key=lambda t: t[1].frequency_hz)
-    modes: list[Mode] = []
-    i = 0
-    while i < len(found):
-        j = i
-        while j + 1 < len(found) and found[j + 1][1].frequency_hz <= found[i][1].frequency_hz * 1.02:
-            j += 1
-        group = found[i : j + 1]
-        i = j + 1
-        if len({sid for sid, _ in group}) < need:
-            continue
-        f = np.array([m.frequency_hz for _, m in group])
-        z = np.array([m.damping_ratio for _, m in group])
-        # the loggers ride the same cabin: their estimates share its excitation and are not independent,
-        # so the uncertainty is a single logger's, not the loggers' scatter over sqrt(n)
-        f_std = float(np.nanmedian([m.frequency_std_hz for _, m in group]))
-        z_std = float(np.nanmedian([m.damping_std for _, m in group]))
-        methods = [m.method for _, m in group if m.method is not None]
-        modes.append(Mode(float(np.median(f)), float(np.nanmedian(z)), frequency_std_hz=f_std, damping_std=z_std,
-                          mpc=float(np.nanmedian([m.mpc for _, m in group])),
-                          method=max(sorted(set(methods)), key=methods.count) if methods else None,
-                          found_by=Method.FDD_PEAK, body=Body.CABIN,
-                          label=f"{len(group)} of {len(used)} loggers"))
-    return CabinResult("fdd", ModeSet(tuple(modes), (), "cabin"), sample_rate_hz=dump.sample_rate_hz,
-                       channel=", ".join(used), note="; ".join(notes))
-
-
-def _longest_run(mask: np.ndarray) -> tuple[int, int]:
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(m))
-    starts, stops = edges[::2], edges[1::2]
-    k = int(np.argmax(stops - starts))
-    return int(starts[k]), int(stops[k])
-
-
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
@@ -289,7 +183,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    cabin = _identify_cabin(dump, settings, progress)
+    cabin = identify_cabin(dump, settings, params, progress)
     timings["identify_cabin"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()

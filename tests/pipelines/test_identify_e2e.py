@@ -281,7 +281,8 @@ def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
     """
     import warnings
 
-    from pipelines.identify import _identify_cabin
+    from model import ModelParameters
+    from pipelines.cabin import identify_cabin
     from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout, read_dump
 
@@ -291,10 +292,11 @@ def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
     assert max(truth.ppm.values()) - min(truth.ppm.values()) > 800
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cabin = _identify_cabin(read_dump(truth.path), IdentifySettings(report_formats=()), lambda msg: None)
+        cabin = identify_cabin(read_dump(truth.path), IdentifySettings(report_formats=()), ModelParameters(),
+                               lambda msg: None)
     suspension = [m for m in truth.cabin_modes if m.label == "suspension"][0]
     (mode,) = [m for m in cabin.modes if abs(m.frequency_hz / suspension.frequency_hz - 1) < 0.02]
     # measured 3.6299 Hz, 6.79 % against 3.6449 Hz, 7 %
-    assert mode.label == "3 of 3 loggers" and mode.body.value == "cabin"
+    assert mode.label == "3 of 3 logger(s)" and mode.body.value == "cabin"
     assert mode.damping_ratio == pytest.approx(suspension.damping_ratio, rel=0.15)
     assert abs(mode.frequency_hz - suspension.frequency_hz) < 3 * mode.frequency_std_hz + 0.005 * suspension.frequency_hz
