@@ -1,17 +1,18 @@
-"""The report's figures (matplotlib, readable in greyscale, units on every axis)."""
+"""The report's figures (matplotlib, readable in greyscale, units on every axis).
+
+The figures are :class:`matplotlib.figure.Figure` objects made without pyplot:
+they render to PNG or PDF under any backend, open no window and are not kept
+by pyplot's figure manager, so importing this module leaves the backend of an
+interactive session (Jupyter, an IDE) alone.
+"""
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
 
 __all__ = [
     "FORCING_MARKERS",
@@ -35,6 +36,12 @@ FORCING_MARKERS = {
 }
 
 _GREYS = ("0.0", "0.45", "0.7", "0.85")
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kwargs: Any) -> tuple[Figure, Any]:
+    """Like pyplot's ``subplots``, without pyplot: a free-standing Figure and its axes."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def _db(values: np.ndarray) -> np.ndarray:
@@ -74,7 +81,7 @@ def plot_singular_values(
     """
     f = np.asarray(frequencies_hz, float)
     s = np.asarray(values, float)
-    fig, axes = plt.subplots(len(bands_hz), 1, figsize=(8, 3.2 * len(bands_hz)), squeeze=False)
+    fig, axes = _subplots(len(bands_hz), 1, figsize=(8, 3.2 * len(bands_hz)), squeeze=False)
     for ax, (lo, hi) in zip(axes[:, 0], bands_hz):
         sel = (f >= lo) & (f <= hi)
         if not np.any(sel):
@@ -112,7 +119,7 @@ def plot_mac_matrix(macs: np.ndarray, labels_rows: Sequence[str], labels_cols: S
                     *, row_title: str = "identified mode", col_title: str = "model mode") -> Figure:
     """MAC matrix as a greyscale image with the values written in each cell."""
     m = np.asarray(macs, float)
-    fig, ax = plt.subplots(figsize=(1.2 + 0.55 * max(m.shape[1], 1), 1.0 + 0.5 * max(m.shape[0], 1)))
+    fig, ax = _subplots(figsize=(1.2 + 0.55 * max(m.shape[1], 1), 1.0 + 0.5 * max(m.shape[0], 1)))
     im = ax.imshow(m, cmap="Greys", vmin=0, vmax=1, aspect="auto")
     for (i, j), v in np.ndenumerate(m):
         if np.isfinite(v):
@@ -128,7 +135,7 @@ def plot_mac_matrix(macs: np.ndarray, labels_rows: Sequence[str], labels_cols: S
 
 def plot_frequency_errors(comparison: pd.DataFrame) -> Figure:
     """Bar chart of the model's frequency error per paired mode (percent), MAC written on each bar."""
-    fig, ax = plt.subplots(figsize=(7, 3))
+    fig, ax = _subplots(figsize=(7, 3))
     if len(comparison) == 0:
         ax.text(0.5, 0.5, "no mode could be paired with the model", ha="center", transform=ax.transAxes)
     else:
@@ -176,7 +183,7 @@ def plot_mode_shapes(
         Largest drawn displacement, in the geometry's length unit.
     """
     n = max(len(identified), 1)
-    fig, axes = plt.subplots(n, 2, figsize=(9, 1.9 * n), squeeze=False)
+    fig, axes = _subplots(n, 2, figsize=(9, 1.9 * n), squeeze=False)
     names = list(sensor_positions)
     xy = np.array([sensor_positions[k] for k in names], float).reshape(-1, 2)
     nrm = np.asarray(normal, float) / np.linalg.norm(normal)
@@ -229,7 +236,7 @@ def plot_decay_fit(time_s: np.ndarray, signal: np.ndarray, peak_times_s: np.ndar
                    frequency_hz: float, damping_ratio: float, *, unit: str = "rad/s") -> Figure:
     """A free decay with its successive peaks and the fitted exponential envelope."""
     t = np.asarray(time_s, float)
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig, ax = _subplots(figsize=(8, 3))
     ax.plot(t, signal, color="0.55", lw=0.8, label="band-passed signal")
     pt = np.asarray(peak_times_s, float)
     pv = np.asarray(peak_values, float)
@@ -255,7 +262,7 @@ def plot_speed_tracking(rows: pd.DataFrame) -> Figure:
     rows : DataFrame
         Columns ``cable_speed_m_s``, ``frequency_hz`` and ``kind`` (``"mode"`` or a forcing source).
     """
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     modes = rows[rows["kind"] == "mode"]
     ax.plot(modes["cable_speed_m_s"], modes["frequency_hz"], "o", mfc="0.2", mec="0.0", label="identified mode")
     for src, (marker, label) in FORCING_MARKERS.items():
@@ -296,7 +303,7 @@ def plot_stabilisation(
     spectrum : (frequencies_hz, first singular value), optional
         Drawn in dB on a second axis.
     """
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     o = np.asarray(order)
     f = np.asarray(frequency_hz, float)
     st = np.asarray(stable, bool)
@@ -352,7 +359,7 @@ def plot_transit_diagnosis(
     threshold : float
         Event threshold (standard deviations).
     """
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    fig, (ax, ax2) = _subplots(2, 1, figsize=(8, 5.2), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     for a in (ax, ax2):
         for t0, t1, cause in events:
             a.axvspan(t0, t1, color="0.9", zorder=0)
@@ -390,7 +397,7 @@ def plot_transit_excerpt(time_s: np.ndarray, measured: np.ndarray, model: np.nda
     channel : str
     """
     rows = 2 if extended is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.4 * rows + 0.6), sharex=True, sharey=True, squeeze=False)
+    fig, axes = _subplots(rows, 1, figsize=(8, 2.4 * rows + 0.6), sharex=True, sharey=True, squeeze=False)
     panels = [("model: this battery's crossing", model)] + ([("extended model", extended)] if extended is not None else [])
     for ax, (label, pred) in zip(axes[:, 0], panels):
         ax.plot(time_s, measured, color="0.0", lw=0.6, label="measured")

@@ -17,15 +17,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Literal
 
-import matplotlib
+import sys
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
 
 __all__ = ["Report"]
 
@@ -190,7 +187,14 @@ class Report:
         """Close every matplotlib figure held by the report (frees memory)."""
         for b in self.blocks:
             if b.figure is not None:
-                plt.close(b.figure)
+                _close(b.figure)
+
+
+def _close(fig: Figure) -> None:
+    """Release ``fig`` from pyplot if pyplot made it (free-standing figures need nothing)."""
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close(fig)
 
 
 def _html_table(frame: pd.DataFrame, caption: str) -> str:
@@ -227,7 +231,7 @@ class _PdfPage:
     def _ensure(self, height: float) -> None:
         if self.fig is None or self.y + height > _A4[1] - self._bottom:
             self.flush()
-            self.fig = plt.figure(figsize=_A4)
+            self.fig = Figure(figsize=_A4)  # without pyplot: no backend forced on the importer
             self.y = self._top
 
     def skip(self, inches: float) -> None:
@@ -298,5 +302,5 @@ class _PdfPage:
     def flush(self) -> None:
         if self.fig is not None:
             self.pdf.savefig(self.fig)
-            plt.close(self.fig)
+            _close(self.fig)
             self.fig = None
