@@ -1,7 +1,14 @@
 """The ``oma`` command line: a thin typer layer over library functions.
 
 Every command lives in its own module under :mod:`pipelines.commands` and
-registers itself on the application through ``register(app)``.
+registers itself on the application through ``register(app)``.  Neither this
+module nor the command modules import the library at module level (numpy,
+scipy, pandas, matplotlib, the pipeline): a command imports what it needs
+inside its function, after its inputs have been checked, so that ``oma
+--help`` and a mistyped option answer at once.
+
+Exit status of every command: 0 success, 1 a failed analysis, 2 bad input
+(:mod:`pipelines.commands._common`).
 """
 
 from __future__ import annotations
@@ -11,13 +18,13 @@ from typing import Optional
 
 import typer
 
-from pipelines import __version__
+from pipelines.commands._common import APP_SETTINGS
 
 app = typer.Typer(
     name="oma",
     help="Operational modal analysis of ropeway roller batteries from IMU SD-card dumps.",
     no_args_is_help=True,
-    add_completion=False,
+    **APP_SETTINGS,
 )
 
 #: command modules, registered in this order
@@ -26,6 +33,8 @@ COMMAND_MODULES: tuple[str, ...] = ("ingest", "identify", "model", "report")
 
 def _version_callback(value: bool) -> None:
     if value:
+        from pipelines import __version__
+
         typer.echo(f"oma (ropeway-oma) {__version__}")
         raise typer.Exit()
 
@@ -46,3 +55,7 @@ for _name in COMMAND_MODULES:
 def main() -> None:
     """Console-script entry point."""
     app()
+
+
+if __name__ == "__main__":
+    main()

@@ -2,35 +2,105 @@
 
 from __future__ import annotations
 
+import enum
 import json
+import math
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import Optional, Tuple
 
 import typer
 
-from pipelines.identify import IdentifySettings, dump_error_types, parse_frequencies, run_identify
+from pipelines.commands._common import (
+    EXIT_ANALYSIS_FAILED,
+    EXIT_BAD_INPUT,
+    EXIT_STATUS_EPILOG,
+    check_parameters,
+    fail,
+    parse_frequencies,
+    require_dump,
+    writable_folder,
+)
+
+__all__ = ["ReportChoice", "MethodChoice", "identify", "register"]
+
+#: the smallest Welch segment taken: fewer samples leave no spectral line between the battery modes
+MIN_SEGMENT = 16
+
+
+class ReportChoice(str, enum.Enum):
+    """``--report``: which report files to write."""
+
+    both = "both"
+    html = "html"
+    pdf = "pdf"
+    none = "none"
+
+    @property
+    def formats(self) -> tuple[str, ...]:
+        return {"both": ("html", "pdf"), "html": ("html",), "pdf": ("pdf",), "none": ()}[self.value]
+
+
+class MethodChoice(str, enum.Enum):
+    """``--method``: how each mode is estimated once FDD has picked the peaks."""
+
+    ssi_cov = "ssi-cov"
+    efdd = "efdd"
+
+
+def _segment(value: Optional[int]) -> Optional[int]:
+    if value is not None and value < MIN_SEGMENT:
+        raise typer.BadParameter(f"a Welch segment is a number of samples >= {MIN_SEGMENT}, got {value}")
+    return value
+
+
+def _band(value: Optional[Tuple[float, float]]) -> Optional[Tuple[float, float]]:
+    if not value:
+        return None
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise typer.BadParameter(f"FMIN FMAX must be finite, 0 <= FMIN < FMAX (Hz), got {lo:g} {hi:g}")
+    return (lo, hi)
+
+
+def _freqs(value: Optional[str]) -> Optional[str]:
+    parse_frequencies(value)  # refused here, before the dump is read
+    return value
 
 
 def identify(
-    dump: Path = typer.Argument(..., help="Dump folder: campaign.toml and the Sxx card folders."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Results folder [default: DUMP/oma-results]."),
-    params: Optional[Path] = typer.Option(None, "--params", help="Model parameters (TOML) overriding the paper's."),
-    band: Optional[Tuple[float, float]] = typer.Option(None, "--band", help="Search band FMIN FMAX in Hz."),
-    freqs: Optional[str] = typer.Option(None, "--freqs", help="Manual peak picking: F1,F2,... in Hz."),
-    report: str = typer.Option("html,pdf", "--report", help="Report formats: html, pdf, both, or 'none'."),
-    segment: Optional[int] = typer.Option(None, "--segment", help="Welch segment length in samples [default: from the record]."),
+    dump: Path = typer.Argument(..., metavar="DUMP", show_default=False,
+                                help="Dump folder: campaign.toml and the Sxx card folders."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", show_default="DUMP/oma-results",
+                                       help="Results folder (created; must be writable)."),
+    params: Optional[Path] = typer.Option(None, "--params", exists=True, dir_okay=False,
+                                          help="Model parameters (TOML) overriding the paper's."),
+    band: Optional[Tuple[float, float]] = typer.Option(
+        None, "--band", callback=_band, show_default="2 Hz to 0.4 x the sample rate",
+        help="Search band FMIN FMAX of the battery modes, in Hz."),
+    freqs: Optional[str] = typer.Option(None, "--freqs", callback=_freqs, show_default="automatic peak picking",
+                                        help="Manual peak picking: F1,F2,... in Hz (finite, > 0)."),
+    report: ReportChoice = typer.Option(ReportChoice.both, "--report",
+                                        help="Report files: both (report.html and report.pdf), html, pdf or none."),
+    segment: Optional[int] = typer.Option(None, "--segment", callback=_segment, show_default="from the record",
+                                          help=f"Welch segment length in samples (>= {MIN_SEGMENT})."),
     keep_transits: bool = typer.Option(False, "--keep-transits", help="Do not leave the cabin transits out."),
     no_align: bool = typer.Option(False, "--no-align", help="Do not correct the loggers' clock walk."),
-    method: str = typer.Option("ssi-cov", "--method",
-                               help="Mode estimates after FDD peak picking: 'ssi-cov' (stable SSI poles, "
-                                    "EFDD where none) or 'efdd' (the paper's procedure alone)."),
+    method: MethodChoice = typer.Option(MethodChoice.ssi_cov, "--method",
+                                        help="Mode estimates after FDD peak picking: ssi-cov (stable SSI poles, "
+                                             "EFDD where none) or efdd (the paper's procedure alone)."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis",
                                       help="Skip the transit diagnosis (model's crossing against the measurement)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
     as_json: bool = typer.Option(False, "--json", help="Print a machine-readable summary on stdout."),
 ) -> None:
     """Identify the battery and cabin modes of a dump and compare them with the model."""
-    formats: List[str] = [] if report.strip().lower() == "none" else [f.strip().lower() for f in report.split(",") if f.strip()]
+    require_dump("identify", dump)
+    out_dir = writable_folder("identify", out if out is not None else dump / "oma-results")
+
+    from pipelines.identify import AnalysisError, IdentifySettings, dump_error_types, run_identify
+
+    if params is not None:
+        check_parameters("identify", params)
 
     def progress(msg: str) -> None:
         if not quiet and not as_json:
@@ -38,20 +108,24 @@ def identify(
 
     try:
         settings = IdentifySettings(
-            band_hz=tuple(band) if band else None,
+            band_hz=band,
             frequencies_hz=parse_frequencies(freqs),
             params_file=params,
             segment_length=segment,
             exclude_transits=not keep_transits,
             align=not no_align,
-            report_formats=tuple(formats),
-            method=method,
+            report_formats=report.formats,
+            method=method.value,
             diagnose=not no_diagnosis,
         )
-        outcome, files = run_identify(dump, out, settings, progress=progress)
-    except (ValueError, *dump_error_types()) as exc:
-        typer.echo(f"oma identify: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", err=True)
-        raise typer.Exit(code=2) from exc
+    except ValueError as exc:
+        fail("identify", str(exc), EXIT_BAD_INPUT)
+    try:
+        outcome, files = run_identify(dump, out_dir, settings, progress=progress)
+    except tuple(e for e in dump_error_types() if e is not AnalysisError) as exc:
+        fail("identify", str(exc), EXIT_BAD_INPUT)  # the dump or its manifest could not be read
+    except (AnalysisError, ValueError) as exc:
+        fail("identify", str(exc), EXIT_ANALYSIS_FAILED)
     if as_json:
         typer.echo(json.dumps(json.loads(files["summary"].read_text()), indent=2))
         return
@@ -72,4 +146,4 @@ def identify(
 
 def register(app: typer.Typer) -> None:
     """Add the ``identify`` command to ``app``."""
-    app.command("identify")(identify)
+    app.command("identify", epilog=EXIT_STATUS_EPILOG)(identify)

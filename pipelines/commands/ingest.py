@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import Optional
 
 import typer
+
+from pipelines.commands._common import EXIT_BAD_INPUT, EXIT_STATUS_EPILOG, fail, require_dump, writable_folder
 
 
 def _model_inclination_deg(dump: Path) -> float:
@@ -15,51 +18,70 @@ def _model_inclination_deg(dump: Path) -> float:
     from pipelines.identify import battery_inclination_deg
     from sensors import load_manifest
 
-    manifest = Path(dump) / "campaign.toml"
-    if not manifest.is_file():
-        return 0.0  # read_dump reports the missing manifest with its own message
-    direction = load_manifest(manifest).acquisition.direction
+    direction = load_manifest(Path(dump) / "campaign.toml").acquisition.direction
     return battery_inclination_deg(ModelParameters(), direction)
+
+
+def _inclination(value: Optional[float]) -> Optional[float]:
+    if value is not None and not (math.isfinite(value) and abs(value) < 90):
+        raise typer.BadParameter(f"an inclination in degrees within (-90, 90), got {value:g}")
+    return value
+
+
+def _reference(value: Optional[int]) -> Optional[int]:
+    if value is not None and value < 1:
+        raise typer.BadParameter(f"a sensor id (1, 2, ...), got {value}")
+    return value
+
+
+def ingest(
+    dump: Path = typer.Argument(..., metavar="DUMP", show_default=False,
+                                help="Dump folder: campaign.toml + S01..S14 card folders."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder for Sxx.parquet and ingest_report.json "
+                                                      "(created; must be writable)."),
+    battery_inclination_deg: Optional[float] = typer.Option(
+        None, "--battery-inclination-deg", callback=_inclination,
+        show_default="the model's phi_R, -14.5 deg uphill, +14.5 deg downhill by campaign.toml",
+        help="phi_R: the battery frame's nominal inclination (deg) for the orientation."),
+    align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
+    reference: Optional[int] = typer.Option(None, "--reference", callback=_reference,
+                                            show_default="the lowest sensor id with data",
+                                            help="Reference sensor id for the clock alignment."),
+    float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
+) -> None:
+    """Decode a dump: faults located, channels in the body frame, clocks aligned."""
+    require_dump("ingest", dump)
+    writable_folder("ingest", out)
+
+    from sensors.faults import DumpError, DumpWarning
+    from sensors.ingest import ingest_dump
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DumpWarning)
+        try:
+            if battery_inclination_deg is None:
+                battery_inclination_deg = _model_inclination_deg(dump)
+            res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
+                              reference=reference, float_dtype="float32" if float32 else "float64")
+        except DumpError as exc:
+            fail("ingest", str(exc), EXIT_BAD_INPUT)
+        except KeyError as exc:  # a --reference that is not in the dump
+            fail("ingest", f"--reference: {exc.args[0] if exc.args else exc}", EXIT_BAD_INPUT)
+    # only the dump's own warnings are shown; anything else recorded here stays silent, as before
+    for w in caught:
+        if issubclass(w.category, DumpWarning):
+            typer.echo(f"warning: {w.message}", err=True)
+    rep = res.report
+    al = rep["alignment"]
+    typer.echo(f"{rep['acquisition']['name']}: {len(rep['sensors'])} sensors, {len(rep['faults'])} faults, "
+               f"alignment {al['method']} (reference S{al['reference']:02d})")
+    for s in rep["sensors"]:
+        tilt = "n/a" if s["tilt_deg"] is None else f"{s['tilt_deg']:.2f}"
+        clock = f"{s['ppm']:+.2f} ppm" if s["clock"] in ("estimated", "given") else s["clock"]
+        typer.echo(f"  {s['name']} {s['body']:<7} samples {s['samples']:>10}  tilt {tilt} deg  clock {clock}")
+    typer.echo(f"wrote {res.report_path}")
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``ingest`` command to ``app``."""
-
-    @app.command("ingest")
-    def ingest(
-        dump: Path = typer.Argument(..., help="Dump folder: campaign.toml + S01..S14 card folders."),
-        out: Path = typer.Option(..., "--out", "-o", help="Output folder for Sxx.parquet and ingest_report.json."),
-        battery_inclination_deg: Optional[float] = typer.Option(
-            None, "--battery-inclination-deg",
-            help="phi_R: the battery frame's nominal inclination (deg) for the orientation "
-                 "[default: the model's phi_R, negative uphill, positive downhill, from campaign.toml]."),
-        align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
-        reference: Optional[int] = typer.Option(None, "--reference", help="Reference sensor id for the clock alignment."),
-        float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
-    ) -> None:
-        """Decode a dump: faults located, channels in the body frame, clocks aligned."""
-        from sensors.faults import DumpError, DumpWarning
-        from sensors.ingest import ingest_dump
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", DumpWarning)
-            try:
-                if battery_inclination_deg is None:
-                    battery_inclination_deg = _model_inclination_deg(dump)
-                res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
-                                  reference=reference, float_dtype="float32" if float32 else "float64")
-            except DumpError as exc:
-                typer.echo(f"error: {exc}", err=True)
-                raise typer.Exit(code=1)
-        for w in caught:
-            if issubclass(w.category, DumpWarning):
-                typer.echo(f"warning: {w.message}", err=True)
-        rep = res.report
-        al = rep["alignment"]
-        typer.echo(f"{rep['acquisition']['name']}: {len(rep['sensors'])} sensors, {len(rep['faults'])} faults, "
-                   f"alignment {al['method']} (reference S{al['reference']:02d})")
-        for s in rep["sensors"]:
-            tilt = "n/a" if s["tilt_deg"] is None else f"{s['tilt_deg']:.2f}"
-            clock = f"{s['ppm']:+.2f} ppm" if s["clock"] in ("estimated", "given") else s["clock"]
-            typer.echo(f"  {s['name']} {s['body']:<7} samples {s['samples']:>10}  tilt {tilt} deg  clock {clock}")
-        typer.echo(f"wrote {res.report_path}")
+    app.command("ingest", epilog=EXIT_STATUS_EPILOG)(ingest)

@@ -7,22 +7,41 @@ from typing import List
 
 import typer
 
-from pipelines.batch import batch_report
+from pipelines.commands._common import (
+    EXIT_ANALYSIS_FAILED,
+    EXIT_BAD_INPUT,
+    EXIT_STATUS_EPILOG,
+    fail,
+    require_folder,
+    writable_file,
+)
 
 
 def report(
-    results: List[Path] = typer.Argument(..., help="Results folders written by 'oma identify' (the first is the reference)."),
+    results: List[Path] = typer.Argument(..., metavar="RESULTS", show_default=False,
+                                         help="Results folders written by 'oma identify' (the first is the reference)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output file, .html or .pdf."),
 ) -> None:
-    """Build one report over several acquisitions (e.g. one tower at several cable speeds)."""
+    """One report over several acquisitions: one tower at several cable speeds, say."""
+    for folder in results:
+        require_folder("report", folder, "results")
+    writable_file("report", out, "--out", suffixes=(".html", ".pdf"))
+
+    from pipelines.batch import batch_report
+    from pipelines.results import read_results
+
+    for folder in results:
+        try:
+            read_results(folder)  # names the missing file or column before any figure is drawn
+        except (OSError, ValueError) as exc:
+            fail("report", str(exc), EXIT_BAD_INPUT)
     try:
         path = batch_report(results, out)
-    except (FileNotFoundError, ValueError) as exc:
-        typer.echo(f"oma report: {exc}", err=True)
-        raise typer.Exit(code=2) from exc
+    except (OSError, ValueError) as exc:
+        fail("report", str(exc), EXIT_ANALYSIS_FAILED)
     typer.echo(str(path))
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``report`` command to ``app``."""
-    app.command("report")(report)
+    app.command("report", epilog=EXIT_STATUS_EPILOG)(report)

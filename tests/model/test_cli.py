@@ -7,6 +7,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from pipelines.commands._common import APP_SETTINGS
 from pipelines.commands.model import register
 
 runner = CliRunner()
@@ -14,7 +15,7 @@ runner = CliRunner()
 
 @pytest.fixture()
 def app():
-    a = typer.Typer()
+    a = typer.Typer(**APP_SETTINGS)  # the settings of the oma application (plain help and errors)
 
     @a.callback()
     def _root() -> None:
@@ -52,7 +53,7 @@ def test_modes_json_with_scales_and_params(app, tmp_path):
 
 def test_simulate_writes_parquet(app, tmp_path):
     out = tmp_path / "tr.parquet"
-    r = runner.invoke(app, ["model", "simulate", "--cabins", "1", "--speed", "0.028", "--out", str(out),
+    r = runner.invoke(app, ["model", "simulate", "--cabins", "1", "--speed-nd", "0.028", "--out", str(out),
                             "--rate", "2", "--tail", "5"])
     assert r.exit_code == 0, r.output
     df = pd.read_parquet(out)
@@ -61,3 +62,53 @@ def test_simulate_writes_parquet(app, tmp_path):
                 + [f"acc_A{j}" for j in range(1, 5)] + ["acc_B1", "acc_B2", "acc_C"])
     assert set(expected) <= set(df.columns)
     assert df["t"].iloc[-1] == pytest.approx(2.829 / 0.028 + 5, abs=0.5)
+
+
+def test_simulate_speed_in_m_s_uses_the_scales(app, tmp_path):
+    """10 m/s with L_b = 4.13 m, t_c = 0.01157 s is V_c = 10 x 0.01157 / 4.13 = 0.028015: the transit lasts span / V_c."""
+    out = tmp_path / "ms.parquet"
+    r = runner.invoke(app, ["model", "simulate", "--speed-ms", "10", "--out", str(out), "--rate", "2", "--tail", "5"])
+    assert r.exit_code == 0, r.output
+    v_nd = 10 * 0.01157 / 4.13
+    assert pd.read_parquet(out)["t"].iloc[-1] == pytest.approx(2.829 / v_nd + 5, abs=0.5)
+    assert "10.00 m/s" in r.output
+    # other scales, same nondimensional speed: 5 m/s with t_c doubled
+    out2 = tmp_path / "ms2.parquet"
+    r = runner.invoke(app, ["model", "simulate", "--speed-ms", "5", "--time-s", str(2 * 0.01157), "--out", str(out2),
+                            "--rate", "2", "--tail", "5"])
+    assert r.exit_code == 0, r.output
+    assert pd.read_parquet(out2)["t"].iloc[-1] == pytest.approx(pd.read_parquet(out)["t"].iloc[-1], abs=1e-9)
+
+
+@pytest.mark.parametrize("args, hint, says", [
+    (["--speed", "5"], "--speed", "--speed-ms"),                  # the old option: the unit was ambiguous
+    (["--speed-nd", "5"], "--speed-nd", "1785 m/s"),              # the 357x of the issue
+    (["--speed-ms", "0.014"], "--speed-ms", "0.014 m/s"),         # a nondimensional value given as m/s
+    (["--speed-ms", "12"], "--speed-ms", "0.5-10 m/s"),
+    (["--speed-ms", "-5"], "--speed-ms", "0.5-10 m/s"),
+    (["--speed-ms", "nan"], "--speed-ms", "0.5-10 m/s"),
+    (["--speed-nd", "0.0001"], "--speed-nd", "0.5-10 m/s"),
+    (["--speed-ms", "5", "--speed-nd", "0.014"], "--speed-nd", "once"),
+    (["--speed-ms", "5", "--length-m", "0"], "--length-m", "> 0"),
+])
+def test_simulate_refuses_speeds_outside_the_ropeway_range(app, tmp_path, args, hint, says):
+    out = tmp_path / "x.parquet"
+    r = runner.invoke(app, ["model", "simulate", "--out", str(out), "--rate", "2", "--tail", "5", *args])
+    assert r.exit_code == 2, r.output
+    assert hint in r.output and says in r.output
+    assert not out.exists()
+
+
+def test_the_speed_range_covers_the_paper_and_real_ropeways():
+    from pipelines.commands.model import PAPER_LENGTH_M, PAPER_TIME_S, SPEED_RANGE_M_S, speed_nd
+
+    lo, hi = SPEED_RANGE_M_S
+    to_ms = PAPER_LENGTH_M / PAPER_TIME_S
+    # the paper's nondimensional range 0.0071-0.028 and its three measured speeds are accepted as they are
+    for v in (0.0071, 0.014, 0.018, 0.021, 0.028):
+        assert speed_nd(None, v, PAPER_LENGTH_M, PAPER_TIME_S, 0.014) == v
+    assert 0.028 * to_ms == pytest.approx(hi, rel=0.01)
+    # every monocable speed (creep 0.5 m/s up to 7.8 m/s, the paper's 28 km/h) too
+    for v in (0.5, 2.5, 6.0, 28 / 3.6):
+        assert speed_nd(v, None, PAPER_LENGTH_M, PAPER_TIME_S, 0.014) == pytest.approx(v / to_ms)
+    assert lo <= 28 / 3.6 <= hi

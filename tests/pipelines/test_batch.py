@@ -65,4 +65,8 @@ def test_report_command(tmp_path):
     assert (tmp_path / "b.html").is_file()
     res = runner.invoke(app, ["report", str(tmp_path / "nope"), "--out", str(tmp_path / "c.html")])
     assert res.exit_code == 2
+    assert "does not exist" in res.output
+    (tmp_path / "empty").mkdir()
+    res = runner.invoke(app, ["report", str(tmp_path / "empty"), "--out", str(tmp_path / "c.html")])
+    assert res.exit_code == 2
     assert "summary.json" in res.output

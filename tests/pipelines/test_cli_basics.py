@@ -1,9 +1,47 @@
+"""The ``oma`` CLI as a user meets it: help, exit codes, early checks of paths and options, start-up."""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import pytest
+import typer
 from typer.testing import CliRunner
 
 from pipelines import __version__
 from pipelines.cli import app
+from pipelines.commands._common import EXIT_STATUS_EPILOG
 
 runner = CliRunner()
+SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "tower5-uphill"
+
+
+def flat(text: str) -> str:
+    """Help text with its line wrapping undone (click wraps at the terminal width)."""
+    return " ".join(text.split())
+
+
+def help_of(path) -> str:
+    """``oma PATH --help`` on a terminal wide enough for no option's help to wrap."""
+    result = runner.invoke(app, [*path, "--help"], terminal_width=400, max_content_width=400)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+def command_paths(command=None, prefix=()):
+    """Every command and sub-command of the application, as argument lists."""
+    command = command or typer.main.get_command(app)
+    yield list(prefix)
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from command_paths(sub, (*prefix, name))
+
+
+def errors(result, command: str) -> list[str]:
+    return [line for line in result.output.splitlines() if line.startswith(f"oma {command}:")]
 
 
 def test_version():
@@ -16,3 +54,192 @@ def test_help_lists_commands():
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0
     assert "Usage" in result.stdout
+    for name in ("ingest", "identify", "model", "report"):
+        assert name in result.stdout
+
+
+@pytest.mark.parametrize("path", list(command_paths()), ids=lambda p: " ".join(p) or "oma")
+def test_every_help_states_the_exit_codes_and_shows_no_bool_value(path):
+    text = help_of(path)
+    assert EXIT_STATUS_EPILOG in text
+    # a flag takes no value: no "<bool>" beside it (typer's rich help printed one for every flag)
+    assert "<bool>" not in text and "BOOLEAN" not in text
+
+
+def test_identify_help_keeps_its_defaults_and_lists_real_choices():
+    text = help_of(["identify"])
+    # square brackets survive (rich markup ate every "[default: ...]" written in a help text)
+    for default in ("[default: (DUMP/oma-results)]", "[default: (from the record)]", "[default: both]",
+                    "[default: ssi-cov]", "[default: (2 Hz to 0.4 x the sample rate)]"):
+        assert default in text, default
+    assert "<both|html|pdf|none>" in text and "<ssi-cov|efdd>" in text
+
+
+def test_every_listed_report_choice_is_accepted():
+    from pipelines.commands.identify import ReportChoice
+    from pipelines.identify import IdentifySettings
+
+    got = {c.value: IdentifySettings(report_formats=c.formats).report_formats for c in ReportChoice}
+    assert got == {"both": ("html", "pdf"), "html": ("html",), "pdf": ("pdf",), "none": ()}
+    result = runner.invoke(app, ["identify", str(SAMPLE), "--report", "html,pdf"])
+    assert result.exit_code == 2 and "--report" in result.output
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--segment", "0"], "--segment"),
+    (["--segment", "-512"], "--segment"),
+    (["--freqs", "inf"], "--freqs"),
+    (["--freqs", "8.0,nan"], "--freqs"),
+    (["--freqs", "0"], "--freqs"),
+    (["--freqs", "-5"], "--freqs"),
+    (["--freqs", "5,abc"], "--freqs"),
+    (["--freqs", ","], "--freqs"),
+    (["--band", "20", "5"], "--band"),
+    (["--band", "2", "inf"], "--band"),
+    (["--method", "fdd"], "--method"),
+    (["--report", "both2"], "--report"),
+])
+def test_identify_refuses_bad_options_before_any_work(args, option, monkeypatch, tmp_path):
+    import pipelines.identify
+
+    monkeypatch.setattr(pipelines.identify, "run_identify", lambda *a, **k: pytest.fail("analysis started"))
+    result = runner.invoke(app, ["identify", str(SAMPLE), "--out", str(tmp_path / "r"), *args])
+    assert result.exit_code == 2, result.output
+    assert option in result.output
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("command", [["identify"], ["ingest", "--out", "OUT"]])
+def test_a_missing_dump_is_named_as_a_missing_folder(command, tmp_path):
+    results = tmp_path / "results"
+    results.mkdir()
+    args = [str(tmp_path / "out") if a == "OUT" else str(results) if a == "RESULTS" else a for a in command]
+    name = command[0]
+    for dump, expected in ((tmp_path / "nowhere", "does not exist"), (SAMPLE / "campaign.toml", "is a file"),
+                           (results, "no campaign.toml")):
+        result = runner.invoke(app, [*args, str(dump)])
+        assert result.exit_code == 2, result.output
+        (line,) = errors(result, name)
+        assert str(dump) in line and expected in line, line
+        if expected == "does not exist":
+            assert "campaign.toml" not in line  # it used to say that campaign.toml was missing
+    assert not (tmp_path / "out").exists()
+
+
+def test_dump_and_analysis_errors_have_their_own_exit_codes(monkeypatch, tmp_path):
+    """2 for a dump that cannot be read (ingest exited 1 for it, identify 2), 1 for an analysis that failed."""
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "campaign.toml").write_text("version = 1\n")
+    for command in (["identify", str(bad), "--report", "none"], ["ingest", str(bad), "--out", str(tmp_path / "o")]):
+        result = runner.invoke(app, command)
+        assert result.exit_code == 2, result.output
+        (line,) = errors(result, command[0])
+        assert "campaign.toml" in line
+
+    import pipelines.identify
+
+    def failing(*args, **kwargs):
+        raise pipelines.identify.AnalysisError("x: no battery sensor with data")
+
+    monkeypatch.setattr(pipelines.identify, "run_identify", failing)
+    result = runner.invoke(app, ["identify", str(SAMPLE), "--out", str(tmp_path / "r")])
+    assert result.exit_code == 1
+    assert errors(result, "identify") == ["oma identify: x: no battery sensor with data"]
+
+
+def _unwritable_folder() -> Path | None:
+    """A folder where nothing can be created, even as root (/sys), or None if there is none here."""
+    for candidate in (Path("/sys"), Path("/proc")):
+        if candidate.is_dir():
+            try:
+                with tempfile.TemporaryFile(dir=candidate):
+                    continue
+            except OSError:
+                return candidate
+    return None
+
+
+@pytest.mark.parametrize("command", ["identify", "ingest"])
+def test_an_output_that_cannot_be_written_fails_before_the_analysis(command, monkeypatch, tmp_path):
+    import pipelines.identify
+    import sensors.ingest
+
+    for module, name in ((pipelines.identify, "run_identify"), (sensors.ingest, "ingest_dump")):
+        monkeypatch.setattr(module, name, lambda *a, **k: pytest.fail("work started"))
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("not a folder")
+    results = tmp_path / "res"
+    results.mkdir()
+    head = {"identify": ["identify", str(SAMPLE)], "ingest": ["ingest", str(SAMPLE)]}[command]
+    outs = [(a_file, "is an existing file"), (a_file / "sub", "is a file, not a folder")]
+    unwritable = _unwritable_folder()
+    if unwritable is not None:
+        outs.append((unwritable / "oma-out", "cannot write"))
+    for out, expected in outs:
+        result = runner.invoke(app, [*head, "--out", str(out)])
+        assert result.exit_code == 2, result.output
+        (line,) = errors(result, command)
+        assert "--out" in line and expected in line, line
+
+
+def test_report_checks_its_folders_and_its_output_first(tmp_path):
+    result = runner.invoke(app, ["report", str(tmp_path / "nowhere"), "--out", str(tmp_path / "b.html")])
+    assert result.exit_code == 2 and "does not exist" in errors(result, "report")[0]
+    result = runner.invoke(app, ["report", str(tmp_path), "--out", str(tmp_path / "b.txt")])
+    assert result.exit_code == 2 and ".html or .pdf" in errors(result, "report")[0]
+    result = runner.invoke(app, ["report", str(tmp_path), "--out", str(tmp_path / "b.html")])
+    assert result.exit_code == 2 and "summary.json" in errors(result, "report")[0]
+    assert not (tmp_path / "b.html").exists()
+
+
+def test_no_runtime_warning_leaks_from_identify(operational_dump, tmp_path):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = runner.invoke(app, ["identify", str(operational_dump.path), "--out", str(tmp_path / "r"),
+                                     "--report", "none", "--quiet"])
+    assert result.exit_code == 0, result.output
+    leaked = [f"{w.filename}:{w.lineno}: {w.message}" for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert not leaked
+    assert "RuntimeWarning" not in result.output
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["n_modes"] >= 1
+
+
+def _modules_after(code: str) -> set[str]:
+    heavy = ("numpy", "scipy", "pandas", "matplotlib", "pyarrow", "rich", "pyuff")
+    probe = code + f"\nimport sys\nprint('loaded:', *(m for m in {heavy!r} if m in sys.modules))"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=env)
+    last = out.stdout.strip().splitlines()[-1]
+    assert last.startswith("loaded:"), out.stdout
+    return set(last.split()[1:])
+
+
+def test_the_cli_starts_without_the_library():
+    assert _modules_after("import pipelines.cli") == set()
+    # the help itself (and a usage error) renders without the library too
+    help_run = ("import sys\nsys.argv = ['oma', 'identify', '--help']\nfrom pipelines.cli import main\n"
+                "try:\n    main()\nexcept SystemExit:\n    pass")
+    assert _modules_after(help_run) == set()
+
+
+def test_importing_the_figures_leaves_the_matplotlib_backend_alone(tmp_path):
+    """pipelines.figures and pipelines.report used to force Agg on import (and with it on a notebook)."""
+    code = f"""
+import matplotlib
+matplotlib.use("svg")
+import numpy as np
+import pipelines.figures, pipelines.report, pipelines.identify_report
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+from pipelines.report import Report
+rep = Report("t")
+rep.add_figure(pipelines.figures.plot_mac_matrix(np.eye(2), ["a", "b"], ["c", "d"]), caption="mac")
+rep.save_html({str(tmp_path / "r.html")!r})
+rep.close_figures()
+import sys
+assert "matplotlib.pyplot" not in sys.modules
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    assert "data:image/png;base64," in (tmp_path / "r.html").read_text()

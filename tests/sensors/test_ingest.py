@@ -70,8 +70,8 @@ def test_ingest_command(small_dump, tmp_path):
 
 def test_ingest_unreadable_dump_fails_with_one_message(tmp_path):
     res = CliRunner().invoke(_app(), ["ingest", str(tmp_path / "nope"), "--out", str(tmp_path / "o")])
-    assert res.exit_code == 1
-    assert "not a dump folder" in res.output
+    assert res.exit_code == 2  # bad input, as for every command
+    assert "does not exist" in res.output
 
 
 def test_ingest_library_function(small_dump, tmp_path):
