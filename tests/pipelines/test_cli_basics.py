@@ -54,7 +54,7 @@ def test_help_lists_commands():
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0
     assert "Usage" in result.stdout
-    for name in ("ingest", "identify", "model", "report"):
+    for name in ("ingest", "identify", "model", "report", "export"):
         assert name in result.stdout
 
 
@@ -109,7 +109,8 @@ def test_identify_refuses_bad_options_before_any_work(args, option, monkeypatch,
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("command", [["identify"], ["ingest", "--out", "OUT"]])
+@pytest.mark.parametrize("command", [["identify"], ["ingest", "--out", "OUT"],
+                                     ["export", "RESULTS", "--format", "uff", "--out", "OUT", "--dump"]])
 def test_a_missing_dump_is_named_as_a_missing_folder(command, tmp_path):
     results = tmp_path / "results"
     results.mkdir()
@@ -160,18 +161,21 @@ def _unwritable_folder() -> Path | None:
     return None
 
 
-@pytest.mark.parametrize("command", ["identify", "ingest"])
+@pytest.mark.parametrize("command", ["identify", "ingest", "export"])
 def test_an_output_that_cannot_be_written_fails_before_the_analysis(command, monkeypatch, tmp_path):
+    import pipelines.export
     import pipelines.identify
     import sensors.ingest
 
-    for module, name in ((pipelines.identify, "run_identify"), (sensors.ingest, "ingest_dump")):
+    for module, name in ((pipelines.identify, "run_identify"), (sensors.ingest, "ingest_dump"),
+                         (pipelines.export, "export_uff")):
         monkeypatch.setattr(module, name, lambda *a, **k: pytest.fail("work started"))
     a_file = tmp_path / "results.txt"
     a_file.write_text("not a folder")
     results = tmp_path / "res"
     results.mkdir()
-    head = {"identify": ["identify", str(SAMPLE)], "ingest": ["ingest", str(SAMPLE)]}[command]
+    head = {"identify": ["identify", str(SAMPLE)], "ingest": ["ingest", str(SAMPLE)],
+            "export": ["export", str(results), "--format", "uff"]}[command]
     outs = [(a_file, "is an existing file"), (a_file / "sub", "is a file, not a folder")]
     unwritable = _unwritable_folder()
     if unwritable is not None:
