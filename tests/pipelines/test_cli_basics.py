@@ -209,6 +209,19 @@ def test_no_runtime_warning_leaks_from_identify(operational_dump, tmp_path):
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["n_modes"] >= 1
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("sample", ["tower5-uphill", "foreign-example"])
+def test_no_runtime_warning_leaks_on_the_sample_dumps(sample, tmp_path):
+    """The issue's two commands, reports included (measured: no RuntimeWarning from either)."""
+    code = ("import sys\nsys.argv = ['oma', 'identify', sys.argv[1], '--out', sys.argv[2], '--quiet']\n"
+            "from pipelines.cli import main\nmain()")
+    env = {**os.environ, "PYTHONWARNINGS": "always::RuntimeWarning"}
+    out = subprocess.run([sys.executable, "-c", code, str(SAMPLE.parent / sample), str(tmp_path / "r")],
+                         capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert "Warning" not in out.stderr, out.stderr
+
+
 def _modules_after(code: str) -> set[str]:
     heavy = ("numpy", "scipy", "pandas", "matplotlib", "pyarrow", "rich", "pyuff")
     probe = code + f"\nimport sys\nprint('loaded:', *(m for m in {heavy!r} if m in sys.modules))"
