@@ -32,7 +32,7 @@ __all__ = [
 
 #: the command did what was asked
 EXIT_OK = 0
-#: the inputs were read but the analysis failed (nothing identified, a simulation that did not converge, ...)
+#: the inputs were read but could not be analysed (no battery sensor with data, no usable segment, ...)
 EXIT_ANALYSIS_FAILED = 1
 #: bad input: an unknown or out-of-range option, a path that does not exist, a dump or results folder
 #: that cannot be read, an output that cannot be written (click's own usage errors exit 2 too)
@@ -42,6 +42,7 @@ EXIT_STATUS_EPILOG = (
     "Exit status: 0 success; 1 the analysis failed; 2 bad input (an option, a path that does not exist, "
     "a dump or results folder that cannot be read, an output that cannot be written)."
 )
+
 
 class OmaGroup(TyperGroup):
     """A command group whose commands all say the exit-status convention and use plain help.

@@ -66,6 +66,28 @@ def test_every_help_states_the_exit_codes_and_shows_no_bool_value(path):
     assert "<bool>" not in text and "BOOLEAN" not in text
 
 
+def test_a_command_added_later_gets_the_convention_too():
+    """A sub-command registered without the CLI's settings (as a new ``oma model ...`` would be)."""
+    from pipelines.commands._common import APP_SETTINGS
+
+    root = typer.Typer(**APP_SETTINGS)
+    sub = typer.Typer()  # default settings: rich markup, no epilog
+
+    @sub.command("one")
+    def one(flag: bool = typer.Option(False, "--flag", help="A flag [default: off].")) -> None:
+        """One."""
+
+    @sub.command("two")
+    def two() -> None:
+        """Two."""
+
+    root.add_typer(sub, name="sub")
+    result = runner.invoke(root, ["sub", "one", "--help"], terminal_width=400, max_content_width=400)
+    assert result.exit_code == 0, result.output
+    assert EXIT_STATUS_EPILOG in result.output and "[default: off]" in result.output
+    assert "<bool>" not in result.output
+
+
 def test_identify_help_keeps_its_defaults_and_lists_real_choices():
     text = help_of(["identify"])
     # square brackets survive (rich markup ate every "[default: ...]" written in a help text)
