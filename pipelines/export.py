@@ -179,7 +179,8 @@ def battery_modes(results: ResultsFolder) -> tuple[pd.DataFrame, pd.DataFrame, t
     """The modes of ``results`` that have a battery shape.
 
     Uses the ``body`` column of ``modes.csv`` where there is one (``battery``
-    rows), otherwise every mode with a finite shape value in ``shapes.csv``.
+    rows with a shape), otherwise every mode with a finite shape value in
+    ``shapes.csv`` (folders written before the column).
 
     Returns
     -------
@@ -191,14 +192,16 @@ def battery_modes(results: ResultsFolder) -> tuple[pd.DataFrame, pd.DataFrame, t
         Mode numbers left out.
     """
     modes, shapes = results.modes, results.shapes
-    wide = (shapes.pivot_table(index="mode", columns="sensor", values="value", aggfunc="first")
-            if len(shapes) else pd.DataFrame())
-    has_shape = set(wide.index[np.isfinite(wide.to_numpy(float)).any(axis=1)]) if len(wide) else set()
-    keep = modes["mode"].isin(has_shape)
+    shapes = shapes[np.isfinite(shapes["value"].to_numpy(float))]
+    keep = modes["mode"].isin(set(shapes["mode"]))
     if "body" in modes.columns:
         keep &= modes["body"].astype(str).str.lower() == "battery"
     kept = modes[keep].reset_index(drop=True)
     skipped = tuple(int(m) for m in modes.loc[~keep, "mode"])
+    # only the kept modes' points: the cabin modes' channels (S12.acc.normal, ...) are no battery node
+    shapes = shapes[shapes["mode"].isin(set(kept["mode"]))]
+    wide = (shapes.pivot_table(index="mode", columns="sensor", values="value", aggfunc="first")
+            if len(shapes) else pd.DataFrame())
     sensors = sorted(wide.columns, key=_sensor_id) if len(wide) else []
     return kept, wide.reindex(index=kept["mode"], columns=sensors), skipped
 
@@ -235,10 +238,12 @@ def _modes_datasets(kept: pd.DataFrame, shapes: pd.DataFrame, nodes: Sequence[in
         vec = values[:, None] * e2[None, :] + 0.0  # + 0.0: no '-0.00000e+00' in the file
         std = (f"std {row['frequency_std_hz']:.3g} Hz / {100 * row['damping_std']:.3g} %"
                if pd.notna(row.get("frequency_std_hz")) and pd.notna(row.get("damping_std")) else "std n/a")
+        # "method" since modes.csv carries a body per mode, "damping_method" before
+        method = next((str(row[c]) for c in ("method", "damping_method") if c in row and pd.notna(row[c])), "")
         out.append(pyuff.prepare_55(
             id1=f"{name}: mode {int(row['mode'])}"[:80],
             id2=(f"{row['frequency_hz']:.6g} Hz, damping {100 * row['damping_ratio']:.4g} % "
-                 f"({row.get('damping_method', '')}), {std}")[:80],
+                 f"({method}), {std}")[:80],
             id3=f"shape along the battery normal e2 = ({e2[0]:.5f}, {e2[1]:.5f}, 0), phi_R = {phi_R:.4g} rad"[:80],
             id4="real shape, unit norm; nodes = sensor ids; written by ropeway-oma",
             id5="NONE",

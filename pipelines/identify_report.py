@@ -1,6 +1,17 @@
-"""The report of one ``oma identify`` run: what the paper shows, generated."""
+"""The report of one ``oma identify`` run: what the paper shows, generated.
+
+The first page summarises the result (:func:`add_summary`): the battery modes
+with their damping and their agreement with the model, the card faults, what
+the diagnosis found and the forcing lines; the sections after it give the
+evidence. Every figure built here is shown (none is computed for nothing),
+and each is rendered once for both the HTML and the PDF
+(:meth:`pipelines.report.Report.add_figure`).
+"""
 
 from __future__ import annotations
+
+from collections import Counter
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -17,14 +28,19 @@ from pipelines.figures import (
     plot_transit_diagnosis,
     plot_transit_excerpt,
 )
-from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS, residual_envelope
-from pipelines.identify import IdentifyOutcome
+from oma.averaging import residual_envelope
+from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
+from oma.modes import Body, Method
+from pipelines.outcome import IdentifyOutcome
 from pipelines.report import Report
 
-__all__ = ["build_identify_report", "paper_bands_hz", "sensor_positions"]
+__all__ = ["build_identify_report", "add_summary", "summary_items", "diagnosis_findings", "modes_summary_table",
+           "paper_bands_hz", "sensor_positions"]
 
 #: the paper's Fig. 9 bands, nondimensional (f t_c)
 PAPER_BANDS_ND = ((0.0, 0.4), (0.4, 1.4))
+#: mode shapes drawn per figure (three rows fit under the report's tallest figure at their own size)
+MODES_PER_FIGURE = 3
 
 
 def paper_bands_hz(time_scale_s: float, nyquist_hz: float) -> list[tuple[float, float]]:
@@ -53,14 +69,162 @@ def _fmt_pct(x: float) -> float:
     return 100 * x if np.isfinite(x) else np.nan
 
 
-def build_identify_report(outcome: IdentifyOutcome) -> Report:
-    """Assemble the :class:`Report` of one identification."""
+def modes_summary_table(outcome: IdentifyOutcome) -> pd.DataFrame:
+    """One row per identified mode (every body, the numbers of ``modes.csv``), with the paired model mode.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``mode``, ``body``, ``f [Hz]``, ``damping [%]``, ``model mode``,
+        ``model f [Hz]``, ``model error [%]`` (model against measured) and
+        ``MAC [-]``; the model columns are empty for an unpaired mode.
+    """
+    tc = outcome.time_scale_s
+    paired = {int(r["mode"]): r for _, r in outcome.comparison.iterrows()}
+    rows = []
+    for i, m in outcome.modes.numbered():
+        r = paired.get(i)
+        rows.append({
+            "mode": i, "body": m.body.value if m.body else "", "f [Hz]": m.frequency_hz,
+            "damping [%]": _fmt_pct(m.damping_ratio),
+            "model mode": "" if r is None else str(int(r["model_mode"])),
+            "model f [Hz]": np.nan if r is None else float(r["frequency_model_nd"]) / tc,
+            "model error [%]": np.nan if r is None else float(r["frequency_error_pct"]),
+            "MAC [-]": np.nan if r is None else float(r["mac"]),
+        })
+    return pd.DataFrame(rows, columns=["mode", "body", "f [Hz]", "damping [%]", "model mode", "model f [Hz]",
+                                       "model error [%]", "MAC [-]"])
+
+
+def diagnosis_findings(outcome: IdentifyOutcome) -> list[tuple[str, str]]:
+    """What the transit diagnosis (``outcome.discrepancy``) found, as short (title, text) items."""
+    d = outcome.discrepancy
+    if d is None:
+        return [("Transit diagnosis", outcome.discrepancy_note or "Not run.")]
+    out = []
+    own = [e for e in d.events if e.cause == "this transit"]
+    unexplained = d.unexplained
+    base = (f"{d.n_periods} cabin periods of {d.period_s:.2f} s averaged; the model's crossing of this battery "
+            f"leaves {100 * d.residual_model:.1f} % of the average's energy.")
+    if not unexplained:
+        out.append(("Transit response", base + " Nothing the model leaves out repeats with the cabins outside "
+                                               "this battery's crossing."))
+    else:
+        out.append(("Transit response", base + f" {len(unexplained)} event(s) outside the crossing."))
+    for e in unexplained:
+        if e.cause == "frame":
+            text = (f"An event {e.peak_s:.2f} s after each grip entry ({e.snr:.0f} σ) moves the battery as a load "
+                    f"through the hoisting frame does (similarity {e.similarity.get('v_tip', np.nan):.2f}): a cabin "
+                    f"crossing the tower's other battery.")
+            if d.extended is not None:
+                text += (f" Adding that crossing to the model (delay {d.delay_s:.2f} s, coupling {d.coupling:.3g}) "
+                         f"explains {100 * d.gain:.0f} % of the events' residual energy.")
+            out.append(("Other battery, through the frame", text))
+        else:
+            out.append(("Unexplained event", f"{e.peak_s:.2f} s after each grip entry ({e.snr:.0f} σ), most like a "
+                                              f"load on {INPUT_LABELS.get(e.cause.split()[-1], e.cause)}."))
+    if own:
+        e = max(own, key=lambda e: e.snr)
+        out.append(("Within the crossing", f"The residual peaks at {e.peak_m_s2:.2g} m/s² {e.peak_s:.2f} s after the "
+                                           f"grip entry ({e.snr:.0f} σ): the model's own error (its parameters)."))
+    return out
+
+
+def summary_items(outcome: IdentifyOutcome,
+                  findings: Sequence[tuple[str, str]] | None = None) -> list[tuple[str, str]]:
+    """The (title, text) items of the first page: card faults, findings, forcing lines, cabin, record used.
+
+    Parameters
+    ----------
+    outcome : IdentifyOutcome
+    findings : sequence of (title, text), optional
+        What the diagnosis found; :func:`diagnosis_findings` of ``outcome``
+        when None. Pass that list extended to add items.
+    """
+    items = []
+    faults = outcome.faults
+    if faults:
+        kinds = Counter(f.kind for f in faults)
+        cards = sorted({f.sensor for f in faults if f.sensor})
+        items.append(("Card faults", f"{len(faults)} on {len(cards)} card(s) ("
+                      + ", ".join(f"S{s:02d}" for s in cards) + "): "
+                      + ", ".join(f"{k.replace('_', ' ')} {n}" for k, n in sorted(kinds.items()))
+                      + ". The good data around each fault is used."))
+    else:
+        items.append(("Card faults", "None."))
+    items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
+    forcing = outcome.battery.forcing if outcome.battery is not None else ()
+    if forcing:
+        items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
+            f"{f.frequency_hz:.2f} Hz {f.source.replace('_', ' ')}"
+            + (f" (order {f.order:g})" if f.order else "") for f in forcing) + "."))
+    else:
+        items.append(("Forcing lines", "None flagged."))
+    cab = outcome.cabin
+    if cab.method == "log-decrement" and cab.decay is not None:
+        items.append(("Cabin", f"Free decay: {cab.decay.frequency_hz:.4f} Hz, damping "
+                               f"{100 * cab.decay.damping_ratio:.2f} %."))
+    elif len(cab.modes):
+        items.append(("Cabin", "; ".join(f"{m.frequency_hz:.4f} Hz, damping {_fmt_pct(m.damping_ratio):.2f} %"
+                                         for m in cab.modes) + f" ({cab.channel})."))
+    else:
+        items.append(("Cabin", cab.note or "No cabin mode identified."))
+    bat = outcome.battery
+    if bat is not None:
+        search = bat.transit_search
+        items.append(("Record", f"{100 * bat.used_fraction:.0f} % used: {len(bat.transits)} interval(s) with cabin "
+                                f"transits left out"
+                      + (f" ({search.found} of {search.expected} expected transits found one by one)"
+                         if search is not None and search.expected else "")
+                      + f", {bat.n_segments_skipped} Welch segment(s) skipped for missing samples."
+                      + (f" {len(outcome.warnings)} note(s) in the sections below." if outcome.warnings else "")))
+    return items
+
+
+def add_summary(rep: Report, outcome: IdentifyOutcome,
+                findings: Sequence[tuple[str, str]] | None = None) -> None:
+    """The summary section (the first page of the PDF): the modes table and :func:`summary_items`."""
+    rep.add_heading("Summary")
+    modes = modes_summary_table(outcome)
+    battery = modes[modes["body"] == "battery"]
+    if len(battery):
+        err = battery["model error [%]"].to_numpy(float)
+        mac = battery["MAC [-]"].to_numpy(float)
+        paired = np.isfinite(err)
+        text = (f"{len(battery)} battery mode(s) from {battery['f [Hz]'].min():.2f} to "
+                f"{battery['f [Hz]'].max():.2f} Hz, "
+                f"{int(paired.sum())} paired with the model")
+        if paired.any():
+            text += (f": frequency error within {np.max(np.abs(err[paired])):.1f} %, "
+                     f"MAC {np.min(mac[paired]):.2f} or more")
+        rep.add_text(text + ".")
+    elif outcome.battery is not None:
+        rep.add_text("No battery mode was identified.", warning=True)
+    if len(modes):
+        rep.add_table(modes, caption="Identified modes (the numbers of modes.csv) and the paired model modes",
+                      float_format="{:.4g}")
+    rep.add_items(summary_items(outcome, findings))
+    rep.add_page_break()
+
+
+def build_identify_report(outcome: IdentifyOutcome,
+                          findings: Sequence[tuple[str, str]] | None = None) -> Report:
+    """Assemble the :class:`Report` of one identification.
+
+    Parameters
+    ----------
+    outcome : IdentifyOutcome
+    findings : sequence of (title, text), optional
+        The diagnosis findings of the summary (see :func:`summary_items`).
+    """
     dump = outcome.dump
     acq = dump.manifest.acquisition
     tc = outcome.time_scale_s
     bat = outcome.battery
     rep = Report(f"Modal identification: {acq.name}",
-                 subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}")
+                 subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}",
+                 header=f"{acq.name}: {acq.kind}, {acq.direction}")
+    add_summary(rep, outcome, findings)
 
     # -- acquisition ---------------------------------------------------------------------
     rep.add_heading("Acquisition")
@@ -98,6 +262,27 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
     for w in outcome.warnings:
         rep.add_text(w, warning=True)
 
+    if bat is not None:
+        _battery_sections(rep, outcome)
+        _transit_section(rep, outcome)
+    else:
+        rep.add_heading("Battery")
+        rep.add_text("No battery sensor with data in this dump: the battery part of the analysis is left out.")
+    _cabin_section(rep, outcome)
+    if bat is not None:
+        st = bat.settings
+        rep.add_heading("Settings")
+        rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
+                      caption="Identification settings in effect")
+    return rep
+
+
+def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
+    """Spectra, modes, SSI, forcing lines and the model comparison of the battery."""
+    dump = outcome.dump
+    tc = outcome.time_scale_s
+    bat = outcome.battery
+    numbered = [(i, m) for i, m in outcome.modes.numbered() if m.body is Body.BATTERY]
     # -- spectra -------------------------------------------------------------------------
     rep.add_heading("Spectral-density matrix: singular values")
     sp = bat.spectra
@@ -106,7 +291,8 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         f"Battery channels (normal component): {', '.join(outcome.battery_channels)}. Welch averaging with "
         f"{st.get('segment_length', '?')}-sample segments ({bat.n_segments_used} used, "
         f"{bat.n_segments_skipped} skipped for missing samples, {bat.n_segments_excluded} excluded as transits); "
-        f"{len(bat.transits)} cabin transit(s) detected and left out; {100 * bat.used_fraction:.0f} % of the record used."
+        f"{len(bat.transits)} interval(s) with cabin transits left out; {100 * bat.used_fraction:.0f} % of the record used."
+        + (f" Transits: {bat.transit_search.note}." if bat.transit_search is not None else "")
     )
     fs = dump.sample_rate_hz
     fig = plot_singular_values(sp.frequencies_hz, sp.values, bands_hz=paper_bands_hz(tc, fs / 2),
@@ -117,22 +303,24 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
 
     # -- modes ---------------------------------------------------------------------------
     rep.add_heading("Identified modes")
-    if len(bat.modes):
+    if numbered:
         rep.add_table(pd.DataFrame([{
             "mode": i, "f [Hz]": m.frequency_hz, "f t_c [-]": m.frequency_hz * tc,
             "std f [Hz]": m.frequency_std_hz, "damping [%]": _fmt_pct(m.damping_ratio),
-            "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc, "method": m.damping_method,
-            "EFDD f [Hz]": np.nan if m.label == "ssi" else r.frequency_hz,
-            "EFDD damping [%]": np.nan if m.label == "ssi" else _fmt_pct(r.damping_ratio),
-        } for i, (m, r) in enumerate(zip(bat.modes, bat.efdd), start=1)]),
+            "std damping [%]": _fmt_pct(m.damping_std), "MPC [-]": m.mpc,
+            "method": m.method.value if m.method else "",
+            "EFDD f [Hz]": e.frequency_hz if (e := m.estimate(Method.EFDD)) else np.nan,
+            "EFDD damping [%]": _fmt_pct(e.damping_ratio) if e else np.nan,
+            "flags": "; ".join(m.flags),
+        } for i, m in numbered]),
             caption="Battery modes (standard deviations from independent blocks of the record: the statistical "
                     "part of the error only); the paper's EFDD estimates beside them")
     else:
         rep.add_text("No battery mode was identified.", warning=True)
     if bat.ssi is not None:
         P = bat.ssi
-        n_ssi = sum(e is not None for e in bat.ssi_estimates)
-        added = sum(m.label == "ssi" for m in bat.modes)
+        n_ssi = sum(m.method is Method.SSI_COV for m in bat.modes)
+        added = sum(m.found_by is Method.SSI_COV for m in bat.modes)
         rep.add_text(
             f"Covariance-driven SSI: output correlations of all the valid sample pairs (transits and gaps left "
             f"out pair by pair) at {P.sample_rate_hz:.4g} Hz, {P.block_rows} block rows, model orders "
@@ -169,7 +357,7 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         rep.add_figure(plot_frequency_errors(comp), caption="Model frequency error per paired mode")
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
-        rep.add_figure(plot_mac_matrix(macs, [str(i) for i in range(1, len(bat.modes) + 1)],
+        rep.add_figure(plot_mac_matrix(macs, [str(i) for i, _ in numbered],
                                        [str(j) for j in range(1, len(mm) + 1)]),
                        caption=f"MAC between identified and model modes on {len(common)} sensors")
     if len(bat.modes):
@@ -177,17 +365,24 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
         by_mode = {int(r["mode"]): int(r["model_mode"]) for _, r in comp.iterrows()}
         ident, model = [], []
         sub = mm.subset(list(outcome.battery_channels))
-        for i, m in enumerate(bat.modes, start=1):
+        for i, m in numbered:
             ident.append((f"identified {i}: {m.frequency_hz:.2f} Hz", m.shape))
             j = by_mode.get(i)
             model.append(None if j is None else (f"model {j}: {sub[j - 1].frequency_hz:.2f} Hz",
                                                  _align_sign(sub[j - 1].shape, m.shape)))
-        rep.add_figure(plot_mode_shapes(geometry, positions, ident, model),
-                       caption="Mode shapes (normal component) on the battery geometry, identified beside the paired "
-                               "model mode; grey circles rollers, triangles hinges")
+        # a few modes per figure: one figure of every mode would be a page tall and shrink to fit
+        for k in range(0, len(ident), MODES_PER_FIGURE):
+            last = min(k + MODES_PER_FIGURE, len(ident))
+            which = f"mode {k + 1}" if last == k + 1 else f"modes {k + 1}-{last}"
+            rep.add_figure(plot_mode_shapes(geometry, positions, ident[k:last], model[k:last]),
+                           caption=f"Mode shapes, {which} (normal component) on the battery geometry, identified "
+                                   "beside the paired model mode; grey circles rollers, triangles hinges")
 
-    _transit_section(rep, outcome)
 
+
+def _cabin_section(rep: Report, outcome: IdentifyOutcome) -> None:
+    """Cabin modes: the free-decay fit or the operational FDD table."""
+    tc = outcome.time_scale_s
     # -- cabin ---------------------------------------------------------------------------
     rep.add_heading("Cabin")
     cab = outcome.cabin
@@ -202,15 +397,14 @@ def build_identify_report(outcome: IdentifyOutcome) -> Report:
                                       d.peak_amplitudes, d.frequency_hz, d.damping_ratio),
                        caption="Cabin free decay, successive peaks and the fitted envelope")
     elif cab.method == "fdd" and len(cab.modes):
-        rep.add_table(pd.DataFrame([{"f [Hz]": m.frequency_hz, "damping [%]": _fmt_pct(m.damping_ratio),
-                                     "MPC": m.mpc} for m in cab.modes]), caption=f"Cabin modes by FDD ({cab.channel})")
+        rep.add_table(pd.DataFrame([{"mode": i, "f [Hz]": m.frequency_hz,
+                                     "damping [%]": _fmt_pct(m.damping_ratio), "MPC": m.mpc,
+                                     "method": m.method.value if m.method else "", "loggers": m.label,
+                                     "flags": "; ".join(m.flags)}
+                                    for i, m in outcome.modes.numbered() if m.body is Body.CABIN]),
+                      caption=f"Cabin modes by FDD ({cab.channel})")
     else:
         rep.add_text(cab.note or "No cabin mode identified.")
-
-    rep.add_heading("Settings")
-    rep.add_table(pd.DataFrame({"setting": list(st), "value": [str(v) for v in st.values()]}).astype(str),
-                  caption="Identification settings in effect")
-    return rep
 
 
 def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:

@@ -13,12 +13,12 @@ from typer.testing import CliRunner
 
 from model.kinematics import POINT_NAMES, reference_positions, rotation_matrix
 from model.parameters import ModelParameters
-from oma.modes import Mode, ModeSet
+from oma.modes import Body, Method, Mode, ModeSet
 from pipelines.cli import app
 from pipelines.export import battery_frame, export_uff, sensor_nodes
-from pipelines.results import FORCING_COLUMNS, modes_frame, shapes_frame, write_json
-from pipelines.synthetic_dump import SyntheticDumpSettings, make_synthetic_dump
+from pipelines.results import FORCING_COLUMNS, ResultsFolder, modes_frame, read_results, shapes_frame, write_json
 from sensors import load_manifest, paper_layout, read_dump
+from synthetic import SyntheticDumpSettings, make_synthetic_dump
 
 runner = CliRunner()
 #: S01 between P1 and A1, S03 between P3 and A2 (the two with card faults: S03 a bad CRC, S07 a FIFO gap),
@@ -35,22 +35,29 @@ def dump(tmp_path_factory):
                                                            name="export-test", seed=2))
 
 
-def write_results(folder, truth, *, body_column: bool):
-    """A results folder as ``oma identify`` writes it: the true battery modes, plus a cabin mode without shape."""
+def write_results(folder, truth):
+    """A results folder as ``oma identify`` writes it: the true battery modes, then a cabin mode without shape."""
     battery = truth.modes
-    cabin = Mode(3.6449, 0.07, np.full(len(battery.points), np.nan), label="cabin (3 of 3 loggers)")
+    cabin = Mode(3.6449, 0.07, method=Method.SSI_COV, body=Body.CABIN, label="cabin (3 of 3 loggers)")
     modes = ModeSet(tuple(battery.modes) + (cabin,), battery.points, "identified")
     folder.mkdir(parents=True)
-    frame = modes_frame(modes, 0.01157)  # by frequency: the 3.6 Hz cabin mode comes first
-    if body_column:  # the coming format: a body per mode
-        frame.insert(1, "body", ["cabin" if str(lab).startswith("cabin") else "battery" for lab in frame["label"]])
-    frame.to_csv(folder / "modes.csv", index=False)
-    shapes = shapes_frame(modes)
-    shapes[shapes["value"].notna()].to_csv(folder / "shapes.csv", index=False)  # a row for each mode with a shape
+    modes_frame(modes, 0.01157).to_csv(folder / "modes.csv", index=False)  # battery 1-8, then the cabin, 9
+    shapes = shapes_frame(modes)  # a row for each mode with a shape; the cabin's over its own channels:
+    cabin_rows = pd.DataFrame({"mode": len(battery) + 1, "sensor": ["S12.acc.normal", "S12.acc.along"],
+                               "value": [0.6, 0.8]})
+    pd.concat([shapes, cabin_rows]).to_csv(folder / "shapes.csv", index=False)
     pd.DataFrame(columns=list(FORCING_COLUMNS)).to_csv(folder / "forcing.csv", index=False)
     write_json(folder / "summary.json", {"acquisition": {"name": "export-test", "direction": "uphill"},
                                          "dump": str(truth.path)})
     return folder
+
+
+def without_body(folder) -> ResultsFolder:
+    """The same folder as read before modes.csv had a body column."""
+    res = read_results(folder)
+    battery_shapes = res.shapes[res.shapes["sensor"].str.fullmatch(r"S\d+")]  # no cabin shapes then
+    return ResultsFolder(res.path, res.summary, res.modes.drop(columns="body"), battery_shapes, res.forcing,
+                         res.comparison)
 
 
 def test_nodes_are_the_model_points_of_the_sensors_in_metres():
@@ -87,12 +94,13 @@ def test_nodes_are_the_model_points_of_the_sensors_in_metres():
 
 @pytest.mark.parametrize("body_column", [True, False], ids=["with body", "without body"])
 def test_modes_and_geometry_round_trip(dump, tmp_path, body_column):
-    results = write_results(tmp_path / "results", dump, body_column=body_column)
-    done = export_uff(results, tmp_path / "uff", dump=None)  # geometry from the dump named in summary.json
+    results = write_results(tmp_path / "results", dump)
+    # geometry from the dump named in summary.json
+    done = export_uff(results if body_column else without_body(results), tmp_path / "uff", dump=None)
     assert done.time_histories is None
     truth = dump.modes
-    assert done.mode_numbers == tuple(range(2, len(truth) + 2))
-    assert done.skipped_modes == (1,)  # the cabin mode: no battery shape
+    assert done.mode_numbers == tuple(range(1, len(truth) + 1))
+    assert done.skipped_modes == (len(truth) + 1,)  # the cabin mode: no battery shape
 
     sets = pyuff.UFF(str(done.modes_file)).read_sets()
     assert [s["type"] for s in sets] == [55] * len(truth)
@@ -115,7 +123,7 @@ def test_modes_and_geometry_round_trip(dump, tmp_path, body_column):
 
 
 def test_time_histories_round_trip(dump, tmp_path):
-    results = write_results(tmp_path / "results", dump, body_column=True)
+    results = write_results(tmp_path / "results", dump)
     done = export_uff(results, tmp_path / "uff", dump=dump.path)
     assert done.channels == tuple((s, k) for s in SENSORS for k in (1, 2, 3))
 
@@ -152,7 +160,7 @@ def test_time_histories_round_trip(dump, tmp_path):
 
 
 def test_cli_export(dump, tmp_path):
-    results = write_results(tmp_path / "results", dump, body_column=False)
+    results = write_results(tmp_path / "results", dump)
     out = tmp_path / "uff"
     r = runner.invoke(app, ["export", str(results), "--format", "uff", "--out", str(out), "--dump", str(dump.path)])
     assert r.exit_code == 0, r.output
@@ -162,7 +170,7 @@ def test_cli_export(dump, tmp_path):
 
     # a results folder whose dump cannot be found: the geometry needs its campaign.toml
     lost = tmp_path / "lost"
-    write_results(lost / "results", dump, body_column=False)
+    write_results(lost / "results", dump)
     summary = json.loads((lost / "results" / "summary.json").read_text())
     summary["dump"] = str(tmp_path / "moved-away")
     (lost / "results" / "summary.json").write_text(json.dumps(summary))
