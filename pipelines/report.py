@@ -53,6 +53,7 @@ import shutil
 import signal
 import struct
 import subprocess
+import sys
 import tempfile
 import warnings
 from dataclasses import dataclass, field
@@ -61,19 +62,16 @@ from pathlib import Path
 from typing import Literal, Sequence
 
 import matplotlib
+import matplotlib.image
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
+from matplotlib.table import Table
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
-from matplotlib.table import Table  # noqa: E402
-
-from pipelines.browser_check import find_chromium  # noqa: E402
+from pipelines.browser_check import find_chromium
 
 __all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf"]
 
@@ -359,10 +357,17 @@ class Report:
         """Close every matplotlib figure held by the report (frees memory)."""
         for b in self.blocks:
             if b.figure is not None:
-                plt.close(b.figure)
+                _close(b.figure)
 
     def _footer(self) -> str:
         return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
+
+
+def _close(fig: Figure) -> None:
+    """Release ``fig`` from pyplot if pyplot made it (free-standing figures need nothing)."""
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close(fig)
 
 
 def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None = None,
@@ -724,14 +729,12 @@ class _FlowLayout:
         with matplotlib.rc_context({"pdf.fonttype": 3}), \
                 PdfPages(path, metadata={"Title": rep.title, "Creator": "ropeway-oma"}) as pdf:
             for i, page in enumerate(self.pages, start=1):
-                fig = plt.figure(figsize=_A4)
-                try:
-                    self._draw_frame(fig, i, n)
-                    for top, piece in page:
-                        self._draw(fig, top, piece)
-                    pdf.savefig(fig)
-                finally:
-                    plt.close(fig)
+                # without pyplot: importing the report forces no backend on the importer (a notebook)
+                fig = Figure(figsize=_A4)
+                self._draw_frame(fig, i, n)
+                for top, piece in page:
+                    self._draw(fig, top, piece)
+                pdf.savefig(fig)
 
     def _xy(self, x_in: float, y_in: float) -> tuple[float, float]:
         return x_in / _A4[0], 1 - y_in / _A4[1]
@@ -767,7 +770,7 @@ class _FlowLayout:
             ax = fig.add_axes([x0 / _A4[0], 1 - (top + h) / _A4[1], w / _A4[0], h / _A4[1]])
             ax.axis("off")
             # the PNG the HTML embeds, placed as it is (interpolation "none": no resampling)
-            ax.imshow(plt.imread(io.BytesIO(png), format="png"), interpolation="none", aspect="auto")
+            ax.imshow(matplotlib.image.imread(io.BytesIO(png), format="png"), interpolation="none", aspect="auto")
         elif piece.kind == "table":
             t, start, stop = piece.payload
             t.draw(fig, self.left, top, start, stop)
