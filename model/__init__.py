@@ -9,6 +9,8 @@ Public API
   (``to_modeset(locations, time_scale_s)``).
 - :func:`model.transit.simulate_transits` -> :class:`model.transit.TransitResult`.
 - :func:`model.ambient.simulate_ambient`: response to broadband forcing.
+- :func:`model.updating.update_parameters` -> :class:`model.updating.UpdateResult`:
+  updating against identified modes, parameters chosen by leave-one-mode-out error.
 """
 
 from model.ambient import AmbientResponse, simulate_ambient
@@ -16,6 +18,8 @@ from model.modal import ModelModes, compute_modes, format_modes_table
 from model.parameters import ModelParameters, Scales, load_parameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
 from model.transit import TransitResult, paper_comparison, pendulum_period, simulate_transits
+from model.updating import (PARAMETERS, UpdateParameter, UpdateResult, apply_factors, default_candidates,
+                            fit_parameters, update_parameters)
 
 __all__ = [
     "ModelParameters",
@@ -33,4 +37,11 @@ __all__ = [
     "pendulum_period",
     "simulate_ambient",
     "AmbientResponse",
+    "update_parameters",
+    "fit_parameters",
+    "UpdateResult",
+    "UpdateParameter",
+    "PARAMETERS",
+    "default_candidates",
+    "apply_factors",
 ]

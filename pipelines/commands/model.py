@@ -1,17 +1,21 @@
-"""``oma model``: the parametric model's modes and transit simulations (thin typer layer)."""
+"""``oma model``: the parametric model's modes, transit simulations and updating (thin typer layer)."""
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, Sequence
 
 import typer
 
-__all__ = ["register", "model_app"]
+if TYPE_CHECKING:
+    from oma.modes import ModeSet
 
-model_app = typer.Typer(name="model", help="The roller-battery model: modes (Table 4) and cabin transits.",
-                        no_args_is_help=True, add_completion=False)
+__all__ = ["register", "model_app", "read_mode_tables", "parse_candidates"]
+
+model_app = typer.Typer(name="model", help="The roller-battery model: modes (Table 4), cabin transits, "
+                        "updating against identified modes.", no_args_is_help=True, add_completion=False)
 
 
 def _load(params: Optional[Path]):
@@ -71,6 +75,229 @@ def simulate(
     result.to_parquet(out)
     typer.echo(f"wrote {out}: {len(result.t)} samples x {len(result.channels) + 1} columns, "
                f"{cabins} transit(s) of {result.transits[0][1] - result.transits[0][0]:.2f} each")
+
+
+_SENSOR_RE = re.compile(r"^S0*([1-9][0-9]*)$")
+
+
+def _sensor_name(name: str) -> str | None:
+    """``S1``, ``S01``, ``s1`` -> ``S01`` (the names the model locations use); None if not a sensor."""
+    m = _SENSOR_RE.match(str(name).strip().upper())
+    return f"S{int(m.group(1)):02d}" if m else None
+
+
+def read_mode_tables(modes_csv: str | Path, shapes_csv: str | Path | None = None, *,
+                     time_scale_s: float | None = None) -> tuple["ModeSet", float | None]:
+    """Measured modes from a modes table and an optional shapes table.
+
+    Parameters
+    ----------
+    modes_csv : path
+        One row per mode: ``frequency_hz`` and/or ``frequency_nd`` (``f t_c``);
+        optional ``mode`` (numbers), ``damping_ratio`` (fraction) or
+        ``damping_pct``, ``body`` (only ``battery`` rows are kept when the
+        column exists, as in ``oma identify``'s ``modes.csv``). Wide shape
+        columns ``S1..S10`` / ``S01..S10`` in this table are used when no
+        ``shapes_csv`` is given.
+    shapes_csv : path, optional
+        ``mode, sensor, value`` (long, ``shapes.csv`` of ``oma identify``) or
+        ``mode, S1, S2, ...`` (wide).
+    time_scale_s : float, optional
+        ``t_c`` in s. With it, ``frequency_hz`` is used (Hz); without it,
+        ``frequency_nd`` (nondimensional).
+
+    Returns
+    -------
+    modes : ModeSet
+        In Hz when the returned time scale is not None, else nondimensional;
+        shapes at sensors named ``S01``.. (``points`` empty without shapes);
+        ``label`` holds the table's mode number.
+    time_scale_s : float or None
+        The time scale the frequencies go with.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the column or row at fault.
+    """
+    import numpy as np
+    import pandas as pd
+
+    from oma.modes import Mode, ModeSet
+
+    modes_csv = Path(modes_csv)
+    try:
+        table = pd.read_csv(modes_csv)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ValueError(f"{modes_csv}: cannot read the modes table: {exc}") from None
+    table.columns = [str(c).strip() for c in table.columns]
+    if "body" in table.columns:
+        table = table[table["body"].astype(str).str.strip().str.lower() == "battery"]
+        if table.empty:
+            raise ValueError(f"{modes_csv}: no row with body == 'battery'")
+    if table.empty:
+        raise ValueError(f"{modes_csv}: no modes")
+    numbers = (table["mode"].astype(int).tolist() if "mode" in table.columns
+               else list(range(1, len(table) + 1)))
+    if time_scale_s is not None:
+        if "frequency_hz" in table.columns:
+            freqs = table["frequency_hz"].to_numpy(float)
+        elif "frequency_nd" in table.columns:
+            # a nondimensional table with a time scale: keep the table's own unit
+            freqs, time_scale_s = table["frequency_nd"].to_numpy(float), None
+        else:
+            raise ValueError(f"{modes_csv}: needs a column frequency_hz or frequency_nd")
+    else:
+        if "frequency_nd" in table.columns and table["frequency_nd"].notna().all():
+            freqs = table["frequency_nd"].to_numpy(float)
+        elif "frequency_hz" in table.columns:
+            raise ValueError(f"{modes_csv}: frequency_hz without frequency_nd needs the time scale "
+                             "(--scales L_b t_c or --manifest)")
+        else:
+            raise ValueError(f"{modes_csv}: needs a column frequency_hz or frequency_nd")
+    bad = [n for n, f in zip(numbers, freqs) if not (np.isfinite(f) and f > 0)]
+    if bad:
+        raise ValueError(f"{modes_csv}: mode(s) {bad} have no positive frequency")
+    if "damping_ratio" in table.columns:
+        damping = table["damping_ratio"].to_numpy(float)
+    elif "damping_pct" in table.columns:
+        damping = table["damping_pct"].to_numpy(float) / 100.0
+    else:
+        damping = np.full(len(table), np.nan)
+
+    sensors: tuple[str, ...] = ()
+    shapes: dict[int, np.ndarray] = {}
+    if shapes_csv is not None:
+        shapes_csv = Path(shapes_csv)
+        try:
+            st = pd.read_csv(shapes_csv)
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+            raise ValueError(f"{shapes_csv}: cannot read the shapes table: {exc}") from None
+        st.columns = [str(c).strip() for c in st.columns]
+        source_name = shapes_csv
+    else:
+        st, source_name = table, modes_csv
+    wide = [c for c in st.columns if _sensor_name(c)]
+    if shapes_csv is not None and {"mode", "sensor", "value"} <= set(st.columns):
+        st = st.assign(sensor=[_sensor_name(s) or str(s) for s in st["sensor"]])
+        sensors = tuple(dict.fromkeys(st["sensor"]))
+        for n, sub in st.groupby("mode"):
+            shapes[int(n)] = sub.set_index("sensor")["value"].reindex(list(sensors)).to_numpy(float)
+    elif wide:
+        if "mode" not in st.columns and shapes_csv is not None:
+            raise ValueError(f"{shapes_csv}: a wide shapes table needs a 'mode' column")
+        sensors = tuple(_sensor_name(c) for c in wide)
+        rows = st["mode"].astype(int).tolist() if "mode" in st.columns else numbers
+        for n, (_, r) in zip(rows, st.iterrows()):
+            shapes[int(n)] = r[wide].to_numpy(float)
+    elif shapes_csv is not None:
+        raise ValueError(f"{shapes_csv}: needs columns mode, sensor, value (long) or mode, S1..S10 (wide)")
+    if len(set(sensors)) != len(sensors):
+        raise ValueError(f"{source_name}: sensor names repeat after normalising: {list(sensors)}")
+    if shapes:
+        missing = [n for n in numbers if n not in shapes or not np.all(np.isfinite(shapes[n]))]
+        if missing:
+            raise ValueError(f"{source_name}: no complete shape for mode(s) {missing}")
+    modes = [Mode(frequency_hz=float(f), damping_ratio=float(d), label=str(n),
+                  shape=shapes[n] if shapes else np.zeros(0))
+             for n, f, d in zip(numbers, freqs, damping)]
+    return ModeSet(tuple(modes), sensors if shapes else (), str(modes_csv)), time_scale_s
+
+
+def parse_candidates(text: str | None) -> tuple[tuple[str, ...], ...] | None:
+    """``"K_2; N0; N0+K_2"`` -> ``(("K_2",), ("N0",), ("N0", "K_2"))`` (None for None/empty)."""
+    if text is None or not text.strip():
+        return None
+    out = []
+    for part in text.split(";"):
+        names = tuple(n.strip() for n in re.split(r"[+,]", part) if n.strip())
+        out.append(names)
+    return tuple(out)
+
+
+def _battery_locations(manifest: Optional[Path]) -> tuple[list, object | None, str | None]:
+    """Sensor locations (paper layout or a manifest's), the manifest's scales and direction."""
+    from sensors.manifest import load_manifest, paper_layout
+
+    if manifest is None:
+        placements, scales, direction = paper_layout(), None, None
+    else:
+        try:
+            camp = load_manifest(manifest)
+        except Exception as exc:  # ManifestError names key and line
+            raise typer.BadParameter(str(exc), param_hint="--manifest")
+        placements, scales, direction = camp.sensors, camp.scales, camp.acquisition.direction
+    locs = [(p.name, tuple(p.at), float(p.fraction or 0.0)) for p in placements if p.body == "battery"]
+    return locs, scales, direction
+
+
+@model_app.command("update")
+def update(
+    modes_csv: Path = typer.Option(..., "--modes", exists=True, dir_okay=False,
+                                   help="Measured modes: modes.csv of 'oma identify' or a typed table "
+                                        "(frequency_hz or frequency_nd; optional body, damping, S1..S10)."),
+    out: Path = typer.Option(..., "--out", file_okay=False, help="Output folder (update.json)."),
+    shapes_csv: Optional[Path] = typer.Option(None, "--shapes", exists=True, dir_okay=False,
+                                              help="Shapes: mode,sensor,value (long) or mode,S1..S10 (wide)."),
+    params: Optional[Path] = typer.Option(None, "--params", exists=True, dir_okay=False,
+                                          help="TOML file overriding the nominal model parameters."),
+    scales: Optional[tuple[float, float]] = typer.Option(None, "--scales", metavar="L_b t_c",
+                                                         help="Length (m) and time (s) units: use frequency_hz."),
+    manifest: Optional[Path] = typer.Option(None, "--manifest", exists=True, dir_okay=False,
+                                            help="campaign.toml: sensor locations (and scales); default: "
+                                                 "the paper's layout."),
+    candidates: Optional[str] = typer.Option(None, "--candidates",
+                                             help="Parameter sets to compare, e.g. 'K_2; N0; N0+K_2' "
+                                                  "(default: every single K_i, K_all, N0, EI_beam, masses, "
+                                                  "N0 + one K_i, ...)."),
+    quiet: bool = typer.Option(False, "--quiet", help="Only the path of update.json."),
+) -> None:
+    """Update the model against identified modes; choose the parameters by leave-one-mode-out error."""
+    from model.updating import update_parameters
+    from pipelines.results import write_json
+
+    locs, man_scales, direction = _battery_locations(manifest)
+    if scales is not None and not (scales[0] > 0 and scales[1] > 0):
+        raise typer.BadParameter("scales must be > 0", param_hint="--scales")
+    t_c = scales[1] if scales is not None else (man_scales.time_s if man_scales is not None else None)
+    try:
+        measured, t_c = read_mode_tables(modes_csv, shapes_csv, time_scale_s=t_c)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--modes/--shapes")
+    p = _load(params)
+    if direction is not None:
+        phi = abs(p.phi_R)
+        p = p.with_overrides(phi_R=-phi if direction == "uphill" else phi)
+    try:
+        cands = parse_candidates(candidates)
+        result = update_parameters(measured, p, locs if measured.points else None, candidates=cands,
+                                   time_scale_s=t_c)
+    except KeyError as exc:
+        raise typer.BadParameter(str(exc.args[0]), param_hint="--candidates/--shapes")
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc))
+    payload = result.to_dict()
+    labels = [m.label for m in measured.modes]
+    for row, label in zip(payload["modes"], labels):
+        row["table_mode"] = int(label) if label.isdigit() else label
+    payload["input"] = {"modes": str(modes_csv), "shapes": None if shapes_csv is None else str(shapes_csv),
+                        "params": None if params is None else str(params),
+                        "manifest": None if manifest is None else str(manifest),
+                        "layout": "manifest" if manifest is not None else "paper_layout",
+                        "shapes_used": bool(measured.points)}
+    out.mkdir(parents=True, exist_ok=True)
+    path = write_json(out / "update.json", payload)
+    if quiet:
+        typer.echo(str(path))
+        return
+    unit = "Hz" if t_c is not None else "f t_c"
+    typer.echo(f"{len(measured)} measured modes ({unit}), {len(result.candidates)} candidate sets")
+    typer.echo(f"chosen: {'+'.join(result.chosen) or 'no change'} ({result.selection})")
+    for est in result.parameters:
+        typer.echo(f"  {est.name:10s} x {est.after:.4f} +- {est.std:.4f}  bounds {est.bounds}")
+    typer.echo(f"RMS frequency error: {result.rms_before_pct:.2f} % -> {result.rms_after_pct:.2f} %, "
+               f"leave-one-mode-out {result.loo_rms_pct:.2f} % (by order before: {result.rms_by_order_pct:.2f} %)")
+    typer.echo(f"wrote {path}")
 
 
 def register(app: typer.Typer) -> None:
