@@ -81,6 +81,7 @@ __all__ = [
     "UpdateResult",
     "fit_parameters",
     "pair_modes",
+    "shape_subspace_share",
     "update_parameters",
 ]
 
@@ -378,6 +379,47 @@ def model_mode_set(params: ModelParameters, factors: Mapping[str, float] | None 
     p, ratio = apply_factors(params, factors or {})
     t = ratio * (1.0 if time_scale_s is None else float(time_scale_s))
     return compute_modes(p).to_modeset(locations, time_scale_s=t, n_modes=n_modes)
+
+
+def shape_subspace_share(shapes: np.ndarray, params: ModelParameters | None, locations: Sequence,
+                         ) -> tuple[np.ndarray, int]:
+    """How much of each measured shape any state of the model can produce at these sensors.
+
+    The model's normal displacements at the sensors are ``R q`` (``R`` the
+    location rows), so every model shape, whatever its parameters, lies in
+    the column space of ``R``. Its dimension is the number of independent
+    rigid-battery motions the layout sees (7 for the paper's: S7 = (S1 +
+    S2) / 2, S8 = (S3 + S4) / 2 and S9 = (S7 + S8) / 2 hold for every mode
+    of a rigid-stage battery). The share of a measured shape inside that
+    space is the largest MAC it can reach with *any* model mode; a random
+    shape has ``rank / n_sensors`` on average.
+
+    Parameters
+    ----------
+    shapes : ndarray, shape (n_modes, n_sensors)
+        Measured shapes, one per row, in the order of ``locations``.
+    params : ModelParameters or None
+        Geometry of the model (default: the paper's); K, N0 and masses do not enter.
+    locations : sequence of ``(name, at, fraction)``
+        One per sensor (column of ``shapes``).
+
+    Returns
+    -------
+    share : ndarray, shape (n_modes,)
+        ``|P s|^2 / |s|^2`` with ``P`` the projector on the column space of ``R``.
+    rank : int
+        Dimension of that space.
+    """
+    s = np.atleast_2d(np.asarray(shapes, dtype=float))
+    model = RollerBatteryModel(params or ModelParameters())
+    _, rows = location_rows(model, model.layout, locations)
+    if s.shape[1] != rows.shape[0]:
+        raise ValueError(f"shapes have {s.shape[1]} sensors but {rows.shape[0]} locations are given")
+    U, sv, _ = np.linalg.svd(rows, full_matrices=False)
+    rank = int(np.sum(sv > 1e-9 * sv[0]))
+    U = U[:, :rank]
+    share = np.sum((s @ U) ** 2, axis=1) / np.sum(s**2, axis=1)
+    return share, rank
 
 
 # ---------------------------------------------------------------------------------------------

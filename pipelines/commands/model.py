@@ -179,6 +179,8 @@ def read_mode_tables(modes_csv: str | Path, shapes_csv: str | Path | None = None
         st, source_name = table, modes_csv
     wide = [c for c in st.columns if _sensor_name(c)]
     if shapes_csv is not None and {"mode", "sensor", "value"} <= set(st.columns):
+        # only the kept modes' rows: a cabin mode's shape must not add its sensors to the battery's
+        st = st[st["mode"].astype(int).isin(numbers)]
         st = st.assign(sensor=[_sensor_name(s) or str(s) for s in st["sensor"]])
         sensors = tuple(dict.fromkeys(st["sensor"]))
         for n, sub in st.groupby("mode"):

@@ -61,3 +61,61 @@ def test_simulate_writes_parquet(app, tmp_path):
                 + [f"acc_A{j}" for j in range(1, 5)] + ["acc_B1", "acc_B2", "acc_C"])
     assert set(expected) <= set(df.columns)
     assert df["t"].iloc[-1] == pytest.approx(2.829 / 0.028 + 5, abs=0.5)
+
+
+# ----------------------------------------------------------------------------- oma model update
+
+FOREIGN_FIXTURE = __import__("pathlib").Path(__file__).parent / "data" / "foreign_identify"
+
+
+def test_update_writes_json(app, tmp_path):
+    """Our identify output of the foreign example (roller 2 at 0.5): update.json names K_2 near 0.5."""
+    out = tmp_path / "upd"
+    r = runner.invoke(app, ["model", "update", "--modes", str(FOREIGN_FIXTURE / "modes.csv"),
+                            "--shapes", str(FOREIGN_FIXTURE / "shapes.csv"), "--scales", "4.13", "0.01157",
+                            "--candidates", "K_1; K_2; N0; N0+K_2", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    d = json.loads((out / "update.json").read_text())
+    assert d["chosen"] == ["K_2"] and d["units"] == "Hz"
+    k2 = d["parameters"]["K_2"]
+    assert set(k2) >= {"before", "after", "std", "bounds"} and k2["before"] == 1.0
+    assert abs(k2["after"] - 0.5) < 0.04 and k2["bounds"] == [0.25, 2.0]
+    assert len(d["modes"]) == 6 and {"mode", "measured", "model_before", "model_after", "mac_before",
+                                      "mac_after"} <= set(d["modes"][0])
+    assert d["rms_after_pct"] < d["rms_before_pct"] and d["loo_rms_pct"] < d["rms_before_pct"]
+    assert len(d["candidates"]) == 5 and d["candidates"][0]["parameters"] == ["K_2"]   # ranked by LOO
+    assert "K_2" in d["selection"] and d["input"]["layout"] == "paper_layout"
+    assert "K_2" in r.output and "leave-one-mode-out" in r.output
+
+
+def test_update_nondimensional_wide_table(app, tmp_path):
+    """A typed table: frequency_nd and wide S1.. columns, no --shapes; the body column filters rows."""
+    rows = ["mode,body,frequency_nd,damping_pct,S1,S2,S3,S4,S5,S6,S7,S8,S9,S10",
+            "1,battery,0.0597,4,0.6,0.8,0.8,0.6,-0.2,-0.5,0.7,0.7,0.7,0.0",
+            "2,cabin,0.0315,7,0,0,0,0,0,0,0,0,0,0",
+            "3,battery,0.0922,4,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0",
+            "4,battery,0.1165,4,1,1,1,1,1,1,1,1,1,1"]
+    f = tmp_path / "typed.csv"
+    f.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["model", "update", "--modes", str(f), "--candidates", "N0", "--out", str(out), "--quiet"])
+    assert r.exit_code == 0, r.output
+    d = json.loads((out / "update.json").read_text())
+    assert d["units"] == "nondimensional" and d["input"]["shapes_used"] is True
+    assert [m["table_mode"] for m in d["modes"]] == [1, 3, 4]
+    assert d["modes"][0]["model_before"] == pytest.approx(0.05967, rel=1e-3)
+    assert r.output.strip().endswith("update.json")
+
+
+def test_update_errors(app, tmp_path):
+    f = tmp_path / "hz.csv"
+    f.write_text("mode,frequency_hz\n1,5.1\n2,7.9\n")
+    r = runner.invoke(app, ["model", "update", "--modes", str(f), "--out", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "time scale" in r.output
+    g = tmp_path / "none.csv"
+    g.write_text("mode,damping_ratio\n1,0.02\n")
+    r = runner.invoke(app, ["model", "update", "--modes", str(g), "--out", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "frequency_hz or frequency_nd" in r.output
+    r = runner.invoke(app, ["model", "update", "--modes", str(f), "--scales", "4.13", "0.01157",
+                            "--candidates", "K_9", "--out", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "K_9" in r.output
