@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -133,7 +134,27 @@ def section_d(ms: ModeSet) -> dict:
     f = model_mode_set(P0, corner, n_modes=8).frequencies_hz
     print(f"by order, model mode 7 with K_all x 2 and N0 x 2: {f[6]:.4f} (measured 0.251), mode 1 then {f[0]:.4f} "
           f"(measured 0.058)")
-    return {"twelve": {"rms": fit.rms_pct, "factors": fit.factor_dict, "pairs": fit.pairs},
+    # the two theta_B modes (measured 0.098 / 0.113, model 0.0922 / 0.1165): what closes their gap?
+    h = 1e-3
+    f_nom = model_mode_set(P0, {}, n_modes=8).frequencies_hz
+    sens = {}
+    for name in PARAMETERS:
+        f1 = model_mode_set(P0, {name: math.exp(h)}, n_modes=8).frequencies_hz
+        d = (np.log(f1) - np.log(f_nom)) / h
+        sens[name] = d.tolist()
+    need = math.log(0.113 / 0.098) - math.log(f_nom[2] / f_nom[1])
+    print(f"ln(f3/f2): measured {math.log(0.113 / 0.098):.3f}, model {math.log(f_nom[2] / f_nom[1]):.3f}, "
+          f"change needed {need:+.3f}")
+    print("| factor | d ln f1 | d ln f2 | d ln f3 | d ln(f3/f2) | d ln f7 | d ln f8 | largest move of ln(f3/f2) "
+          "within bounds |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, d in sens.items():
+        lo, hi = PARAMETERS[name].bounds
+        g = d[2] - d[1]
+        best = min(g * math.log(lo), g * math.log(hi))
+        print(f"| {name} | {d[0]:+.3f} | {d[1]:+.3f} | {d[2]:+.3f} | {g:+.3f} | {d[6]:+.3f} | {d[7]:+.3f} | {best:+.3f} |")
+    return {"sensitivities": sens, "theta_b_gap_change_needed": need,
+            "twelve": {"rms": fit.rms_pct, "factors": fit.factor_dict, "pairs": fit.pairs},
             "corner_mode7": float(f[6]), "corner_mode1": float(f[0])}
 
 
@@ -166,6 +187,24 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
     print(f"paper layout: rank {rank}; share of each measured shape inside every rigid-battery motion "
           f"(the largest MAC any model can reach): {np.round(share, 3).tolist()}, mean {share.mean():.3f}; "
           f"random shapes {zshare.mean():.3f}")
+    # the paper speaks of "vertical" accelerations: the same share with vertical instead of normal components
+    from model.kinematics import POINT_NAMES
+    from model.modal import _parse_location
+    from model.system import RollerBatteryModel
+    bm = RollerBatteryModel(P0)
+    J = bm.point_jacobian(bm.layout)
+    v = bm.vertical()
+    comp = v[0] * J[:, 0, :] + v[1] * J[:, 1, :]
+    rows = []
+    for loc in LOCS:
+        _, at, fr = _parse_location(loc)
+        r = comp[POINT_NAMES.index(at[0])] * (1 - fr)
+        rows.append(r + fr * comp[POINT_NAMES.index(at[1])] if len(at) == 2 else r)
+    U, sv, _ = np.linalg.svd(np.array(rows), full_matrices=False)
+    Uv = U[:, : int(np.sum(sv > 1e-9 * sv[0]))]
+    vshare = np.sum((ms.shapes @ Uv) ** 2, axis=1) / np.sum(ms.shapes ** 2, axis=1)
+    print(f"vertical instead of normal components: rank {Uv.shape[1]}, shares {np.round(vshare, 3).tolist()} "
+          f"(largest change {np.max(np.abs(vshare - share)):.3f})")
     # named alternatives: share, mean MAC with the nominal model, and after the best LOO update
     alt = {
         "paper (P1-P6, A1, A2, B1, C)": LOCS,
@@ -249,15 +288,18 @@ def section_f(ms: ModeSet, n: int, seed: int = 1) -> dict:
     return {"ratios": ratios.tolist(), "chosen": [list(c) for c in chosen]}
 
 
+def synthetic(factors, seed, sigma_f, sigma_s=0.05):
+    """The model's 8 modes with hidden factors; frequency noise sigma_f, shape noise sigma_s x max|shape|."""
+    rng = np.random.default_rng(seed)
+    ms = model_mode_set(P0, factors, LOCS, n_modes=8)
+    modes = []
+    for m in ms:
+        s = m.shape + sigma_s * np.abs(m.shape).max() * rng.standard_normal(m.shape.size)
+        modes.append(Mode(m.frequency_hz * (1 + sigma_f * rng.standard_normal()), shape=s / np.linalg.norm(s)))
+    return ModeSet(tuple(modes), ms.points, "synthetic")
+
+
 def section_g(n: int) -> dict:
-    def synthetic(factors, seed, sigma_f, sigma_s=0.05):
-        rng = np.random.default_rng(seed)
-        ms = model_mode_set(P0, factors, LOCS, n_modes=8)
-        modes = []
-        for m in ms:
-            s = m.shape + sigma_s * np.abs(m.shape).max() * rng.standard_normal(m.shape.size)
-            modes.append(Mode(m.frequency_hz * (1 + sigma_f * rng.standard_normal()), shape=s / np.linalg.norm(s)))
-        return ModeSet(tuple(modes), ms.points, "synthetic")
 
     print(f"\n## G. hidden effects, {n} seeds, shapes noise 5 %")
     print("| frequency noise | K_2 x 0.5: K_2 named | K_2 factor (min-max) | N0 x 1.05: N0 named | N0 factor | "
@@ -280,7 +322,22 @@ def section_g(n: int) -> dict:
         print(f"| {100 * sf:.2f} % | {len(k2)}/{n} | {rng_k} | {len(n0)}/{n} | {rng_n} | {clean_ok}/{n} | "
               f"{', '.join(wrong) or '-'} |")
         out[str(sf)] = {k: [[list(c), f] for c, f in v] for k, v in res.items()}
+    out["no_z_floor"] = section_g0(n, synthetic)
     return out
+
+
+def section_g0(n: int, synthetic) -> dict:
+    """The same at 0.5 % without the significance floor: what the z test is for."""
+    sf = 0.005
+    res0 = {"K2": [], "N0": [], "clean": []}
+    for seed in range(n):
+        for case, fac in (("K2", {"K_2": 0.5}), ("N0", {"N0": 1.05}), ("clean", {})):
+            res0[case].append(update_parameters(synthetic(fac, 1000 + seed, sf), P0, LOCS, min_z=0.0).chosen)
+    want = {"K2": ("K_2",), "N0": ("N0",), "clean": ()}
+    print(f"\nwithout the z floor (min_z=0), 0.5 %: " + "; ".join(
+        f"{case}: right {sum(1 for c in v if c == want[case])}/{n}, named "
+        f"{sorted({'+'.join(c) for c in v if c and c != want[case]}) or '-'}" for case, v in res0.items()))
+    return {k: [list(c) for c in v] for k, v in res0.items()}
 
 
 def main() -> int:

@@ -636,6 +636,22 @@ class UpdateResult:
         return {p.name: p.after for p in self.parameters}
 
     @property
+    def rollers(self) -> tuple[int, ...]:
+        """Roller numbers (1-8) whose own ``K_i`` was chosen."""
+        return tuple(int(n[2:]) for n in self.chosen if n.startswith("K_") and n[2:].isdigit())
+
+    @property
+    def kind(self) -> str:
+        """``"none"``, ``"local"`` (single rollers' ``K_i`` only), ``"global"`` (whole-structure
+        factors only: ``K_all``, ``N0``, ``EI_beam``, masses) or ``"mixed"``."""
+        if not self.chosen:
+            return "none"
+        local = len(self.rollers)
+        if local == len(self.chosen):
+            return "local"
+        return "global" if local == 0 else "mixed"
+
+    @property
     def loo_gain_pct(self) -> float:
         """``rms_before_pct - loo_rms_pct``: what the update predicts better on held-out modes."""
         return self.rms_before_pct - self.loo_rms_pct
@@ -656,6 +672,8 @@ class UpdateResult:
             "time_scale_s": self.time_scale_s,
             "updated_time_scale_s": None if self.time_scale_s is None else self.time_scale_s * self.time_ratio,
             "chosen": list(self.chosen),
+            "kind": self.kind,
+            "rollers": list(self.rollers),
             "selection": self.selection,
             "parameters": {p.name: p.to_dict() for p in self.parameters},
             "modes": [m.to_dict() for m in self.modes],
@@ -884,6 +902,7 @@ def update_parameters(
     selection_margin: float = 0.15,
     false_alarm: float = 0.05,
     min_z: float | None = None,
+    min_change: float = 0.0,
 ) -> UpdateResult:
     """Update the model against measured modes, choosing the parameters by leave-one-mode-out error.
 
@@ -922,6 +941,10 @@ def update_parameters(
         that mode's noise, and among 25 candidates one always does.
     min_z : float, optional
         A fixed ``z_crit`` instead.
+    min_change : float
+        A candidate is eligible only if each factor differs from 1 by at least
+        this fraction (``|ln f| >= ln(1 + min_change)``); e.g. 0.15 for a
+        structure known to differ from the model by a few % everywhere.
     selection_margin : float
         An eligible candidate with more parameters is chosen only if its
         ``loo_rms_pct`` is below ``(1 - selection_margin)`` times that of every
@@ -958,6 +981,12 @@ def update_parameters(
                                                      min_mac=min_mac)
 
     n_tests = max(1, sum(1 for c in cands if c))
+    if min_change < 0:
+        raise ValueError(f"min_change must be >= 0, got {min_change}")
+
+    def big_enough(factors: np.ndarray) -> bool:
+        return bool(np.all(np.abs(np.log(factors)) >= math.log1p(min_change) - 1e-12))
+
     scores: list[CandidateScore] = []
     fits: dict[tuple[str, ...], tuple[FitResult, list[dict[str, float]]]] = {}
     for c in cands:
@@ -976,7 +1005,8 @@ def update_parameters(
             z_crit = float(student_t.ppf(1.0 - false_alarm / (2.0 * n_tests), dof)) if dof >= 1 else np.inf
         scores.append(CandidateScore(c, full.factor_dict, full.rms_pct,
                                      float(np.sqrt(np.mean(np.square(loo_err)))),
-                                     tuple(float(e) for e in loo_err), tuple(loo_fac), z, bool(z >= z_crit),
+                                     tuple(float(e) for e in loo_err), tuple(loo_fac), z,
+                                     bool(z >= z_crit and big_enough(full.factors)),
                                      z_crit if c else float("nan")))
 
     chosen, why = _select(scores, selection_margin)
@@ -1010,7 +1040,8 @@ def update_parameters(
     order_err = 100.0 * (f0[:k] / prob.t - prob.f_meas[:k]) / prob.f_meas[:k]
     settings = {"mac_weight": mac_weight if prob.use_shapes else 0.0, "shapes_used": bool(prob.use_shapes),
                 "max_frequency_error": max_frequency_error, "min_mac": min_mac,
-                "selection_margin": selection_margin, "false_alarm": false_alarm, "min_z": min_z, "n_candidates": len(scores),
+                "selection_margin": selection_margin, "false_alarm": false_alarm, "min_z": min_z,
+                "min_change": min_change, "n_candidates": len(scores),
                 "locations": None if locations is None else [list(map(_jsonable, loc)) for loc in locations]}
     return UpdateResult(
         parameters=tuple(ests), modes=tuple(mode_rows), rms_before_pct=before.rms_pct, rms_after_pct=full.rms_pct,
@@ -1074,9 +1105,11 @@ def _select(scores: Sequence[CandidateScore], margin: float) -> tuple[CandidateS
     best = min(scores, key=lambda s: s.loo_rms_pct)
     notes = []
     if best is not chosen:
-        if not best.eligible:
+        if not best.eligible and not best.z >= best.z_crit:
             notes.append(f"{label(best)} ({best.loo_rms_pct:.2f} %) has a factor only {best.z:.1f} standard "
                          f"deviations from 1 (needs {best.z_crit:.1f})")
+        elif not best.eligible:
+            notes.append(f"{label(best)} ({best.loo_rms_pct:.2f} %) changes a factor by less than min_change")
         else:
             notes.append(f"{label(best)} ({best.loo_rms_pct:.2f} %) has more parameters and is not "
                          f"{100 * margin:.0f} % better")

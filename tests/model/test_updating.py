@@ -114,23 +114,31 @@ def test_default_candidates_and_bounds():
 def test_hidden_roller_2():
     """K_2 x 0.5: roller 2 is named by LOO, not N0, and its factor recovered.
 
-    Tolerance 0.08: over 20 seeds the largest deviation was 0.056 with
-    reported standard deviations 0.012-0.036 (docs/model-updating.md).
+    Tolerance 0.1: over 20 seeds (benchmarks/paper_update.py --rates 20) the
+    factor ranged over 0.464-0.575 at this noise (docs/model-updating.md).
     """
     r = update_parameters(synthetic({"K_2": 0.5}, seed=0), P0, LOCS)
     assert r.chosen == ("K_2",), r.selection
     est = r.parameters[0]
-    assert abs(est.after - 0.5) < 0.08 and abs(est.after - 0.5) < 4 * est.std
+    assert abs(est.after - 0.5) < 0.1 and abs(est.after - 0.5) < 4 * est.std
     assert est.value_after == pytest.approx(0.1074 * est.after)
     assert r.loo_rms_pct < 0.5 * r.rms_before_pct
     assert r.candidate(("K_2",)).loo_rms_pct < r.candidate(("N0",)).loo_rms_pct
     assert r.rms_after_pct < 1.0 and r.rms_before_pct > 2.0
+    assert r.kind == "local" and r.rollers == (2,)
+    d = r.to_dict()
+    assert d["parameters"]["K_2"]["after"] == est.after and d["rollers"] == [2] and d["kind"] == "local"
+    # a change threshold above the effect suppresses it (for structures a few % off everywhere)
+    r2 = update_parameters(synthetic({"K_2": 0.5}, seed=0), P0, LOCS, candidates=[("K_2",), ("N0",)],
+                           min_change=1.5)
+    assert r2.chosen == () and "min_change" in r2.selection
 
 
 def test_hidden_pretension():
-    """N0 x 1.05: N0 is named, not a roller; tolerance 0.02 (largest deviation over 20 seeds 0.013)."""
+    """N0 x 1.05: N0 is named, not a roller; tolerance 0.02 (20 seeds: 1.047-1.062)."""
     r = update_parameters(synthetic({"N0": 1.05}, seed=0), P0, LOCS)
     assert r.chosen == ("N0",), r.selection
+    assert r.kind == "global" and r.rollers == ()
     est = r.parameters[0]
     assert abs(est.after - 1.05) < 0.02 and abs(est.after - 1.05) < 4 * est.std
     assert r.loo_rms_pct < 0.5 * r.rms_before_pct
