@@ -11,9 +11,13 @@ leave-one-mode-out prediction error, not by the fit:
   paired modes, then once per mode with that mode left out; the left-out
   mode's frequency predicted by that fit gives the candidate's
   ``loo_rms_pct``;
-* the candidate with the lowest ``loo_rms_pct`` wins, unless a candidate
-  with fewer parameters (the empty set included: "no change") comes within
-  ``selection_margin`` of it.
+* a candidate is eligible only if every factor differs from 1 by more
+  than a Student-t / Bonferroni number of standard deviations (the larger
+  of the Jacobian and jackknife estimates), so that noise on the modes of a
+  nominal structure gets no update with a family-wise probability of 95 %;
+* starting from "no change", the best eligible set of each size replaces
+  the current choice only if its ``loo_rms_pct`` is ``selection_margin``
+  (15 %) lower.
 
 This is what tells a global change (``N0``: every frequency moves the same
 way) from a local one (one roller's ``K_i`` moves some modes much more than
@@ -47,7 +51,7 @@ separate parameter. Damping does not enter.
 Speed: one model evaluation is an assembly of stored pieces of
 :class:`model.system.RollerBatteryModel` (contact gradients, point
 Jacobians, cable and beam matrices, all linear in the parameters updated
-here) and one 28 x 28 generalised eigenproblem, about 0.3 ms;
+here) and one 28 x 28 generalised eigenproblem, 0.3-0.5 ms;
 ``tests/model/test_updating.py`` checks it against :func:`model.modal.compute_modes`.
 """
 
@@ -65,7 +69,7 @@ from scipy.stats import t as student_t
 from model.modal import compute_modes, location_rows
 from model.parameters import _DIMENSIONS, ModelParameters
 from model.system import RollerBatteryModel
-from oma.modes import Mode, ModeSet, compare_modes, normalise_shape
+from oma.modes import Mode, ModeSet
 
 __all__ = [
     "UpdateParameter",
@@ -556,7 +560,8 @@ class CandidateScore:
         std being the larger of the Jacobian and the jackknife estimates (inf
         for the empty set): how clearly every factor differs from 1.
     eligible : bool
-        ``z >= z_crit``: only eligible sets can be chosen.
+        ``z >= z_crit`` and every factor moved by ``min_change`` at least:
+        only eligible sets can be chosen.
     z_crit : float
         The threshold it was held to (see ``false_alarm`` of :func:`update_parameters`).
     """
@@ -946,10 +951,10 @@ def update_parameters(
         this fraction (``|ln f| >= ln(1 + min_change)``); e.g. 0.15 for a
         structure known to differ from the model by a few % everywhere.
     selection_margin : float
-        An eligible candidate with more parameters is chosen only if its
-        ``loo_rms_pct`` is below ``(1 - selection_margin)`` times that of every
-        candidate with fewer parameters; otherwise the smaller set (at the end,
-        no change) is kept.
+        Starting from no change, the best eligible candidate of each size (in
+        order of size) replaces the current choice only if its
+        ``loo_rms_pct`` is below ``(1 - selection_margin)`` times the current
+        choice's.
 
     Returns
     -------
@@ -1086,9 +1091,9 @@ def _field_value(params: ModelParameters, name: str) -> float | None:
 def _select(scores: Sequence[CandidateScore], margin: float) -> tuple[CandidateScore, str]:
     """Fewest parameters unless more parameters predict held-out modes clearly better.
 
-    Among eligible candidates (every factor ``min_z`` standard deviations from
-    1), the best of each size is taken in order of size; a larger set
-    replaces the current choice only if its leave-one-out RMS is below
+    Among eligible candidates (``CandidateScore.eligible``), the best of each
+    size is taken in order of size; a larger set replaces the current choice
+    (at first: no change) only if its leave-one-out RMS is below
     ``(1 - margin)`` times the current one.
     """
     label = lambda s: "+".join(s.parameters) or "no change"

@@ -13,7 +13,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from model import ModelParameters, compute_modes
