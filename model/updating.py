@@ -132,7 +132,7 @@ def _catalogue() -> dict[str, UpdateParameter]:
     out["K_all"] = UpdateParameter(
         "K_all", (0.5, 2.0), "K_contact (all eight)",
         "every lining together: one compound, whose stiffness depends on temperature and ageing "
-        "(elastomers stiffen about twofold from +20 to -20 C); the paper's 0.1074 is one fitted value")
+        "(elastomers stiffen markedly in the cold); the paper's 0.1074 is one fitted value")
     out["N0"] = UpdateParameter(
         "N0", (0.5, 2.0), "N0",
         "cable pretension at the tower: set by the tensioning counterweight but varying with the "
