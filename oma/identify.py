@@ -47,9 +47,10 @@ METHODS = ("efdd", "ssi-cov")
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
 
-#: SSI block rows span this many periods of the lowest mode of the band. Two lost the 14.8 and 15.9 Hz modes of
-#: the independent simulator's 120 s dump (sample_data/foreign-example), which three separate (measured).
-BLOCK_PERIODS = 3.0
+#: SSI block rows span this many periods of the lowest mode of the band. On 120 s between six transits the
+#: columns of the 13-16 Hz cluster come and go with a few rows more or less (measured on both sample dumps:
+#: 4-6 modes for 2-3 periods, and the filter); two periods kept the best MAC on 20-minute records.
+BLOCK_PERIODS = 2.0
 
 #: An SSI pole damped less than this (fraction) on a known forcing line, or on where the line folds after the
 #: decimation, is that line. The battery's modes are 2-5 % damped (Table 3), the cable's ~1.5 %.
@@ -288,7 +289,7 @@ def identify_modes(
         Modes (Hz) refined by SSI. Default: from the lowest mode up to 10-30
         times its frequency (fewer channels, wider band). The decimation puts the
         anti-alias cut-off (0.4 of the decimated rate) 20 % above the highest
-        mode in the band, and the block rows span three periods of the lowest
+        mode in the band, and the block rows span two periods of the lowest
         (at most 1200 rows); the references are the first 16 channels.
     confirm_by_ssi : bool
         With ``method="ssi-cov"``, an automatic FDD peak in ``ssi_band`` that

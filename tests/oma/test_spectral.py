@@ -106,17 +106,23 @@ def test_blocks_average_to_total(noise3):
     np.testing.assert_allclose(avg, s.matrix, atol=1e-13 * np.abs(s.matrix).max())
 
 
-def test_decimation_matches_scipy_decimate_in_passband():
+def test_streamed_decimation_matches_the_offline_filter():
+    """The streamed, chunked decimation equals filtering the whole record at once, then keeping every q-th sample.
+
+    (The filter itself, :func:`oma.spectral.anti_alias_sos`, is tested in tests/oma/test_aliasing.py.)
+    """
+    from oma.spectral import anti_alias_sos
+
     rng = np.random.default_rng(2)
     x = rng.standard_normal((2, 200000))
     x[1] = signal.lfilter([1], [1, -0.9], x[1])
     s = spectral_matrix(x, 1000.0, decimate=10, segment_length=512, precision="double", detrend="constant")
-    y = signal.decimate(x, 10, axis=1)
+    y = signal.sosfilt(anti_alias_sos(10), x, axis=1)[:, ::10]
     _, p = _scipy_csd(y, 100.0, nperseg=512, detrend="constant")
-    sel = s.frequencies_hz < 35  # inside 0.8 Nyquist, away from the anti-alias edge
+    sel = s.frequencies_hz < 40  # the pass band, 0.8 of the new Nyquist frequency
     rel = np.abs(s.matrix[sel] - p[sel]) / np.abs(p[sel]).max()
-    # Causal (streamed) vs zero-phase filter: same magnitude, statistics differ only by the start-up.
-    assert rel.max() < 0.02
+    # the streamed filter starts from the first sample's level (no start-up step): the first segment differs
+    assert rel.max() < 0.005
 
 
 def test_errors():

@@ -224,11 +224,13 @@ def _fake_outcome(discrepancy=None):
     from oma.forcing import ForcingLine
     from sensors.faults import Fault
 
-    modes = [SimpleNamespace(frequency_hz=5.25, damping_ratio=0.0512),
-             SimpleNamespace(frequency_hz=7.99, damping_ratio=0.0504),
-             SimpleNamespace(frequency_hz=23.84, damping_ratio=0.0193)]
+    from oma.modes import Mode, ModeSet
+    from oma.transits import TransitSearch
+
+    modes = ModeSet(tuple(Mode(f, z, body="battery") for f, z in ((5.25, 0.0512), (7.99, 0.0504), (23.84, 0.0193))))
+    search = TransitSearch(((0, 1),) * 6, entries=(0,) * 6, confirmed=(True,) * 5 + (False,), expected=6)
     battery = SimpleNamespace(
-        modes=modes, used_fraction=0.494, transits=[object()] * 6, n_segments_skipped=4,
+        modes=modes, used_fraction=0.494, transits=[object()] * 6, n_segments_skipped=4, transit_search=search,
         forcing=(ForcingLine(4.8039, "roller_spacing", 1.0, "1 x V/L"), ForcingLine(51.27, "wire_pitch", 1.0, "")))
     faults = (Fault(3, "S03/LOG00001.BIN", 100, "bad_crc", 10, 20, "crc"),
               Fault(7, "S07/LOG00001.BIN", None, "gap", 30, 40, "gap"),
@@ -238,7 +240,7 @@ def _fake_outcome(discrepancy=None):
                                "frequency_model_nd": [0.0597, 0.2766], "frequency_error_pct": [-2.04, 0.27],
                                "mac": [0.9999, 0.998]})
     cabin = SimpleNamespace(method="none", modes=[], decay=None, note="cabin records too short", channel="")
-    return SimpleNamespace(battery=battery, faults=faults, comparison=comparison, cabin=cabin,
+    return SimpleNamespace(modes=modes, battery=battery, faults=faults, comparison=comparison, cabin=cabin,
                            discrepancy=discrepancy, discrepancy_note="diagnosis off (--no-diagnosis)",
                            warnings=("w1", "w2"), time_scale_s=0.01157)
 
@@ -251,7 +253,8 @@ def test_summary_items_count_faults_and_take_findings():
     assert items["Transit diagnosis"] == "diagnosis off (--no-diagnosis)"
     assert items["Forcing lines"].startswith("2, not modes: 4.80 Hz roller spacing (order 1); 51.27 Hz wire pitch")
     assert items["Cabin"] == "cabin records too short"
-    assert items["Record"].startswith("49 % used: 6 cabin transit(s) left out, 4 Welch segment(s)")
+    assert items["Record"].startswith("49 % used: 6 interval(s) with cabin transits left out (5 of 6 expected "
+                                      "transits found one by one), 4 Welch segment(s)")
     fed = summary_items(_fake_outcome(), findings=[("Other battery", "through the frame"), ("Bolt", "loose")])
     titles = [t for t, _ in fed]
     assert titles == ["Card faults", "Other battery", "Bolt", "Forcing lines", "Cabin", "Record"]
