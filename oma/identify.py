@@ -559,7 +559,7 @@ def identify_modes(
     comb = [(f, k) for f, src, k in expected if src == "roller_spacing" and k >= 1]
     if comb:
         # each crossing lasts crossing_s: the comb's lines are about 1 / crossing_s wide
-        width = max(1.0 / crossing_s if crossing_s else 0.0, 2 * df_a)
+        width = max(1.0 / crossing_s if crossing_s else 0.0, df_a)
         found = [(_comb_flag(m, comb, width), r, p) for m, r, p in found]
     modes = ModeSet(tuple(t[0] for t in found), names, "identified")
     settings = dict(

@@ -328,6 +328,10 @@ def _toeplitz(R: np.ndarray, i: int) -> np.ndarray:
     return T
 
 
+#: poles above this fraction of the Nyquist frequency are dropped: the anti-alias filter passes 0.8 of it
+NYQUIST_FRACTION = 0.9
+
+
 def ssi_cov(
     corr: CorrelationMatrices | np.ndarray,
     *,
@@ -398,7 +402,9 @@ def ssi_cov(
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = np.log(mu.astype(complex)) / dt
         absl = np.abs(lam)
-        keep = np.isfinite(lam) & (lam.imag > 0) & (absl > 0)
+        # a negative real eigenvalue is a "pole" at exactly the Nyquist frequency (seen: 1000/42 Hz with a
+        # std of 7e-15 Hz after decimating by 21); nothing above the anti-alias pass band is a mode
+        keep = np.isfinite(lam) & (lam.imag > 0) & (absl > 0) & (np.abs(np.angle(mu)) < NYQUIST_FRACTION * np.pi)
         lam, psi = lam[keep], psi[:, keep]
         f = np.abs(lam) / (2 * np.pi)
         z = -lam.real / np.abs(lam)

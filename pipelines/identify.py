@@ -43,7 +43,7 @@ from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
-from pipelines.results import modes_frame, shapes_frame, write_json
+from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
 from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
 from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
@@ -294,39 +294,41 @@ def _jsonable(v) -> bool:
 
 def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
                   progress: Callable[[str], None] | None = None) -> dict[str, Path]:
-    """Write the CSV files, ``summary.json`` and the requested reports; return name -> path."""
+    """Write the CSV files, ``summary.json`` and the requested reports; return name -> path.
+
+    The folder is written whole or not at all (:func:`pipelines.results.staged_folder`).
+    """
     progress = progress or (lambda msg: None)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
-    modes_frame(outcome.modes, outcome.time_scale_s).to_csv(out / "modes.csv", index=False)
-    files["modes"] = out / "modes.csv"
-    shapes_frame(outcome.modes).to_csv(out / "shapes.csv", index=False)
-    files["shapes"] = out / "shapes.csv"
-    forcing = _forcing_frame(outcome)
-    forcing.to_csv(out / "forcing.csv", index=False)
-    files["forcing"] = out / "forcing.csv"
-    outcome.comparison.to_csv(out / "comparison.csv", index=False)
-    files["comparison"] = out / "comparison.csv"
-    if outcome.discrepancy is not None:
-        write_json(out / "discrepancy.json", outcome.discrepancy.summary())
-        files["discrepancy"] = out / "discrepancy.json"
-    if outcome.settings.report_formats:
-        from pipelines.identify_report import build_identify_report
+    with staged_folder(out) as tmp:
+        modes_frame(outcome.modes, outcome.time_scale_s).to_csv(tmp / "modes.csv", index=False)
+        shapes_frame(outcome.modes).to_csv(tmp / "shapes.csv", index=False)
+        _forcing_frame(outcome).to_csv(tmp / "forcing.csv", index=False)
+        outcome.comparison.to_csv(tmp / "comparison.csv", index=False)
+        names = {"modes": "modes.csv", "shapes": "shapes.csv", "forcing": "forcing.csv", "comparison": "comparison.csv"}
+        if outcome.discrepancy is not None:
+            write_json(tmp / "discrepancy.json", outcome.discrepancy.summary())
+            names["discrepancy"] = "discrepancy.json"
+        if outcome.settings.report_formats:
+            from pipelines.identify_report import build_identify_report
 
-        progress("writing the report")
-        t0 = time.perf_counter()
-        rep = build_identify_report(outcome)
-        try:
-            if "html" in outcome.settings.report_formats:
-                files["report_html"] = rep.save_html(out / "report.html")
-            if "pdf" in outcome.settings.report_formats:
-                files["report_pdf"] = rep.save_pdf(out / "report.pdf")
-        finally:
-            rep.close_figures()
-        outcome.timings_s["report"] = time.perf_counter() - t0
-    files["summary"] = out / "summary.json"
-    write_json(out / "summary.json", summary_dict(outcome, files))
+            progress("writing the report")
+            t0 = time.perf_counter()
+            rep = build_identify_report(outcome)
+            try:
+                if "html" in outcome.settings.report_formats:
+                    rep.save_html(tmp / "report.html")
+                    names["report_html"] = "report.html"
+                if "pdf" in outcome.settings.report_formats:
+                    rep.save_pdf(tmp / "report.pdf")
+                    names["report_pdf"] = "report.pdf"
+            finally:
+                rep.close_figures()
+            outcome.timings_s["report"] = time.perf_counter() - t0
+        names["summary"] = "summary.json"
+        files = {k: out / v for k, v in names.items()}
+        write_json(tmp / "summary.json", summary_dict(outcome, files))
     return files
 
 

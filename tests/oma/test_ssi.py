@@ -89,6 +89,18 @@ def test_poles_of_a_known_system_from_exact_correlations():
     np.testing.assert_allclose(poles.damping_ratio[order], zetas, rtol=1e-5)
 
 
+def test_no_pole_at_the_nyquist_frequency():
+    """A negative real eigenvalue (an alternating state) is not a mode at fs/2 (seen: 1000/42 Hz, std 7e-15 Hz)."""
+    dt = 1 / 100.0
+    lam = -0.04 * 2 * np.pi * 10.0 + 1j * 2 * np.pi * 10.0 * np.sqrt(1 - 0.04**2)
+    mu = np.exp(lam * dt)
+    A = linalg.block_diag(np.array([[mu.real, -mu.imag], [mu.imag, mu.real]]), np.array([[-0.97]]))
+    C = np.random.default_rng(5).standard_normal((3, 3))
+    R = _exact_correlations(A, C, np.eye(3), 31)
+    poles = ssi_cov(R, block_rows=15, orders=[3], sample_rate_hz=100.0)
+    np.testing.assert_allclose(poles.frequency_hz, [10.0], rtol=1e-6)
+
+
 def test_sdof_damping_from_a_record():
     """One 5 %-damped mode over 10 minutes: SSI-cov within 0.3 % and 10 %."""
     rec = modal_response([5.16], [0.0529], np.array([[1.0, 0.6, -0.4]]), sample_rate_hz=FS, duration_s=600,

@@ -86,6 +86,47 @@ def test_cli_identify_json_and_errors(operational_dump, tmp_path):
     assert res.exit_code == 2 and "abc" in res.output
 
 
+def test_free_oscillation_of_the_cabin_alone(tmp_path):
+    """The paper's test: only the cabin's loggers, the cabin released by hand (issue #9: it was refused).
+
+    The pendulum by log decrement within 2 % in frequency and 10 % in damping (the paper: 8.19 %), the battery part
+    simply absent: no battery rows, no comparison, the report says so and shows the decay fit.
+    """
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
+    from sensors import paper_layout
+
+    placements = tuple(p for p in paper_layout() if p.body == "cabin")
+    truth = make_synthetic_dump(tmp_path / "free-cabin", SyntheticDumpSettings(
+        duration_s=90.0, kind="free-oscillation", placements=placements, faults=False, name="free-cabin", seed=12))
+    outcome, files = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=("html",)))
+    assert outcome.battery is None and outcome.cabin.method == "log-decrement"
+    (mode,) = outcome.modes
+    pend = truth.cabin_modes[0]
+    # measured: frequency +0.04 %, damping 8.23 % against 8.19 % (+0.5 %)
+    assert mode.frequency_hz == pytest.approx(pend.frequency_hz * np.sqrt(1 - pend.damping_ratio**2), rel=0.02)
+    assert mode.damping_ratio == pytest.approx(pend.damping_ratio, rel=0.10)
+    modes = pd.read_csv(files["modes"])
+    assert list(modes["body"]) == ["cabin"] and list(modes["method"]) == ["log-decrement"]
+    assert len(pd.read_csv(files["comparison"])) == 0 and len(pd.read_csv(files["shapes"])) == 0
+    html = files["report_html"].read_text()
+    assert "No battery sensor with data" in html and "free decay" in html.lower()
+
+
+def test_a_results_folder_is_written_whole(tmp_path, free_oscillation_dump):
+    """A second run replaces the whole folder: no report of the first run beside the CSVs of the second."""
+    out = tmp_path / "r"
+    run_identify(free_oscillation_dump.path, out, IdentifySettings(report_formats=("html",), diagnose=False))
+    assert (out / "report.html").is_file()
+    _, files = run_identify(free_oscillation_dump.path, out, IdentifySettings(report_formats=(), diagnose=False))
+    assert not (out / "report.html").exists() and files["modes"].is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no staging folder left behind
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("not a results folder")
+    with pytest.raises(FileExistsError, match="not a results folder"):
+        run_identify(free_oscillation_dump.path, tmp_path / "mine", IdentifySettings(report_formats=()))
+    assert (tmp_path / "mine" / "notes.txt").is_file()
+
+
 def test_free_oscillation_cabin_log_decrement(free_oscillation_dump, tmp_path):
     truth = free_oscillation_dump
     outcome, files = run_identify(truth.path, tmp_path / "free", IdentifySettings(report_formats=()))

@@ -1,0 +1,90 @@
+"""``oma identify`` on a dump this project did not make: sample_data/foreign-example.
+
+An independent simulator of the same structure made it (its own transit model, ambient forces, sensor errors
+and card writer; roller 2's contact stiffness at half the paper's). Its truth lists every mode of the true
+structure below 60 Hz. What 120 s with six transits can resolve, measured:
+
+* found: modes 1-4 and 8 (5.11, 7.81, 9.92, 12.90, 23.89 Hz), within 0.34 % in frequency, 14 % in damping,
+  MAC >= 0.99 (three of them flagged: within a roller-passage line's width);
+* not found: modes 5-7 (13.38, 14.85, 15.87 Hz), 4.5 % damped and 3.5-11 % apart, whose half-power bandwidths
+  (0.6-0.7 Hz) overlap their neighbours'; in the 64 s left between the transits FDD does not separate them and
+  their SSI columns are stable only for some block-row counts (oma.identify.BLOCK_PERIODS); and the cable modes
+  above the battery band (26-59 Hz, f t_c > 0.45) that the battery band leaves out;
+* nothing spurious, no forcing line or alias reported as a mode, the six transits found on the cabin period.
+"""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oma.modes import Mode, ModeSet, compare_modes
+from pipelines.identify import IdentifySettings, analyse_dump
+
+DUMP = Path(__file__).resolve().parents[2] / "sample_data" / "foreign-example"
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return json.loads((DUMP / "truth.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def outcome():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return analyse_dump(DUMP, IdentifySettings(report_formats=(), diagnose=False))
+
+
+def _true_modes(truth) -> ModeSet:
+    names = tuple(f"S{i:02d}" for i in range(1, 11))
+    return ModeSet(tuple(Mode(m["damped_frequency_hz"], m["damping"],
+                              np.array([m["shape_normal"][f"S{i}"] for i in range(1, 11)]), label=str(m["n"]))
+                         for m in truth["modes"]), names, "truth")
+
+
+def test_every_battery_mode_is_a_true_mode_within_the_tolerances(outcome, truth):
+    found = outcome.battery_modes
+    true = _true_modes(truth)
+    pairs = compare_modes(found, true, max_frequency_error=0.03)
+    assert len(pairs) == len(found), "a reported mode that is no mode of the structure"
+    for p in pairs:
+        m, t = found[p.index_a], true[p.index_b]
+        assert abs(p.frequency_error_pct) < 0.5, (t.label, m.frequency_hz, t.frequency_hz)
+        assert abs(m.damping_ratio / t.damping_ratio - 1) < 0.15, (t.label, m.damping_ratio, t.damping_ratio)
+        assert p.mac >= 0.95, (t.label, p.mac)
+    # the five of the eight battery modes that 120 s between six transits resolve (module docstring)
+    assert {"1", "2", "3", "4", "8"} <= {true[p.index_b].label for p in pairs}
+
+
+def test_no_forcing_line_or_alias_is_a_mode(outcome, truth):
+    lines = truth["not_modes_hz"] + [truth["forcing"]["roller_passage_hz"] * k for k in range(1, 6)]
+    fs2 = 1000.0 / 12  # SSI's decimated rate here
+    aliases = [abs(f - fs2 * round(f / fs2)) for f in lines]
+    for m in outcome.modes:
+        for f in lines + aliases:
+            assert abs(m.frequency_hz - f) > 0.005 * f or "roller-passage" in "; ".join(m.flags), (m.frequency_hz, f)
+    wire = truth["forcing"]["interwire"]["frequency_hz"]
+    assert any(abs(fl.frequency_hz - wire) < 0.1 and fl.source == "wire_pitch" for fl in outcome.battery.forcing)
+
+
+def test_the_six_transits_are_found_on_the_cabin_period(outcome, truth):
+    search = outcome.battery.transit_search
+    assert search.expected == len(truth["transits"]["uphill_entry_s"]) == search.found
+    for e, t_true in zip(search.entries, truth["transits"]["uphill_entry_s"]):
+        assert abs(e / 1000.0 - t_true) < 0.25  # measured: 0.08-0.14 s late (0.1 s windows)
+
+
+def test_no_cabin_mode_from_120_s_of_the_hanger_logger(outcome):
+    """S12 alone, 120 s: too short for the suspension (160 s) and the pendulum (600 s); the note says so."""
+    assert len(outcome.cabin.modes) == 0
+    assert "600 s" in outcome.cabin.note and "S12" in outcome.cabin.note
+
+
+def test_clocks_agree_with_the_truth(outcome, truth):
+    align = outcome.dump.alignment
+    for s in range(1, 11):
+        # the loggers' clocks are exact here: what is estimated is the estimator's error (measured <= 0.30 ppm)
+        assert abs(align.ppm[s] - truth["sensors"][f"S{s:02d}"]["clock_ppm"]) < 1.0
