@@ -556,6 +556,7 @@ def identify_modes(
             forcing.extend(ssi_lines)
         except ValueError as exc:
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
+    found = _flag_merged_pairs(found, sp_a)
     comb = [(f, k) for f, src, k in expected if src == "roller_spacing" and k >= 1]
     if comb:
         # each crossing lasts crossing_s: the comb's lines are about 1 / crossing_s wide
@@ -589,6 +590,35 @@ def identify_modes(
         ssi=ssi_poles,
         transit_search=search,
     )
+
+
+#: below this MAC between a mode's shape and the first singular vector somewhere in its half-power band, the
+#: band holds another mode's shape: singles measured >= 0.999, the unseparated member of a pair 1.65 % apart
+#: (4 % damping, 4 minutes) 0.08-0.21
+MERGED_PAIR_MAC = 0.9
+
+
+def _flag_merged_pairs(found: list, sp: SingularSpectra) -> list:
+    """Flag modes whose half-power band holds a second shape that no other reported mode accounts for."""
+    f = sp.frequencies_hz
+    freqs = [m.frequency_hz for m, _, _ in found]
+    out = []
+    for m, r, p in found:
+        zeta = m.damping_ratio if np.isfinite(m.damping_ratio) else 0.02
+        half = max(zeta * m.frequency_hz, 1.5 * sp.resolution_hz)
+        lines = np.flatnonzero(np.abs(f - m.frequency_hz) <= half)
+        neighbour = any(0 < abs(g - m.frequency_hz) <= 2 * half for g in freqs)
+        if lines.size >= 2 and not neighbour and m.shape.size and np.all(np.isfinite(m.shape)):
+            u = sp.vectors[lines, :, 0]
+            mac = np.abs(u.conj() @ m.shape) ** 2 / np.maximum(np.sum(np.abs(u) ** 2, axis=1) * (m.shape @ m.shape),
+                                                               1e-300)
+            if mac.min() < MERGED_PAIR_MAC:
+                k = int(np.argmin(mac))
+                m = replace(m, flags=m.flags + (
+                    f"probable merged pair: at {f[lines[k]]:.2f} Hz, within the half-power band, the spectra's "
+                    f"first singular vector has MAC {mac[k]:.2f} with this shape and no other mode accounts for it",))
+        out.append((m, r, p))
+    return out
 
 
 def _comb_flag(mode: Mode, comb: Sequence[tuple[float, float]], width_hz: float) -> Mode:

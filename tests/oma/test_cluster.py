@@ -137,3 +137,40 @@ def test_roller_battery_ssi_cov_between_transits():
     res = identify_modes(rec.data, FS, band=(2, 60), segment_length=8192, method="ssi-cov", ssi_band=(2, 40))
     assert len(res.transits) == len(starts)
     _check(rec, res, min_found=8, f_tol_pct=0.5, z_tol=0.15, mac_min=0.98, damped=True)
+
+
+def _close_pair(seed: int):
+    f = [5.0, 8.5, 15.24, 15.49, 24.0]
+    z = [0.05, 0.04, 0.04, 0.04, 0.02]
+    phi = np.random.default_rng(seed).standard_normal((5, 10))
+    rec = modal_response(f, z, phi, duration_s=240, noise_ratio=0.05, seed=seed)
+    res = identify_modes(rec.data, FS, band=(2, 40), exclude_transits=False, segment_length=2048,
+                         method="ssi-cov", ssi_band=(2, 40), min_mpc=0.9)
+    merged = [m for m in res.modes if any("merged pair" in x for x in m.flags)]
+    pair = [m for m in res.modes if 15.0 < m.frequency_hz < 15.7]
+    return res, merged, pair
+
+
+def test_an_unseparated_close_pair_is_flagged():
+    """Seed 1 of the test below: only the 15.49 Hz mode comes out, flagged; the three single modes are not."""
+    res, merged, pair = _close_pair(1)
+    assert len(pair) == 1 and merged == pair
+    assert len(res.modes) == 4
+
+
+@pytest.mark.slow
+def test_a_close_pair_is_separated_or_flagged():
+    """Two modes 1.65 % apart with 4 % damping on 4 minutes (issue #9: one 15.37 Hz mode, 7.5 % damped, unflagged).
+
+    Measured over seeds 1-6: separated on seeds 2, 4 and 6; one mode flagged "probable merged pair" on seeds 1
+    and 5; on seed 3 one mode (15.44 Hz, MAC 0.97 with the 15.49 Hz truth, 3.8 % damping) and the other missed,
+    unflagged: the first singular vector keeps its shape across the band (the two shapes have MAC 0.58).
+    No single mode is ever flagged.
+    """
+    handled = 0
+    for seed in range(1, 7):
+        res, merged, pair = _close_pair(seed)
+        assert all(15.0 < m.frequency_hz < 15.7 for m in merged), seed  # singles are never flagged
+        assert not any(m.damping_ratio > 0.06 for m in pair), seed  # no blend with doubled damping
+        handled += len(pair) == 2 or bool(merged)
+    assert handled >= 5
