@@ -52,6 +52,9 @@ SPLIT_LINES = 40
 #: 4-6 modes for 2-3 periods, and the filter); two periods kept the best MAC on 20-minute records.
 BLOCK_PERIODS = 2.0
 
+#: columns of stable SSI poles are modes only below this fraction of the decimated Nyquist frequency
+COLUMN_NYQUIST_FRACTION = 0.7
+
 #: An SSI pole damped less than this (fraction) on a known forcing line, or on where the line folds after the
 #: decimation, is that line. The battery's modes are 2-5 % damped (Table 3), the cable's ~1.5 %.
 UNDAMPED_POLE = 0.002
@@ -722,7 +725,10 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     if add_modes:
         taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
         z_floor = 0.05 * sp_a.resolution_hz
-        for c in pole_clusters(poles, band=band, exclude=taken):
+        # the anti-alias filter's own poles sit at its pass-band edge (0.8 of the new Nyquist frequency): seen as a
+        # stable 33.9 Hz column at 83.3 Hz; the modes SSI refines lie below 0.4 fs2 / 1.28 by construction
+        col_band = (band[0], min(band[1], COLUMN_NYQUIST_FRACTION * fs2 / 2))
+        for c in pole_clusters(poles, band=col_band, exclude=taken):
             if (fl := is_forcing(c)) is not None:
                 lines.append(fl)
                 continue

@@ -293,9 +293,11 @@ def _jsonable(v) -> bool:
 
 
 def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
-                  progress: Callable[[str], None] | None = None) -> dict[str, Path]:
+                  progress: Callable[[str], None] | None = None, *, diagnosis=None) -> dict[str, Path]:
     """Write the CSV files, ``summary.json`` and the requested reports; return name -> path.
 
+    With ``diagnosis`` (a :class:`pipelines.diagnose.Diagnosis`), also
+    ``diagnosis.json``, ``update.json`` and the report's diagnosis section.
     The folder is written whole or not at all (:func:`pipelines.results.staged_folder`).
     """
     progress = progress or (lambda msg: None)
@@ -310,12 +312,18 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
         if outcome.discrepancy is not None:
             write_json(tmp / "discrepancy.json", outcome.discrepancy.summary())
             names["discrepancy"] = "discrepancy.json"
+        if diagnosis is not None:
+            write_json(tmp / "diagnosis.json", diagnosis.to_dict())
+            names["diagnosis"] = "diagnosis.json"
+            if diagnosis.update is not None:
+                write_json(tmp / "update.json", diagnosis.update.to_dict())
+                names["update"] = "update.json"
         if outcome.settings.report_formats:
             from pipelines.identify_report import build_identify_report
 
             progress("writing the report")
             t0 = time.perf_counter()
-            rep = build_identify_report(outcome)
+            rep = build_identify_report(outcome, diagnosis=diagnosis)
             try:
                 if "html" in outcome.settings.report_formats:
                     rep.save_html(tmp / "report.html")

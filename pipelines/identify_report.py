@@ -208,7 +208,7 @@ def add_summary(rep: Report, outcome: IdentifyOutcome,
 
 
 def build_identify_report(outcome: IdentifyOutcome,
-                          findings: Sequence[tuple[str, str]] | None = None) -> Report:
+                          findings: Sequence[tuple[str, str]] | None = None, *, diagnosis=None) -> Report:
     """Assemble the :class:`Report` of one identification.
 
     Parameters
@@ -216,7 +216,11 @@ def build_identify_report(outcome: IdentifyOutcome,
     outcome : IdentifyOutcome
     findings : sequence of (title, text), optional
         The diagnosis findings of the summary (see :func:`summary_items`).
+    diagnosis : pipelines.diagnose.Diagnosis, optional
+        ``oma diagnose``'s findings: on the first page and in a section of their own.
     """
+    if diagnosis is not None and findings is None:
+        findings = diagnosis_summary_items(diagnosis) + diagnosis_findings(outcome)
     dump = outcome.dump
     acq = dump.manifest.acquisition
     tc = outcome.time_scale_s
@@ -269,6 +273,8 @@ def build_identify_report(outcome: IdentifyOutcome,
         rep.add_heading("Battery")
         rep.add_text("No battery sensor with data in this dump: the battery part of the analysis is left out.")
     _cabin_section(rep, outcome)
+    if diagnosis is not None:
+        add_diagnosis_section(rep, diagnosis)
     if bat is not None:
         st = bat.settings
         rep.add_heading("Settings")
@@ -474,6 +480,58 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
                                             channel=d.channel_names[k]),
                        caption="Successive cabins as recorded against the model and the extended model, each "
                                "placed at its cabin's own grip entry (as the paper's Fig. 21)")
+
+
+CAUSE_TITLES = {"sensor_orientation": "Logger mounting", "clock_walk": "Clock walk",
+                "opposite_battery": "The other battery, through the frame", "contact_stiffness": "Roller contact stiffness",
+                "parameter_mismatch": "Model parameters"}
+
+
+def diagnosis_summary_items(diagnosis) -> list[tuple[str, str]]:
+    """One (title, text) item per finding of ``oma diagnose``, strongest first, or one saying there is none."""
+    if not diagnosis.findings:
+        return [("Diagnosis", "None of the causes looked for stands out: "
+                 + "; ".join(f"{r.cause}: {r.reason}" for r in diagnosis.rejected[:3]) + ".")]
+    return [(CAUSE_TITLES.get(f.cause, f.cause), f"{f.evidence}. {f.metric}: {f.before:.4g} -> {f.after:.4g}"
+             + (" (held out)." if f.held_out else ".")) for f in diagnosis.findings]
+
+
+def add_diagnosis_section(rep: Report, diagnosis) -> None:
+    """What the model gets wrong: the findings with their fitted parameters and gains, and what was rejected."""
+    rep.add_heading("Diagnosis: what the model gets wrong")
+    rep.add_text("Measurement causes (logger mounting, clock walk) are found from the data and corrected before any "
+                 "structural cause is fitted. Each structural cause is a model extension fitted on one part of the "
+                 "data and judged on another: 'before' and 'after' are its metric on the held-out part, lower is "
+                 "better.")
+    if diagnosis.findings:
+        rep.add_table(pd.DataFrame([{
+            "cause": f.cause, "confidence": f.confidence, "metric": f.metric, "before": f.before, "after": f.after,
+            "held out": "yes" if f.held_out else "no", "parameters": _compact(f.parameters)}
+            for f in diagnosis.findings]), caption="Findings, strongest first")
+        for f in diagnosis.findings:
+            rep.add_text(f"{CAUSE_TITLES.get(f.cause, f.cause)}: {f.evidence}.")
+    else:
+        rep.add_text("No finding: none of the causes looked for explains held-out data better than the model as it is.")
+    if diagnosis.rejected:
+        rep.add_table(pd.DataFrame([{"cause": r.cause, "why not": r.reason, "metric": r.metric, "before": r.before,
+                                     "after": r.after} for r in diagnosis.rejected]),
+                      caption="Tried and rejected")
+    upd = diagnosis.update
+    if upd is not None and upd.parameters:
+        rep.add_table(pd.DataFrame([{"parameter": p.name, "factor": p.after, "std": p.std, "bounds": str(p.bounds)}
+                                    for p in upd.parameters]),
+                      caption=f"Model update by leave-one-mode-out selection: RMS error {upd.rms_before_pct:.2f} % "
+                              f"-> {upd.rms_after_pct:.2f} % (fit), {upd.loo_rms_pct:.2f} % held out")
+
+
+def _compact(d: dict) -> str:
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{k}: {fmt(x)}" for k, x in v.items()) + "}"
+        return str(v)
+    return ", ".join(f"{k}={fmt(v)}" for k, v in d.items())
 
 
 def _clock_ppm(align, sensor_id: int) -> float:

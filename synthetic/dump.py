@@ -106,6 +106,10 @@ class SyntheticDumpSettings:
         How many model modes make the ambient response (<= 8 with Table 3 damping).
     contact_factors : tuple of float
         The true structure's K_i as factors on the model's defaults.
+    parameter_factors : tuple of (str, float)
+        Other parameters of the true structure as factors on the model's
+        defaults, e.g. ``(("N0", 1.05),)`` (a pretension change) or damping
+        ``(("zeta_A", 0.8),)``; names of :class:`model.ModelParameters` fields.
     ambient_rms_m_s2 : float
         RMS of the ambient normal acceleration on the battery (m/s^2), before noise.
     noise_ratio : float
@@ -149,6 +153,9 @@ class SyntheticDumpSettings:
     opposite_delay_s : float, optional
         Time from each grip entry here to the entry of the cabin on the other
         side (s); default 0.4 of the cabin period.
+    opposite_jitter_s : float
+        Standard deviation of each of the other side's cabins about that time
+        (s), drawn independently of this side's jitter.
     ppm_max : float
         Logger clock errors are drawn uniformly in +-ppm_max.
     tilt_max_deg : float
@@ -170,6 +177,7 @@ class SyntheticDumpSettings:
     time_s: float = 0.01157
     n_modes: int = 8
     contact_factors: tuple[float, ...] = TRUE_CONTACT_FACTORS
+    parameter_factors: tuple[tuple[str, float], ...] = ()
     ambient_rms_m_s2: float = 0.05
     noise_ratio: float = 0.05
     transits: bool = True
@@ -184,6 +192,7 @@ class SyntheticDumpSettings:
     roller_spacing_amplitude_m_s2: float = 0.01
     opposite_coupling: float = 0.0
     opposite_delay_s: float | None = None
+    opposite_jitter_s: float = 0.0
     ppm_max: float = 30.0
     tilt_max_deg: float = 3.0
     faults: bool = True
@@ -275,6 +284,8 @@ class SyntheticDumpTruth:
         Their delay after each grip entry here (s; NaN without them).
     mounting_errors : dict
         Sensor id -> how it is mounted otherwise than the manifest says.
+    opposite_starts_s : tuple of float
+        Grip entry times of the other side's cabins (s; empty without them).
     """
 
     path: Path
@@ -291,6 +302,7 @@ class SyntheticDumpTruth:
     opposite_coupling: float = 0.0
     opposite_delay_s: float = float("nan")
     mounting_errors: dict = field(default_factory=dict)
+    opposite_starts_s: tuple[float, ...] = ()
 
 
 def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
@@ -301,8 +313,12 @@ def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, t
 def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
     base = ModelParameters()
     phi = -abs(base.phi_R) if settings.direction == "uphill" else abs(base.phi_R)
+    other = {}
+    for name, factor in settings.parameter_factors:
+        value = getattr(base, name)
+        other[name] = tuple(v * factor for v in value) if isinstance(value, tuple) else value * factor
     return base.with_overrides(
-        phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors))
+        phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors)), **other
     )
 
 
@@ -369,6 +385,7 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     ambient_rms = {p.id: float(np.sqrt(np.mean(dyn[p.id][0] ** 2))) for p in placements}
 
     transit_starts: list[float] = []
+    opposite_starts: list[float] = []
     crossing_s = float("nan")
     delay_s = float("nan")
     if s.transits and s.kind == "operational" and battery:
@@ -391,7 +408,10 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
             transit_starts.append(t0)
             _add_at(dyn, gyro, battery, tr_acc, tr_rate, int(round(t0 * fs)) + pad, n_sig)
             if opp is not None:
-                _add_at(dyn, None, battery, opp, None, int(round((t0 + delay_s) * fs)) + pad, n_sig)
+                jit = (float(np.random.default_rng([s.seed, 7919, len(transit_starts)]).normal(scale=s.opposite_jitter_s))
+                       if s.opposite_jitter_s > 0 else 0.0)
+                opposite_starts.append(t_nominal + delay_s + jit)
+                _add_at(dyn, None, battery, opp, None, int(round((t_nominal + delay_s + jit) * fs)) + pad, n_sig)
             t_nominal += period
 
     if cabin_ids:
@@ -433,7 +453,8 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
                length_m=s.length_m, time_s=s.time_s)
     cabin_modes = _cabin_modes(cabin_ids, pend_hz, susp_hz)
     return SyntheticDumpTruth(path, s, truth_modes, params, cabin_modes, tuple(forcing), tuple(transit_starts),
-                              crossing_s, ppm, tilts, tuple(injected), s.opposite_coupling, delay_s, errors)
+                              crossing_s, ppm, tilts, tuple(injected), s.opposite_coupling, delay_s, errors,
+                              tuple(opposite_starts))
 
 
 def _add_at(dyn: dict, gyro: dict | None, battery: Sequence[SensorPlacement], acc: np.ndarray,

@@ -21,7 +21,7 @@ from pipelines.commands._common import (
     writable_folder,
 )
 
-__all__ = ["ReportChoice", "MethodChoice", "identify", "register"]
+__all__ = ["ReportChoice", "MethodChoice", "identify", "echo_modes", "register"]
 
 #: the smallest Welch segment taken: fewer samples leave no spectral line between the battery modes
 MIN_SEGMENT = 16
@@ -130,9 +130,7 @@ def identify(
         typer.echo(json.dumps(json.loads(files["summary"].read_text()), indent=2))
         return
     if not quiet:
-        n = len(outcome.battery.modes)
-        typer.echo(f"{n} battery mode(s): " + ", ".join(f"{m.frequency_hz:.2f} Hz ({100 * m.damping_ratio:.1f} %)"
-                                                      for m in outcome.battery.modes))
+        echo_modes(outcome)
         if outcome.faults:
             typer.echo(f"{len(outcome.faults)} card fault(s), listed in the report")
         d = outcome.discrepancy
@@ -142,6 +140,15 @@ def identify(
                 + (f" (extended model: coupling {d.coupling:.3g}, {100 * d.gain:.0f} % of it explained)"
                    if d.extended is not None else ""))
         typer.echo(f"results in {files['modes'].parent}")
+
+
+def echo_modes(outcome) -> None:
+    """One line per body with its modes (the battery's, the cabin's)."""
+    for body in ("battery", "tower", "cabin"):
+        modes = outcome.modes.of_body(body)
+        if len(modes) or body == "battery" and outcome.battery is not None:
+            typer.echo(f"{len(modes)} {body} mode(s): " + ", ".join(
+                f"{m.frequency_hz:.2f} Hz ({100 * m.damping_ratio:.1f} %)" for m in modes))
 
 
 def register(app: typer.Typer) -> None:

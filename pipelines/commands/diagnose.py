@@ -1,0 +1,84 @@
+"""``oma diagnose DUMP``: what the model gets wrong, the cause, the extended model, the gain on held-out data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from pipelines.commands._common import (
+    EXIT_ANALYSIS_FAILED,
+    EXIT_BAD_INPUT,
+    EXIT_STATUS_EPILOG,
+    check_parameters,
+    fail,
+    require_dump,
+    writable_folder,
+)
+from pipelines.commands.identify import ReportChoice
+
+__all__ = ["diagnose", "register"]
+
+#: the causes ``--causes`` takes (pipelines.diagnose.CAUSES; written out so that --help imports nothing heavy)
+CAUSE_NAMES = ("sensor_orientation", "clock_walk", "opposite_battery", "contact_stiffness", "parameter_mismatch")
+
+
+def _causes(value: Optional[str]) -> Optional[tuple[str, ...]]:
+    if value is None:
+        return None
+    out = tuple(c.strip() for c in value.split(",") if c.strip())
+    bad = [c for c in out if c not in CAUSE_NAMES]
+    if bad or not out:
+        raise typer.BadParameter(f"unknown cause(s) {bad or [value]}; choose from {', '.join(CAUSE_NAMES)}")
+    return out
+
+
+def diagnose(
+    dump: Path = typer.Argument(..., metavar="DUMP", show_default=False,
+                                help="Dump folder: campaign.toml and the Sxx card folders."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", show_default="DUMP/oma-diagnosis",
+                                       help="Results folder (created; must be writable)."),
+    params: Optional[Path] = typer.Option(None, "--params", exists=True, dir_okay=False,
+                                          help="Model parameters (TOML) overriding the paper's."),
+    causes: Optional[str] = typer.Option(None, "--causes", callback=_causes, show_default="all",
+                                         help="Causes to look for, comma-separated: " + ", ".join(CAUSE_NAMES) + "."),
+    report: ReportChoice = typer.Option(ReportChoice.both, "--report",
+                                        help="Report files: both (report.html and report.pdf), html, pdf or none."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
+) -> None:
+    """Identify the modes, compare with the model and name what it gets wrong, with the held-out gain of fixing it."""
+    require_dump("diagnose", dump)
+    out_dir = writable_folder("diagnose", out if out is not None else dump / "oma-diagnosis")
+
+    from pipelines.diagnose import CAUSES, DiagnoseSettings, diagnose_dump, write_diagnosis
+    from pipelines.identify import AnalysisError, IdentifySettings, dump_error_types
+
+    if params is not None:
+        check_parameters("diagnose", params)
+
+    def progress(msg: str) -> None:
+        if not quiet:
+            typer.echo(f"[oma] {msg}", err=True)
+
+    settings = DiagnoseSettings(IdentifySettings(params_file=params, report_formats=report.formats),
+                                causes=causes or CAUSES)
+    try:
+        diag = diagnose_dump(dump, settings, progress=progress)
+        files = write_diagnosis(diag, out_dir, progress)
+    except tuple(e for e in dump_error_types() if e is not AnalysisError) as exc:
+        fail("diagnose", str(exc), EXIT_BAD_INPUT)
+    except (AnalysisError, ValueError) as exc:
+        fail("diagnose", str(exc), EXIT_ANALYSIS_FAILED)
+    if not quiet:
+        if diag.findings:
+            for f in diag.findings:
+                typer.echo(f"{f.cause}: {f.evidence} ({f.metric}: {f.before:.4g} -> {f.after:.4g})")
+        else:
+            typer.echo("no finding: none of the causes looked for explains held-out data better than the model")
+        typer.echo(f"results in {files['diagnosis'].parent}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``diagnose`` command to ``app``."""
+    app.command("diagnose", epilog=EXIT_STATUS_EPILOG)(diagnose)

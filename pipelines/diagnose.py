@@ -1,0 +1,489 @@
+"""``oma diagnose``: what the model gets wrong about a measured structure, why, and what fixing it gains.
+
+Measurement causes first, from the data, never blamed on the structure, and
+corrected before any structural cause is fitted:
+
+* ``sensor_orientation``: a logger mounted otherwise than the manifest says.
+  Gravity at rest gives each logger's upward vertical; the manifest's axes,
+  turned 180 degrees about one body axis (upside down, turned about the
+  normal, or about the lateral axis), must explain it better than the
+  nominal mounting by more than the mounting tolerance, on both halves of
+  the record. Turned about the normal is seen only where the body is
+  inclined (the battery, by phi_R): there the along axis sees
+  ``g sin(phi_R)``. The analysis then runs on the corrected manifest.
+* ``clock_walk``: loggers whose clocks walk more than
+  :data:`CLOCK_THRESHOLD_PPM` against the reference. Every clock is
+  corrected anyway (:meth:`sensors.Dump.align`); a finding names the loggers
+  whose walk matters: 1 ppm is 3.6 ms an hour, 0.5 rad of phase at 25 Hz (the
+  highest battery mode) after an hour, and about three times the estimator's
+  own error here (0.2-0.4 ppm). Held out: the rate fitted on the first half
+  of the record, checked on the second.
+
+Structural causes, each a model extension with fitted parameters, fitted on
+one part of the data and judged on another:
+
+* ``contact_stiffness`` and ``parameter_mismatch``: the identified modes
+  against the model's, by sensitivity-based updating
+  (:func:`model.updating.update_parameters`): a single roller's ``K_i`` moves
+  some modes much more than others, a global parameter (``N0``, the beam,
+  the masses) moves them all the same way. Judged by the leave-one-mode-out
+  prediction error; a set is chosen only when each factor stands out of its
+  uncertainty (a Bonferroni-corrected t test over the candidates) and the
+  held-out error falls by more than 15 %.
+* ``opposite_battery``: the cabins crossing the tower's other battery, felt
+  through the hoisting frame. Their events are not locked to this battery's
+  grip entries (each train has its own timing jitter), so they are found as
+  a second train at the cabin period once this battery's crossings are left
+  out (:func:`oma.transits.find_transits`), each aligned on its own onset
+  against the model's response to the other battery's crossing
+  (:func:`model.sensor_response.opposite_transit_at_sensors`), and named by
+  their spatial signature (a load through the frame, not on a roller). The
+  coupling is fitted on every other event and judged on the rest.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from oma.averaging import align_on_template, covariance_similarity, normalised_covariance
+from oma.modes import ModeSet
+from oma.transits import find_transits
+from pipelines.outcome import IdentifyOutcome, IdentifySettings
+from sensors import Dump, DumpWarning, load_manifest, read_dump
+from sensors.manifest import write_manifest
+from sensors.orientation import body_up, nominal_rotation
+
+__all__ = ["CAUSES", "CLOCK_THRESHOLD_PPM", "Finding", "Rejection", "Diagnosis", "DiagnoseSettings",
+           "mounting_findings", "diagnose_dump", "write_diagnosis"]
+
+CAUSES = ("sensor_orientation", "clock_walk", "opposite_battery", "contact_stiffness", "parameter_mismatch")
+#: clock walks above this are findings (see the module docstring)
+CLOCK_THRESHOLD_PPM = 1.0
+#: a logger sits within this of its (corrected) mounting: the paper's and the foreign dump's tilts are 1-3.3 deg
+MOUNTING_TOLERANCE_DEG = 6.0
+#: an event train is the other battery's when its signature is closest to a load through the frame and the
+#: held-out residual falls by at least this fraction
+OPPOSITE_MIN_GAIN = 0.3
+
+#: the manifest's axes turned 180 degrees about one body axis: (name, flip normal, flip along)
+TURNS = (("upside-down (180 deg about its along axis)", True, False),
+         ("turned 180 deg about its normal axis", False, True),
+         ("turned 180 deg about its lateral axis", True, True))
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One cause of the mismatch between model and measurement, with the gain of allowing for it.
+
+    Attributes
+    ----------
+    cause : str
+        One of :data:`CAUSES`.
+    confidence : float
+        0-1: how clearly the evidence stands out of its uncertainty.
+    parameters : dict
+        The fitted extension (e.g. ``{"roller": 2, "factor": 0.51, "factor_std": 0.02}``).
+    evidence : str
+        One sentence: what in the data says so.
+    metric : str
+        What ``before`` and ``after`` measure (lower is better).
+    before, after : float
+        The metric without and with the extension, on data the fit did not use.
+    held_out : bool
+        True when ``before``/``after`` come from data the fit did not see.
+    """
+
+    cause: str
+    confidence: float
+    parameters: dict
+    evidence: str
+    metric: str
+    before: float
+    after: float
+    held_out: bool = True
+
+    def to_dict(self) -> dict:
+        return {"cause": self.cause, "confidence": self.confidence, "parameters": self.parameters,
+                "evidence": self.evidence, "metric": self.metric, "before": self.before, "after": self.after,
+                "held_out": self.held_out}
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A cause that was tried and not reported, and why."""
+
+    cause: str
+    reason: str
+    metric: str = ""
+    before: float = float("nan")
+    after: float = float("nan")
+
+    def to_dict(self) -> dict:
+        return {"cause": self.cause, "reason": self.reason, "metric": self.metric, "before": self.before,
+                "after": self.after}
+
+
+@dataclass(frozen=True)
+class DiagnoseSettings:
+    """Options of ``oma diagnose``.
+
+    Attributes
+    ----------
+    identify : IdentifySettings
+        The identification it starts from.
+    causes : tuple of str
+        The causes to look for (:data:`CAUSES`).
+    clock_threshold_ppm : float
+    """
+
+    identify: IdentifySettings = field(default_factory=IdentifySettings)
+    causes: tuple[str, ...] = CAUSES
+    clock_threshold_ppm: float = CLOCK_THRESHOLD_PPM
+
+    def __post_init__(self) -> None:
+        bad = [c for c in self.causes if c not in CAUSES]
+        if bad:
+            raise ValueError(f"unknown cause(s) {bad}; choose from {', '.join(CAUSES)}")
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Everything ``oma diagnose`` found.
+
+    Attributes
+    ----------
+    findings : tuple of Finding
+        Strongest first.
+    rejected : tuple of Rejection
+    outcome : IdentifyOutcome
+        The identification after the measurement corrections.
+    corrected_axes : dict
+        Sensor id -> (axis_normal, axis_along) used instead of the manifest's.
+    update : model.updating.UpdateResult or None
+    """
+
+    findings: tuple[Finding, ...]
+    rejected: tuple[Rejection, ...]
+    outcome: IdentifyOutcome
+    corrected_axes: dict = field(default_factory=dict)
+    update: Any = None
+
+    def to_dict(self) -> dict:
+        return {"findings": [f.to_dict() for f in self.findings], "rejected": [r.to_dict() for r in self.rejected],
+                "corrected_axes": {f"S{k:02d}": {"axis_normal": v[0], "axis_along": v[1]}
+                                   for k, v in self.corrected_axes.items()}}
+
+
+# --------------------------------------------------------------------------------------------- measurement
+
+
+def _turned(axis: str, flip: bool) -> str:
+    return ({"+": "-", "-": "+"}[axis[0]] + axis[1]) if flip else axis
+
+
+def _misalignment_deg(u: np.ndarray, axis_normal: str, axis_along: str, inclination_deg: float) -> float:
+    v = nominal_rotation(axis_normal, axis_along).T @ body_up(inclination_deg)
+    return float(np.degrees(np.arccos(np.clip(float(u @ v), -1.0, 1.0))))
+
+
+def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[int, tuple[str, str]]]:
+    """Loggers mounted otherwise than the manifest says, from the gravity they measure.
+
+    Decided on the first half of each record, judged on the second: the
+    misalignment (deg) of the measured vertical from the nominal mounting's
+    against the turned mounting's.
+
+    Returns
+    -------
+    findings, rejections, corrected axes (sensor id -> (axis_normal, axis_along))
+    """
+    found, rejected, axes = [], [], {}
+    for s in dump.sensor_ids:
+        rec = dump.recordings[s]
+        if rec.n_valid == 0:
+            continue
+        pl = rec.placement
+        incl = dump.inclination_deg.get(pl.body, 0.0)
+        n = rec.n_samples
+        halves = [dump.orientation(s, rest=(0, n // 2)), dump.orientation(s, rest=(n // 2, n))]
+        nominal = [_misalignment_deg(o.gravity_cosines, pl.axis_normal, pl.axis_along, incl) for o in halves]
+        if nominal[0] <= MOUNTING_TOLERANCE_DEG:
+            continue
+        best = min(((name, _turned(pl.axis_normal, fn), _turned(pl.axis_along, fa)) for name, fn, fa in TURNS),
+                   key=lambda t: _misalignment_deg(halves[0].gravity_cosines, t[1], t[2], incl))
+        name, a_n, a_a = best
+        turned = [_misalignment_deg(o.gravity_cosines, a_n, a_a, incl) for o in halves]
+        if turned[0] > MOUNTING_TOLERANCE_DEG:
+            rejected.append(Rejection("sensor_orientation", f"S{s:02d}: measured vertical {nominal[0]:.1f} deg from "
+                                      f"the nominal mounting, and no 180-deg turn explains it ({turned[0]:.1f} deg "
+                                      f"at best): check the manifest's axes", "misalignment_deg", nominal[1],
+                                      turned[1]))
+            continue
+        axes[s] = (a_n, a_a)
+        found.append(Finding(
+            "sensor_orientation", float(np.clip(1 - turned[1] / nominal[1], 0, 1)),
+            {"sensor": f"S{s:02d}", "rotation": name, "manifest": {"axis_normal": pl.axis_normal,
+                                                                    "axis_along": pl.axis_along},
+             "mounted": {"axis_normal": a_n, "axis_along": a_a}},
+            f"S{s:02d} measures the upward vertical {nominal[1]:.1f} deg from where its manifest mounting puts it, "
+            f"{turned[1]:.1f} deg if it is {name}", "misalignment_deg (second half of the record)",
+            nominal[1], turned[1]))
+    return found, rejected, axes
+
+
+def _corrected_view(dump_path: Path, axes: dict[int, tuple[str, str]]) -> Path:
+    """A folder that shows the dump's cards with the manifest's axes corrected (symbolic links; nothing copied)."""
+    manifest = load_manifest(dump_path / "campaign.toml")
+    view = Path(tempfile.mkdtemp(prefix="oma-diagnose-"))
+    for entry in dump_path.iterdir():
+        if entry.is_dir() and entry.name.startswith("S"):
+            os.symlink(entry.resolve(), view / entry.name)
+    placements = tuple(replace(p, axis_normal=axes[p.id][0], axis_along=axes[p.id][1]) if p.id in axes else p
+                       for p in manifest.sensors)
+    acq = manifest.acquisition
+    write_manifest(view / "campaign.toml", placements, name=acq.name, kind=acq.kind, direction=acq.direction,
+                   cable_speed_m_s=acq.cable_speed_m_s, cabin_spacing_m=acq.cabin_spacing_m,
+                   length_m=manifest.scales.length_m, time_s=manifest.scales.time_s)
+    return view
+
+
+def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], list[Rejection]]:
+    """Loggers whose clocks walk more than ``threshold_ppm``; held out: first-half rate against the second half."""
+    from sensors.alignment import estimate_drift_spectral
+
+    align = dump.alignment
+    found, rejected = [], []
+    walking = {s: r for s, r in align.ppm.items()
+               if s != align.reference and s not in align.failed and abs(r) > threshold_ppm}
+    if not walking:
+        big = max((abs(r) for s, r in align.ppm.items() if s not in align.failed), default=0.0)
+        rejected.append(Rejection("clock_walk", f"every aligned logger within {threshold_ppm:g} ppm of the reference "
+                                  f"S{align.reference:02d} (largest {big:.2f} ppm)"))
+        return found, rejected
+    fs = dump.sample_rate_hz
+    ref = dump.channels("acc", "normal", sensors=[align.reference], align=False)
+    block_s = dump._default_block_s()
+    rows = {}
+    for s, rate in sorted(walking.items()):
+        oth = dump.channels("acc", "normal", sensors=[s], align=False)
+        n = min(ref.n_samples, oth.n_samples)
+        half = n // 2
+        est = []
+        for a, b in ((0, half), (half, n)):
+            e = estimate_drift_spectral(np.asarray(ref.data[0, a:b], float), np.asarray(oth.data[0, a:b], float),
+                                        sample_rate_hz=fs, block_s=block_s)
+            est.append(e)
+        std = align.estimates[s].ppm_std if s in align.estimates else float("nan")
+        if est[0].accepted and est[1].accepted:
+            before, after = abs(est[1].ppm), abs(est[1].ppm - est[0].ppm)
+        else:
+            before, after = abs(rate), float("nan")
+        rows[s] = (rate, std, before, after)
+    z = min(abs(r) / max(sd, 1e-3) for r, sd, _, _ in rows.values() if np.isfinite(sd)) if rows else 0.0
+    found.append(Finding(
+        "clock_walk", float(math.erf(z / math.sqrt(2) / 3)),
+        {"reference": f"S{align.reference:02d}", "threshold_ppm": threshold_ppm,
+         "ppm": {f"S{s:02d}": r for s, (r, _, _, _) in rows.items()},
+         "ppm_std": {f"S{s:02d}": sd for s, (_, sd, _, _) in rows.items()}},
+        f"{len(rows)} logger(s) walk more than {threshold_ppm:g} ppm against S{align.reference:02d} "
+        f"(largest {max(abs(r) for r, _, _, _ in rows.values()):.1f} ppm); corrected before the structure is fitted",
+        "|rate| on the second half (ppm): uncorrected, and after the first half's rate",
+        float(np.nanmax([b for _, _, b, _ in rows.values()])), float(np.nanmax([a for _, _, _, a in rows.values()]))
+        if any(np.isfinite(a) for _, _, _, a in rows.values()) else float("nan")))
+    return found, rejected
+
+
+# --------------------------------------------------------------------------------------------- structure
+
+
+def modal_findings(outcome: IdentifyOutcome, causes: Sequence[str]) -> tuple[list[Finding], list[Rejection], Any]:
+    """Roller contact stiffness or global parameters from the identified modes (leave-one-mode-out)."""
+    from model.updating import update_parameters
+
+    modes = outcome.battery_modes
+    if len(modes) < 3:
+        return [], [Rejection("contact_stiffness", f"{len(modes)} battery mode(s): at least 3 are needed to update "
+                                                   "the model"),
+                    Rejection("parameter_mismatch", "too few battery modes")], None
+    measured = ModeSet(tuple(replace(m, shape=m.shape) for m in modes), modes.points, "identified")
+    res = update_parameters(measured, outcome.parameters, list(outcome.battery_locations),
+                            time_scale_s=outcome.time_scale_s)
+    found, rejected = [], []
+    metric = "leave-one-mode-out RMS frequency error of the model (%)"
+    kind = res.kind
+    if kind == "none":
+        for c in ("contact_stiffness", "parameter_mismatch"):
+            rejected.append(Rejection(c, f"no parameter set predicts the held-out modes better: {res.selection}",
+                                      metric, res.rms_before_pct, res.loo_rms_pct))
+        return found, rejected, res
+    est = {p.name: p for p in res.parameters}
+    z = min(abs(math.log(p.after)) / max(p.std / p.after, 1e-6) if np.isfinite(p.std) else 0.0
+            for p in res.parameters)
+    confidence = float(math.erf(z / math.sqrt(2) / 2))
+    rollers = [int(n.split("_")[1]) for n in est if n.startswith("K_") and n[2:].isdigit()]
+    globals_ = [n for n in est if not (n.startswith("K_") and n[2:].isdigit())]
+    if rollers and "contact_stiffness" in causes:
+        params = {"roller": rollers[0] if len(rollers) == 1 else rollers,
+                  "factor": est[f"K_{rollers[0]}"].after if len(rollers) == 1 else
+                  {f"K_{r}": est[f"K_{r}"].after for r in rollers},
+                  "factor_std": est[f"K_{rollers[0]}"].std if len(rollers) == 1 else
+                  {f"K_{r}": est[f"K_{r}"].std for r in rollers}}
+        found.append(Finding(
+            "contact_stiffness", confidence, params,
+            f"the modes move by different amounts, as a change of roller {', '.join(map(str, rollers))}'s contact "
+            f"stiffness moves them ({res.selection})", metric, res.rms_before_pct, res.loo_rms_pct))
+    if globals_ and "parameter_mismatch" in causes:
+        found.append(Finding(
+            "parameter_mismatch", confidence,
+            {n: {"factor": est[n].after, "factor_std": est[n].std, "bounds": list(est[n].bounds)} for n in globals_},
+            f"the modes move together, as a change of {', '.join(globals_)} moves them ({res.selection})",
+            metric, res.rms_before_pct, res.loo_rms_pct))
+    for c in ("contact_stiffness", "parameter_mismatch"):
+        if c in causes and not any(f.cause == c for f in found):
+            rejected.append(Rejection(c, f"the chosen parameter set ({', '.join(res.chosen)}) is not of this kind",
+                                      metric, res.rms_before_pct, res.loo_rms_pct))
+    return found, rejected, res
+
+
+def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None]) -> tuple[list[Finding],
+                                                                                          list[Rejection]]:
+    """The other battery's cabins: a second train at the cabin period, aligned on its own onsets, held out."""
+    from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+    from pipelines.discrepancy import input_signatures
+
+    dump, bat = outcome.dump, outcome.battery
+    acq = dump.manifest.acquisition
+    if bat is None or acq.kind != "operational" or not (acq.cable_speed_m_s and acq.cabin_spacing_m):
+        return [], [Rejection("opposite_battery", "needs an operational record with the cable speed and the cabin "
+                                                  "spacing")]
+    search = bat.transit_search
+    if search is None or len(search.entries) < 4:
+        return [], [Rejection("opposite_battery", "fewer than 4 transits of this battery found")]
+    progress("diagnosis: looking for the other battery's cabins")
+    mc = dump.channels("acc", "normal", bodies=["battery"], align=outcome.settings.align)
+    fs = mc.sample_rate_hz
+    x = np.asarray(mc.data, dtype=float)
+    x = x - np.nanmedian(x, axis=1, keepdims=True)
+    period = acq.cabin_spacing_m / acq.cable_speed_m_s
+    sc = dump.manifest.scales
+    scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, fs)
+    locs = list(outcome.battery_locations)
+    own, _, crossing_s = transit_at_sensors(outcome.parameters, locs, scales)
+    other = np.asarray(opposite_transit_at_sensors(outcome.parameters, locs, scales))
+    masked = x.copy()
+    pre, post = int(0.5 * fs), int((crossing_s + 3.0) * fs)
+    for e in search.entries:
+        masked[:, max(0, e - pre): e + post] = np.nan
+    second = find_transits(masked, fs, period_s=period, crossing_s=crossing_s, level_options={"threshold": 1e9})
+    if not second.entries or second.found < 3:
+        return [], [Rejection("opposite_battery", f"no second train of events at the cabin period once this "
+                                                  f"battery's crossings are left out ({second.note})")]
+    L = min(other.shape[1], int((crossing_s + 2.0) * fs))
+    tmpl = other[:, :L]
+    onsets = align_on_template(masked, fs, [e for e, c in zip(second.entries, second.confirmed) if c], tmpl,
+                               int(1.0 * fs))
+    wins = [x[:, a:a + L] for a in onsets if a + L <= x.shape[1] and np.all(np.isfinite(x[:, a:a + L]))]
+    if len(wins) < 4:
+        return [], [Rejection("opposite_battery", f"{len(wins)} complete events of the second train: 4 are needed")]
+    W = np.stack(wins)
+    sig = input_signatures(outcome.parameters, locs, scales.rate_nd)
+    cov = normalised_covariance(W.mean(axis=0))
+    sim = {k: covariance_similarity(cov, v) for k, v in sig.items()}
+    best = max(sim, key=sim.get)
+    fit_idx, test_idx = np.arange(0, len(wins), 2), np.arange(1, len(wins), 2)
+    tt = float(np.sum(tmpl * tmpl))
+    alpha_k = np.array([float(np.sum(w * tmpl)) / tt for w in W])
+    alpha = float(np.mean(alpha_k[fit_idx]))
+    alpha_std = float(np.std(alpha_k, ddof=1) / np.sqrt(len(alpha_k)))
+    before = float(np.sqrt(np.mean(W[test_idx] ** 2)))
+    after = float(np.sqrt(np.mean((W[test_idx] - alpha * tmpl[None]) ** 2)))
+    own_entries = np.asarray(search.entries)
+    delays = np.array([((a - own_entries[own_entries <= a].max()) / fs) if np.any(own_entries <= a) else np.nan
+                       for a in onsets])
+    delay = float(np.nanmedian(delays))
+    jitter = float(np.nanstd(delays, ddof=1))
+    gain = 1 - (after / before) ** 2
+    if best != "v_tip" or gain < OPPOSITE_MIN_GAIN or not alpha > 0:
+        return [], [Rejection("opposite_battery", f"a second train of {len(wins)} events, but its signature is most "
+                                                  f"like a load on {best} (frame {sim['v_tip']:.2f}) or the other "
+                                                  f"battery's crossing explains only {100 * gain:.0f} % of it",
+                              "RMS residual over the held-out events (m/s^2)", before, after)]
+    return [Finding(
+        "opposite_battery", float(np.clip(gain, 0, 1)),
+        {"delay_s": delay, "jitter_s": jitter, "coupling": alpha, "coupling_std": alpha_std, "events": len(wins),
+         "similarity_frame": sim["v_tip"], "similarity_best_roller": max(v for k, v in sim.items() if k != "v_tip")},
+        f"{len(wins)} events repeat with every cabin {delay:.2f} s (scatter {jitter:.2f} s) after this battery's "
+        f"grip entries, move the battery as a load through the hoisting frame does (similarity "
+        f"{sim['v_tip']:.2f} against {max(v for k, v in sim.items() if k != 'v_tip'):.2f} for the best roller), "
+        f"and the other battery's crossing scaled by {alpha:.3g} explains {100 * gain:.0f} % of the held-out events",
+        "RMS residual over the held-out events (m/s^2)", before, after)], []
+
+
+# --------------------------------------------------------------------------------------------- the whole
+
+
+def diagnose_dump(dump_path: str | Path, settings: DiagnoseSettings | None = None, *,
+                  progress: Callable[[str], None] | None = None) -> Diagnosis:
+    """Identify, compare and diagnose a dump (see the module docstring); no files written."""
+    from pipelines.identify import _model_parameters, analyse_dump
+
+    settings = settings or DiagnoseSettings()
+    progress = progress or (lambda msg: None)
+    path = Path(dump_path)
+    findings: list[Finding] = []
+    rejected: list[Rejection] = []
+    axes: dict[int, tuple[str, str]] = {}
+    view = None
+    try:
+        if "sensor_orientation" in settings.causes:
+            progress("diagnosis: logger mountings from gravity")
+            manifest = load_manifest(path / "campaign.toml")
+            params = _model_parameters(settings.identify, manifest.acquisition.direction)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DumpWarning)
+                raw = read_dump(path, inclination_deg={"battery": math.degrees(params.phi_R)}, warn=False)
+            f, r, axes = mounting_findings(raw)
+            findings += f
+            rejected += r
+            if not f and not r:
+                rejected.append(Rejection("sensor_orientation", f"every logger within {MOUNTING_TOLERANCE_DEG:g} deg "
+                                                                f"of its manifest mounting"))
+            if axes:
+                view = _corrected_view(path, axes)
+        outcome = analyse_dump(view or path, settings.identify, progress=progress)
+        if "clock_walk" in settings.causes and settings.identify.align:
+            f, r = clock_findings(outcome.dump, settings.clock_threshold_ppm)
+            findings += f
+            rejected += r
+        update = None
+        if {"contact_stiffness", "parameter_mismatch"} & set(settings.causes):
+            progress("diagnosis: updating the model against the identified modes")
+            f, r, update = modal_findings(outcome, settings.causes)
+            findings += f
+            rejected += r
+        if "opposite_battery" in settings.causes:
+            f, r = opposite_findings(outcome, progress)
+            findings += f
+            rejected += r
+    finally:
+        if view is not None:
+            shutil.rmtree(view, ignore_errors=True)
+    findings.sort(key=lambda f: -f.confidence)
+    return Diagnosis(tuple(findings), tuple(rejected), outcome, axes, update)
+
+
+def write_diagnosis(diagnosis: Diagnosis, out_dir: str | Path,
+                    progress: Callable[[str], None] | None = None) -> dict[str, Path]:
+    """The identification's files with ``diagnosis.json`` (and ``update.json``) and the report's diagnosis section."""
+    from pipelines.identify import write_outputs
+
+    return write_outputs(diagnosis.outcome, out_dir, progress, diagnosis=diagnosis)
