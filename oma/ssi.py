@@ -394,11 +394,20 @@ def ssi_cov(
     U, s, _ = np.linalg.svd(T, full_matrices=False)
     dt = 1.0 / fs
     rows: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    # With O = U_n D_n (D_n = diag(sqrt(s_n))), the shift-invariance least squares A = O_up^+ O_down is similar
+    # to B = (U_up^T U_up)^-1 U_up^T U_down restricted to the first n columns: same eigenvalues, eigenvectors
+    # D_n^-1 psi_B, and C psi_A = U[:l, :n] psi_B. The Gram matrices are formed once for the largest order,
+    # instead of a least-squares solve on the (i l - l) x n matrix at every order (70 % of the SSI time).
+    N = int(ords[-1])
+    U_up, U_dn = U[:-l, :N], U[l:, :N]
+    G, H = U_up.T @ U_up, U_up.T @ U_dn
     for n in ords:
-        O = U[:, :n] * np.sqrt(s[:n])[None, :]
-        C = O[:l]
-        A = np.linalg.lstsq(O[:-l], O[l:], rcond=None)[0]
-        mu, psi = np.linalg.eig(A)
+        try:
+            B = np.linalg.solve(G[:n, :n], H[:n, :n])
+        except np.linalg.LinAlgError:
+            B = np.linalg.lstsq(U_up[:, :n], U_dn[:, :n], rcond=None)[0]
+        mu, psi = np.linalg.eig(B)
+        C = U[:l, :n]
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = np.log(mu.astype(complex)) / dt
         absl = np.abs(lam)
