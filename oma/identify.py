@@ -37,7 +37,7 @@ from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_li
 from .modes import Estimate, Method, Mode, ModeSet, modal_phase_collinearity, normalise_shape
 from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
 from .ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from .transits import TransitSearch, find_transits
+from .transits import TransitSearch, find_cabin_transits
 
 __all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS"]
 
@@ -201,6 +201,7 @@ def identify_modes(
     exclude_transits: bool = True,
     transit_period_s: float | None = None,
     crossing_s: float | None = None,
+    transit_search: TransitSearch | None = None,
     exclude: Sequence[tuple[int, int]] | None = None,
     cable_speed_m_s: float | None = None,
     cabin_spacing_m: float | None = None,
@@ -247,7 +248,10 @@ def identify_modes(
     transit_period_s, crossing_s : float, optional
         The cabin period and the time a grip takes to cross the battery (s):
         with both, transits too weak for a level threshold are found by the
-        period (:func:`oma.transits.find_transits`).
+        period, and a second train at another phase too (the other battery's
+        cabins; :func:`oma.transits.find_cabin_transits`).
+    transit_search : TransitSearch, optional
+        The transits already found (then none is searched here).
     exclude : sequence of (int, int), optional
         Further sample intervals to leave out.
     cable_speed_m_s, cabin_spacing_m, roller_spacing_m, wire_pitch_m : float, optional
@@ -342,8 +346,11 @@ def identify_modes(
         )
     warnings: list[str] = []
     transits: list[tuple[int, int]] = []
-    search = find_transits(data, fs, period_s=transit_period_s, crossing_s=crossing_s,
-                           level_options={**TRANSIT_DEFAULTS, **(transit_options or {})})
+    if transit_search is None:
+        search = find_cabin_transits(data, fs, period_s=transit_period_s, crossing_s=crossing_s,
+                                     level_options={**TRANSIT_DEFAULTS, **(transit_options or {})})
+    else:
+        search = transit_search
     if exclude_transits:
         transits = list(search.intervals)
     excl = list(transits) + [tuple(map(int, e)) for e in (exclude or [])]

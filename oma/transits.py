@@ -25,11 +25,23 @@ transits. Two detectors:
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["detect_transits", "window_levels", "find_transits", "TransitSearch"]
+__all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
+           "mask_crossings", "merge_intervals", "TransitSearch"]
+
+
+def merge_intervals(intervals) -> tuple[tuple[int, int], ...]:
+    """Sample intervals ``[start, stop)`` sorted, with overlapping or touching ones merged."""
+    merged: list[tuple[int, int]] = []
+    for a, b in sorted(intervals):
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], int(max(merged[-1][1], b)))
+        else:
+            merged.append((int(a), int(b)))
+    return tuple(merged)
 
 
 def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0) -> np.ndarray:
@@ -126,13 +138,7 @@ def detect_transits(
     for a, b in zip(starts, stops):
         if ev[a:b].any():
             out.append((int(max(0, a * w - m)), int(min(n, b * w + m_post))))
-    merged: list[tuple[int, int]] = []
-    for a, b in out:
-        if merged and a <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], int(max(merged[-1][1], b)))
-        else:
-            merged.append((int(a), int(b)))
-    return merged
+    return list(merge_intervals(out))
 
 
 @dataclass(frozen=True)
@@ -162,6 +168,9 @@ class TransitSearch:
         (robust standard deviations); NaN without a period.
     level_events : int
         Events found by the level detector.
+    second_train : tuple of int
+        Onsets of a second train of events at the cabin period (the other
+        battery's cabins), left out too (:func:`find_cabin_transits`).
     note : str
         What was searched and what was found, in one sentence.
     """
@@ -174,6 +183,7 @@ class TransitSearch:
     period_s: float = float("nan")
     train_snr: float = float("nan")
     level_events: int = 0
+    second_train: tuple[int, ...] = ()
     note: str = ""
 
     @property
@@ -334,15 +344,65 @@ def find_transits(
     wide = int(round(jitter_s * fs))
     intervals = sorted([(max(0, e - pre - (0 if c else wide)), min(n, e + post + (0 if c else wide)))
                         for e, c in zip(entries, confirmed)] + list(level))
-    merged: list[tuple[int, int]] = []
-    for a, b in intervals:
-        if merged and a <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
-        else:
-            merged.append((int(a), int(b)))
+    merged = merge_intervals(intervals)
     expected = len(entries)
-    return TransitSearch(tuple(merged), tuple(entries), tuple(bool(c) for c in confirmed), tuple(zs), expected,
+    return TransitSearch(merged, tuple(entries), tuple(bool(c) for c in confirmed), tuple(zs), expected,
                          float(P), train_snr, len(level),
                          note=f"{sum(confirmed)} of {expected} expected transits confirmed one by one (train every "
                               f"{float(P):.3f} s, {train_snr:.1f} sigma; the rest placed on the train); "
                               f"{len(level)} event(s) by level")
+
+
+def mask_crossings(data: np.ndarray, sample_rate_hz: float, entries, crossing_s: float, *, pre_s: float = 0.5,
+                   post_s: float = 3.0) -> np.ndarray:
+    """A float copy of ``data`` (n_channels, n_samples) with NaN from ``pre_s`` before each onset in ``entries``
+    (samples) to ``post_s`` after its crossing (s)."""
+    fs = float(sample_rate_hz)
+    x = np.array(data, dtype=float, copy=True)
+    pre, post = int(pre_s * fs), int((crossing_s + post_s) * fs)
+    for e in entries:
+        x[:, max(0, int(e) - pre): int(e) + post] = np.nan
+    return x
+
+
+def find_second_train(data: np.ndarray, sample_rate_hz: float, first: TransitSearch, *, period_s: float,
+                      crossing_s: float, post_s: float = 3.0, **kw) -> TransitSearch:
+    """A second train of events at the cabin period, once ``first``'s transits are left out.
+
+    The cabins crossing the tower's other battery repeat with the same period
+    at another phase, with their own timing jitter (so they do not average
+    out at this battery's grip entries); their load reaches this battery
+    through the hoisting frame. ``data`` is not modified.
+
+    Returns
+    -------
+    TransitSearch
+        Its ``entries`` are the second train's onsets (empty when there is none);
+        the level detector is not run again.
+    """
+    fs = float(sample_rate_hz)
+    # only the first train's own crossings: the level detector's intervals may hold the second train's events
+    x = mask_crossings(data, fs, first.entries, crossing_s, post_s=post_s)
+    return find_transits(x, fs, period_s=period_s, crossing_s=crossing_s, level_options={"threshold": 1e9,
+                                                                                           "release": 1.0}, **kw)
+
+
+def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: float | None = None,
+                        crossing_s: float | None = None, level_options: dict | None = None) -> TransitSearch:
+    """This battery's transits (:func:`find_transits`) and, when there is one, a second train left out too.
+
+    The second train (:func:`find_second_train`: the cabins on the tower's
+    other battery) is kept when most of its events are confirmed one by one;
+    its intervals join ``intervals`` and ``second_train`` holds its onsets.
+    """
+    search = find_transits(data, sample_rate_hz, period_s=period_s, crossing_s=crossing_s,
+                           level_options=level_options)
+    if not (search.entries and period_s and crossing_s):
+        return search
+    second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s)
+    if second.found < max(3, len(second.entries) // 2):
+        return search
+    return replace(search, intervals=merge_intervals(list(search.intervals) + list(second.intervals)),
+                   second_train=second.entries,
+                   note=search.note + f"; a second train ({second.found} events every {second.period_s:.3f} s, "
+                                      f"{second.train_snr:.1f} sigma) left out too")

@@ -56,7 +56,7 @@ import numpy as np
 
 from oma.averaging import align_on_template, covariance_similarity, normalised_covariance
 from oma.modes import ModeSet
-from oma.transits import find_transits
+from oma.transits import find_second_train, mask_crossings
 from pipelines.outcome import IdentifyOutcome, IdentifySettings
 from sensors import Dump, DumpWarning, load_manifest, read_dump
 from sensors.manifest import write_manifest
@@ -379,18 +379,17 @@ def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None])
     locs = list(outcome.battery_locations)
     own, _, crossing_s = transit_at_sensors(outcome.parameters, locs, scales)
     other = np.asarray(opposite_transit_at_sensors(outcome.parameters, locs, scales))
-    masked = x.copy()
-    pre, post = int(0.5 * fs), int((crossing_s + 3.0) * fs)
-    for e in search.entries:
-        masked[:, max(0, e - pre): e + post] = np.nan
-    second = find_transits(masked, fs, period_s=period, crossing_s=crossing_s, level_options={"threshold": 1e9})
-    if not second.entries or second.found < 3:
-        return [], [Rejection("opposite_battery", f"no second train of events at the cabin period once this "
-                                                  f"battery's crossings are left out ({second.note})")]
+    masked = mask_crossings(x, fs, search.entries, crossing_s)
+    guesses = list(search.second_train)
+    if not guesses:
+        second = find_second_train(x, fs, search, period_s=period, crossing_s=crossing_s)
+        guesses = [e for e, c in zip(second.entries, second.confirmed) if c] if second.found >= 3 else []
+    if len(guesses) < 3:
+        return [], [Rejection("opposite_battery", "no second train of events at the cabin period once this "
+                                                  "battery's crossings are left out")]
     L = min(other.shape[1], int((crossing_s + 2.0) * fs))
     tmpl = other[:, :L]
-    onsets = align_on_template(masked, fs, [e for e, c in zip(second.entries, second.confirmed) if c], tmpl,
-                               int(1.0 * fs))
+    onsets = align_on_template(masked, fs, guesses, tmpl, int(1.0 * fs))
     wins = [x[:, a:a + L] for a in onsets if a + L <= x.shape[1] and np.all(np.isfinite(x[:, a:a + L]))]
     if len(wins) < 4:
         return [], [Rejection("opposite_battery", f"{len(wins)} complete events of the second train: 4 are needed")]

@@ -36,7 +36,8 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters, compute_modes, load_parameters
-from oma.identify import IdentificationResult, identify_modes
+from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
+from oma.transits import find_cabin_transits
 from oma.modes import Body, Mode, ModeSet
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
@@ -99,15 +100,28 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     acq = dump.manifest.acquisition
     L = dump.manifest.scales.length_m
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
-    seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=period_s)
-    progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
     crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
+    progress("finding the cabin transits")
+    search = find_cabin_transits(mc.data, fs, period_s=period_s if acq.kind == "operational" else None,
+                                 crossing_s=crossing_s, level_options=TRANSIT_DEFAULTS)
+    # two trains of transits (the other battery's cabins too) leave half the period between them: segments
+    # that fit there, placed stretch by stretch (measured on 200 s with both: 2 modes with one grid of 4096-sample
+    # segments, 6 with 2048 samples placed per stretch)
+    trains = 2 if search.second_train else 1
+    spacing_s = period_s
+    if trains == 2 and period_s and crossing_s:
+        # two half-overlapping segments (1.5 segments) in what the two crossings and their ring-downs leave
+        free_s = max(period_s / 2 - crossing_s - 2.5, 1.0)
+        spacing_s = free_s / (1.5 * 0.45)
+    seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=spacing_s)
+    progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
     kwargs = dict(
         valid=mc.valid,
         channel_names=names,
         band=band,
-        transit_period_s=period_s if acq.kind == "operational" else None,
+        transit_search=search,
         crossing_s=crossing_s,
+        segment_placement="stretch" if trains == 2 and settings.exclude_transits else "grid",
         frequencies=list(settings.frequencies_hz) or None,
         exclude_transits=settings.exclude_transits,
         cable_speed_m_s=acq.cable_speed_m_s,
