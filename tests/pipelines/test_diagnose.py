@@ -1,0 +1,145 @@
+"""``oma diagnose``: the right cause named, its parameters fitted, a held-out gain; nothing on a clean dump.
+
+Each generated dump hides one effect drawn at random in a plausible range, in a structure that also differs
+from the model in small nuisance ways (every contact stiffness a few % off, the grip's height and the rollers'
+damping otherwise, the cabins' timing jittering). The foreign example (an independent simulator; roller 2 at
+half its contact stiffness) is the case this project did not make.
+"""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from pipelines.cli import app
+from pipelines.diagnose import CAUSES, DiagnoseSettings, diagnose_dump
+from pipelines.identify import IdentifySettings
+from sensors import paper_layout
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
+
+FOREIGN = Path(__file__).resolve().parents[2] / "sample_data" / "foreign-example"
+BATTERY = tuple(p for p in paper_layout() if p.body == "battery")
+
+
+def _diagnose(path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return diagnose_dump(path, DiagnoseSettings(IdentifySettings(report_formats=())))
+
+
+def _nuisance(rng, **kw) -> SyntheticDumpSettings:
+    contact = tuple(1 + rng.uniform(-0.05, 0.05, 8))
+    factors = (("h_g2", rng.uniform(0.9, 1.1)), ("zeta_A", rng.uniform(0.8, 1.2)))
+    base = dict(duration_s=200.0, placements=BATTERY, faults=False, contact_factors=contact,
+                parameter_factors=factors, transit_jitter_s=0.2, ppm_max=0.3, seed=int(rng.integers(1000)))
+    base.update(kw)
+    return SyntheticDumpSettings(**base)
+
+
+def test_the_foreign_example_is_a_worn_roller_2(tmp_path):
+    """Made by an independent simulator: K_2 at 0.5 of the paper's. Measured: roller 2, factor 0.510 +- 0.009,
+    leave-one-mode-out RMS frequency error 1.42 % -> 0.17 %; no other finding."""
+    res = runner_diagnose(FOREIGN, tmp_path)
+    (f,) = res["findings"]
+    assert f["cause"] == "contact_stiffness" and f["held_out"]
+    assert f["parameters"]["roller"] == 2
+    assert f["parameters"]["factor"] == pytest.approx(0.5, abs=0.05)
+    assert f["after"] < 0.5 * f["before"]
+    assert {r["cause"] for r in res["rejected"]} == set(CAUSES) - {"contact_stiffness"}
+
+
+def runner_diagnose(dump: Path, tmp_path: Path) -> dict:
+    out = tmp_path / "diag"
+    res = CliRunner().invoke(app, ["diagnose", str(dump), "--out", str(out), "--report", "none", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert (out / "modes.csv").is_file() and (out / "update.json").is_file()
+    return json.loads((out / "diagnosis.json").read_text())
+
+
+def test_a_clean_dump_gives_no_finding(tmp_path):
+    """The model is never exact (contact stiffnesses +-5 %, grip height and damping otherwise): no cause either."""
+    truth = make_synthetic_dump(tmp_path / "clean", _nuisance(np.random.default_rng(40)))
+    res = _diagnose(truth.path)
+    assert res.findings == (), [f.to_dict() for f in res.findings]
+    assert {r.cause for r in res.rejected} == set(CAUSES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_worn_roller_is_named_and_its_stiffness_fitted(tmp_path, seed):
+    rng = np.random.default_rng(100 + seed)
+    roller, factor = int(rng.integers(1, 9)), float(rng.uniform(0.4, 0.65))
+    # 300 s: on 200 s seed 2 gave 5 modes, too few for K_4's 6.8 standard deviations to clear the
+    # Bonferroni-corrected 7.2 (measured; nothing was reported, rather than a wrong cause)
+    s = _nuisance(rng, duration_s=300.0)
+    contact = list(s.contact_factors)
+    contact[roller - 1] = factor
+    truth = make_synthetic_dump(tmp_path / "roller", SyntheticDumpSettings(**{**s.__dict__,
+                                                                               "contact_factors": tuple(contact)}))
+    res = _diagnose(truth.path)
+    f = {x.cause: x for x in res.findings}["contact_stiffness"]
+    assert f.parameters["roller"] == roller
+    assert f.parameters["factor"] == pytest.approx(factor, rel=0.15)
+    assert f.after < f.before and f.held_out
+
+
+@pytest.mark.slow
+def test_a_pretension_change_is_a_global_parameter(tmp_path):
+    rng = np.random.default_rng(201)
+    factor = float(rng.choice([-1, 1]) * rng.uniform(0.04, 0.07) + 1)
+    s = _nuisance(rng)
+    truth = make_synthetic_dump(tmp_path / "n0", SyntheticDumpSettings(**{
+        **s.__dict__, "parameter_factors": s.parameter_factors + (("N0", factor),)}))
+    res = _diagnose(truth.path)
+    causes = {x.cause: x for x in res.findings}
+    assert "contact_stiffness" not in causes
+    f = causes["parameter_mismatch"]
+    assert f.parameters["N0"]["factor"] == pytest.approx(factor, abs=0.02)
+    assert f.after < f.before
+
+
+@pytest.mark.slow
+def test_the_other_battery_jittering_on_its_own(tmp_path):
+    rng = np.random.default_rng(301)
+    coupling, jitter = float(rng.uniform(0.1, 0.2)), float(rng.uniform(0.2, 0.4))
+    truth = make_synthetic_dump(tmp_path / "opp", _nuisance(rng, opposite_coupling=coupling,
+                                                             opposite_jitter_s=jitter))
+    res = _diagnose(truth.path)
+    f = {x.cause: x for x in res.findings}["opposite_battery"]
+    assert f.parameters["coupling"] == pytest.approx(coupling, rel=0.1)
+    assert f.parameters["delay_s"] == pytest.approx(truth.opposite_delay_s, abs=0.3)
+    assert f.parameters["similarity_frame"] > f.parameters["similarity_best_roller"]
+    assert f.after < 0.5 * f.before
+    assert len(res.outcome.battery_modes) >= 5  # the second train is left out of the spectra too
+
+
+@pytest.mark.slow
+def test_loggers_mounted_otherwise_than_the_manifest_says(tmp_path):
+    rng = np.random.default_rng(401)
+    upside, turned = (int(x) for x in rng.choice(np.arange(1, 11), 2, replace=False))
+    truth = make_synthetic_dump(tmp_path / "mount", _nuisance(
+        rng, mounting_errors=((upside, "upside-down"), (turned, "rotated-180"))))
+    res = _diagnose(truth.path)
+    found = {f.parameters["sensor"]: f for f in res.findings if f.cause == "sensor_orientation"}
+    assert set(found) == {f"S{upside:02d}", f"S{turned:02d}"}
+    assert found[f"S{upside:02d}"].parameters["rotation"].startswith("upside-down")
+    assert "about its normal" in found[f"S{turned:02d}"].parameters["rotation"]
+    assert all(f.after < 6.0 < f.before for f in found.values())
+    assert res.corrected_axes and not {"contact_stiffness", "parameter_mismatch"} & {f.cause for f in res.findings}
+
+
+@pytest.mark.slow
+def test_walking_clocks(tmp_path):
+    rng = np.random.default_rng(501)
+    truth = make_synthetic_dump(tmp_path / "clock", _nuisance(rng, ppm_max=float(rng.uniform(10, 30))))
+    res = _diagnose(truth.path)
+    f = {x.cause: x for x in res.findings}["clock_walk"]
+    ref = int(f.parameters["reference"][1:])
+    for name, ppm in f.parameters["ppm"].items():
+        s = int(name[1:])
+        true = ((1 + truth.ppm[s] * 1e-6) / (1 + truth.ppm[ref] * 1e-6) - 1) * 1e6
+        assert ppm == pytest.approx(true, abs=1.0)
+    assert f.after < f.before
