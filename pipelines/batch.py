@@ -20,7 +20,7 @@ from pipelines.figures import plot_speed_tracking
 from pipelines.report import Report
 from pipelines.results import ResultsFolder, read_results
 
-__all__ = ["folder_labels", "mode_tracking_table", "speed_rows", "build_batch_report", "batch_report"]
+__all__ = ["folder_labels", "mode_pairs", "mode_tracking_table", "speed_rows", "build_batch_report", "batch_report"]
 
 
 def folder_labels(results: Sequence[ResultsFolder]) -> list[str]:
@@ -43,26 +43,66 @@ def folder_labels(results: Sequence[ResultsFolder]) -> list[str]:
     return labels
 
 
-def mode_tracking_table(results: Sequence[ResultsFolder], *, max_frequency_error: float = 0.05) -> pd.DataFrame:
-    """Pair the modes of each acquisition with those of the first one.
+def _battery_numbers(res: ResultsFolder) -> np.ndarray:
+    """The ``mode`` numbers of the battery rows of ``modes.csv``, in the order of :meth:`ResultsFolder.mode_set`."""
+    return res.modes.loc[res.modes["body"].astype(str) == "battery", "mode"].astype(int).to_numpy()
+
+
+def mode_pairs(results: Sequence[ResultsFolder], *, reference: int = 0,
+               max_frequency_error: float = 0.05) -> list[dict[int, int]]:
+    """Pair the battery modes of each acquisition with those of the reference one.
+
+    Parameters
+    ----------
+    results : sequence of ResultsFolder
+    reference : int
+        Index in ``results`` of the acquisition the others are paired with.
+    max_frequency_error : float
+        Largest relative frequency difference of a pair (0.05 = 5 %); MAC
+        weighs in with 0.3 (:func:`oma.modes.compare_modes`).
+
+    Returns
+    -------
+    list of dict
+        One per acquisition, in the order of ``results``: its battery ``mode``
+        number -> the reference's battery ``mode`` number (``modes.csv``
+        numbers); unpaired modes are absent.
+    """
+    if not results:
+        raise ValueError("no results folders given")
+    if not 0 <= reference < len(results):
+        raise ValueError(f"reference {reference} is not an index of the {len(results)} results folders")
+    ref = results[reference].mode_set("battery")
+    ref_numbers = _battery_numbers(results[reference])
+    out = []
+    for res in results:
+        numbers = _battery_numbers(res)
+        pairs = compare_modes(ref, res.mode_set("battery"), max_frequency_error=max_frequency_error, mac_weight=0.3)
+        out.append({int(numbers[p.index_b]): int(ref_numbers[p.index_a]) for p in pairs})
+    return out
+
+
+def mode_tracking_table(results: Sequence[ResultsFolder], *, max_frequency_error: float = 0.05,
+                        reference: int = 0) -> pd.DataFrame:
+    """Pair the modes of each acquisition with those of the reference one (the first by default).
 
     Returns
     -------
     DataFrame
-        One row per mode of the first acquisition; one ``f_hz:<name>`` column
-        per acquisition (NaN where unpaired), ``mean_hz`` and ``spread_pct``
+        One row per battery mode of the reference acquisition (``mode``: its
+        number there); one ``f_hz:<label>`` column per acquisition in the
+        order given (NaN where unpaired), ``mean_hz`` and ``spread_pct``
         (``100 (max - min) / mean`` over the acquisitions where it was found).
     """
-    if not results:
-        raise ValueError("no results folders given")
-    ref = results[0].mode_set("battery")
-    ref_numbers = results[0].modes.loc[results[0].modes["body"].astype(str) == "battery", "mode"].astype(int)
-    table = pd.DataFrame({"mode": ref_numbers.to_numpy()})
-    for res, label in zip(results, folder_labels(results)):
-        col = np.full(len(ref), np.nan)
-        other = res.mode_set("battery")
-        for p in compare_modes(ref, other, max_frequency_error=max_frequency_error, mac_weight=0.3):
-            col[p.index_a] = p.frequency_b_hz
+    pairs = mode_pairs(results, reference=reference, max_frequency_error=max_frequency_error)
+    ref_numbers = _battery_numbers(results[reference])
+    row_of = {int(n): k for k, n in enumerate(ref_numbers)}
+    table = pd.DataFrame({"mode": ref_numbers})
+    for res, label, paired in zip(results, folder_labels(results), pairs):
+        col = np.full(len(ref_numbers), np.nan)
+        freq = res.modes.set_index(res.modes["mode"].astype(int))["frequency_hz"].astype(float)
+        for number, ref_number in paired.items():
+            col[row_of[ref_number]] = freq[number]
         table[f"f_hz:{label}"] = col
     freq = table[[c for c in table.columns if c.startswith("f_hz:")]].to_numpy(float)
     with np.errstate(invalid="ignore"):
@@ -88,9 +128,10 @@ def speed_rows(results: Sequence[ResultsFolder]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["acquisition", "cable_speed_m_s", "frequency_hz", "kind"])
 
 
-def build_batch_report(results: Sequence[ResultsFolder]) -> Report:
-    """The batch :class:`~pipelines.report.Report` over ``results`` (first one is the reference)."""
-    rep = Report("Batch identification report", subtitle=f"{len(results)} acquisitions")
+def build_batch_report(results: Sequence[ResultsFolder], *, reference: int = 0,
+                       title: str = "Batch identification report", subtitle: str = "") -> Report:
+    """The batch :class:`~pipelines.report.Report` over ``results`` (``results[reference]`` is the reference)."""
+    rep = Report(title, subtitle=subtitle or f"{len(results)} acquisitions")
     rep.add_heading("Acquisitions")
     summary = pd.DataFrame(
         {
@@ -107,9 +148,10 @@ def build_batch_report(results: Sequence[ResultsFolder]) -> Report:
     )
     rep.add_table(summary, caption="Acquisitions in this report")
     rep.add_heading("Natural frequencies across acquisitions")
-    tracking = mode_tracking_table(results)
+    tracking = mode_tracking_table(results, reference=reference)
+    ref_label = "the first one" if reference == 0 else f"{folder_labels(results)[reference]}"
     rep.add_text(
-        "Each acquisition's modes are paired with those of the first one (frequency within 5 % and MAC). "
+        f"Each acquisition's modes are paired with those of {ref_label} (frequency within 5 % and MAC). "
         "A natural frequency should stay within its uncertainty whatever the cable speed; a line that "
         "moves in proportion to the speed is forcing, not a mode."
     )

@@ -28,7 +28,7 @@ app = typer.Typer(
 )
 
 #: command modules, registered in this order
-COMMAND_MODULES: tuple[str, ...] = ("ingest", "identify", "model", "report", "export")
+COMMAND_MODULES: tuple[str, ...] = ("ingest", "identify", "batch", "model", "report", "export")
 
 
 def _version_callback(value: bool) -> None:
