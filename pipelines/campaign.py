@@ -298,9 +298,9 @@ def _first_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def _failed_task(task: tuple, exc: BaseException, t0: float) -> DumpRun:
-    """The run of a task that did not come back (its process died, the cluster lost it, ...)."""
-    return DumpRun(task[3], task[4], _first_line(exc), type(exc).__name__, None, time.perf_counter() - t0)
+def _failed_task(task: tuple, exc: BaseException) -> DumpRun:
+    """The run of a task that did not come back (its process died, the cluster lost it, ...): no times known."""
+    return DumpRun(task[3], task[4], _first_line(exc), type(exc).__name__, None)
 
 
 @contextlib.contextmanager
@@ -334,7 +334,6 @@ def _run_local(tasks: list[tuple], workers: int, progress: Progress) -> list[Dum
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     runs: list[DumpRun | None] = [None] * len(tasks)
-    t0 = time.perf_counter()
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
         # a spawning pool starts its processes in submit(), one per task until there are `workers` of them
@@ -345,7 +344,7 @@ def _run_local(tasks: list[tuple], workers: int, progress: Progress) -> list[Dum
             try:
                 runs[i] = fut.result()
             except Exception as exc:  # BrokenProcessPool: a process died (killed, out of memory)
-                runs[i] = _failed_task(tasks[i], exc, t0)
+                runs[i] = _failed_task(tasks[i], exc)
             progress(done, len(tasks), runs[i])
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -371,7 +370,6 @@ def _run_dask(tasks: list[tuple], address: str, progress: Progress, *, connect_t
             raise CampaignError(f"--scheduler {address}: no worker joined within {worker_timeout_s:g} s "
                                 f"({_first_line(exc)})") from None
         n_workers = len(client.nthreads())
-        t0 = time.perf_counter()
         run_id = uuid.uuid4().hex[:8]
         # the keys name the dumps on the cluster's dashboard; pure=False: a dump is run, not looked up
         futures = {client.submit(identify_dump, *task, key=f"oma-identify-{run_id}-{i}:{task[3]}", pure=False): i
@@ -381,7 +379,7 @@ def _run_dask(tasks: list[tuple], address: str, progress: Progress, *, connect_t
             try:
                 runs[i] = fut.result()
             except Exception as exc:  # KilledWorker, a worker without ropeway-oma (ModuleNotFoundError), ...
-                runs[i] = _failed_task(tasks[i], exc, t0)
+                runs[i] = _failed_task(tasks[i], exc)
             progress(done, len(tasks), runs[i])
     except BaseException:
         if futures:
@@ -712,6 +710,12 @@ def run_campaign(campaign_dir: str | Path, out_dir: str | Path, settings: "Ident
         ``workers`` < 1 or an unknown report format.
     NotADirectoryError
         ``campaign_dir`` is not a folder.
+
+    Notes
+    -----
+    The local pool spawns its processes: a script that calls this function
+    runs it under ``if __name__ == "__main__":``, as for any spawned pool
+    (and for a Dask ``LocalCluster`` of processes).
     """
     from pipelines.outcome import REPORT_FORMATS, IdentifySettings
 
