@@ -15,6 +15,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 __all__ = [
+    "plot_modes_by_window",
     "FORCING_MARKERS",
     "plot_singular_values",
     "plot_mac_matrix",
@@ -405,5 +406,36 @@ def plot_transit_excerpt(time_s: np.ndarray, measured: np.ndarray, model: np.nda
         ax.set_ylabel(f"{channel} [m/s²]")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def plot_modes_by_window(windows: pd.DataFrame) -> Figure:
+    """Each tracked mode's frequency, relative to its mean, window by window, with the loggers' temperature.
+
+    Parameters
+    ----------
+    windows : DataFrame
+        :data:`pipelines.windows.WINDOW_COLUMNS`.
+    """
+    fig, (ax, ax2) = _subplots(1, 2, figsize=(9, 3.6))
+    tracked = windows.dropna(subset=["mode"])
+    t_mid = 0.5 * (windows["start_s"] + windows["stop_s"]) / 60
+    for mode, g in tracked.groupby("mode"):
+        f = g["frequency_hz"].to_numpy(float)
+        t = 0.5 * (g["start_s"] + g["stop_s"]).to_numpy(float) / 60
+        ax.plot(t, 100 * (f / f.mean() - 1), "o-", ms=3, lw=0.8, label=f"mode {int(mode)} ({f.mean():.2f} Hz)")
+        ax2.plot(g["temperature_degC"], 100 * (f / f.mean() - 1), "o", ms=3)
+    ax.set_xlabel("time [min]")
+    ax.set_ylabel("frequency - mean [%]")
+    ax.grid(True, color="0.9")
+    if windows["temperature_degC"].notna().any():
+        axt = ax.twinx()
+        axt.plot(t_mid, windows["temperature_degC"], color="0.6", lw=1.5, ls="--")
+        axt.set_ylabel("temperature [degC] (dashed)")
+    ax.legend(fontsize=6, ncol=2)
+    ax2.set_xlabel("temperature [degC]")
+    ax2.set_ylabel("frequency - mean [%]")
+    ax2.grid(True, color="0.9")
     fig.tight_layout()
     return fig

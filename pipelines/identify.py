@@ -211,10 +211,18 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
                                                        n_modes=settings.n_model_modes)
         comparison = comparison_table(modes, model_modes, manifest.scales.time_s)
     timings["model"] = time.perf_counter() - t1
-    return IdentifyOutcome(dump, settings, params, modes, battery, names, cabin, model_modes, comparison,
+    outcome = IdentifyOutcome(dump, settings, params, modes, battery, names, cabin, model_modes, comparison,
                            tuple(dump.faults), timings,
                            tuple(notes) + (tuple(battery.warnings) if battery is not None else ()), above,
                            locations, discrepancy, discrepancy_note)
+    if settings.window_s and battery is not None:
+        from pipelines.windows import identify_windows
+
+        t1 = time.perf_counter()
+        progress(f"modes window by window ({settings.window_s:g} s)")
+        outcome = replace(outcome, windows=identify_windows(outcome, settings.window_s, progress))
+        timings["windows"] = time.perf_counter() - t1
+    return outcome
 
 
 def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
@@ -348,6 +356,9 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
             finally:
                 rep.close_figures()
             outcome.timings_s["report"] = time.perf_counter() - t0
+        if outcome.windows is not None:
+            outcome.windows.to_parquet(tmp / "modes_by_window.parquet", index=False)
+            names["modes_by_window"] = "modes_by_window.parquet"
         names["summary"] = "summary.json"
         files = {k: out / v for k, v in names.items()}
         write_json(tmp / "summary.json", summary_dict(outcome, files))

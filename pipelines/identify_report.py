@@ -273,6 +273,8 @@ def build_identify_report(outcome: IdentifyOutcome,
         rep.add_heading("Battery")
         rep.add_text("No battery sensor with data in this dump: the battery part of the analysis is left out.")
     _cabin_section(rep, outcome)
+    if outcome.windows is not None:
+        _windows_section(rep, outcome)
     if diagnosis is not None:
         add_diagnosis_section(rep, diagnosis)
     if bat is not None:
@@ -480,6 +482,26 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
                                             channel=d.channel_names[k]),
                        caption="Successive cabins as recorded against the model and the extended model, each "
                                "placed at its cabin's own grip entry (as the paper's Fig. 21)")
+
+
+def _windows_section(rep: Report, outcome: IdentifyOutcome) -> None:
+    """The modes window by window, against time and temperature, and each mode's temperature coefficient."""
+    from pipelines.figures import plot_modes_by_window
+    from pipelines.windows import temperature_law
+
+    w = outcome.windows
+    rep.add_heading("Modes through the record")
+    n_win = int(w["window"].nunique()) if len(w) else 0
+    span = float(w["stop_s"].iloc[0] - w["start_s"].iloc[0]) if len(w) else float("nan")
+    rep.add_text(f"{n_win} windows of {span:.0f} s, each identified as the whole record was, its modes paired with "
+                 f"the record's (frequency within 5 % and MAC); the battery loggers' mean temperature beside them.")
+    if len(w):
+        rep.add_figure(plot_modes_by_window(w), caption="Tracked modes window by window (left, with the "
+                                                        "temperature dashed) and against the temperature (right)")
+        law = temperature_law(w)
+        if len(law):
+            rep.add_table(law, caption="Each tracked mode's frequency against the temperature: relative change "
+                                       "per degC and its standard error", float_format="{:.4g}")
 
 
 CAUSE_TITLES = {"sensor_orientation": "Logger mounting", "clock_walk": "Clock walk",

@@ -70,6 +70,9 @@ class IdentifySettings:
         Compare the cabin-synchronous response with the model's transit and
         diagnose what it misses (:mod:`pipelines.discrepancy`; operational
         records with at least four transits).
+    window_s : float, optional
+        Also identify the battery window by window (s), each window's modes
+        tracked to the record's (:mod:`pipelines.windows`).
     """
 
     band_hz: tuple[float, float] | None = None
@@ -84,8 +87,11 @@ class IdentifySettings:
     min_mpc: float = 0.9
     method: str = "ssi-cov"
     diagnose: bool = True
+    window_s: float | None = None
 
     def __post_init__(self) -> None:
+        if self.window_s is not None and not self.window_s > 0:
+            raise ValueError(f"window must last more than 0 s, got {self.window_s}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         bad = [f for f in self.report_formats if f not in REPORT_FORMATS]
@@ -164,6 +170,8 @@ class IdentifyOutcome:
         The transit diagnosis (:mod:`pipelines.discrepancy`).
     discrepancy_note : str
         Why there is none, when so.
+    windows : DataFrame or None
+        The modes window by window (:func:`pipelines.windows.identify_windows`).
     """
 
     dump: Dump
@@ -182,6 +190,7 @@ class IdentifyOutcome:
     battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
     discrepancy: DiscrepancyResult | None = None
     discrepancy_note: str = ""
+    windows: pd.DataFrame | None = None
 
     @property
     def battery_modes(self) -> ModeSet:

@@ -52,6 +52,7 @@ __all__ = [
     "TABLE3_SHAPES",
     "MOUNTING_ERRORS",
     "mounted_axes",
+    "structure_temperature",
     "TRUE_CONTACT_FACTORS",
     "SyntheticDumpSettings",
     "SyntheticDumpTruth",
@@ -156,6 +157,16 @@ class SyntheticDumpSettings:
     opposite_jitter_s : float
         Standard deviation of each of the other side's cabins about that time
         (s), drawn independently of this side's jitter.
+    temperature_coefficient : float
+        Relative change of every battery frequency per degC of the structure's
+        temperature, ``f = f0 (1 + c (T - temperature_ref_degC))`` (0: the
+        frequencies stay; a steel structure stiffens as it cools, c ~ -1e-3).
+        With it the structure's temperature follows ``temperature_ref_degC +
+        temperature_swing_degC sin(2 pi t / temperature_period_s)`` and every
+        logger records it (+ 0.2 degC of its own offset and 0.05 degC noise);
+        the ambient response is made in 20 s blocks, each with its own
+        frequencies, cross-faded over 2 s.
+    temperature_ref_degC, temperature_swing_degC, temperature_period_s : float
     ppm_max : float
         Logger clock errors are drawn uniformly in +-ppm_max.
     tilt_max_deg : float
@@ -193,6 +204,10 @@ class SyntheticDumpSettings:
     opposite_coupling: float = 0.0
     opposite_delay_s: float | None = None
     opposite_jitter_s: float = 0.0
+    temperature_coefficient: float = 0.0
+    temperature_ref_degC: float = 4.0
+    temperature_swing_degC: float = 3.0
+    temperature_period_s: float = 3600.0
     ppm_max: float = 30.0
     tilt_max_deg: float = 3.0
     faults: bool = True
@@ -365,11 +380,15 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
 
     if battery:
         # the tower sees a tenth of hinge C (the hoisting structure hangs from the tower top)
-        amb = modal_response(
-            truth_modes.frequencies_hz, truth_modes.damping_ratios, truth_modes.shapes,
-            sample_rate_hz=fs, duration_s=n_sig / fs, noise_ratio=0.0,
-            channel_names=truth_modes.points, seed=int(rng.integers(2**31)),
-        ).data
+        amb_seed = int(rng.integers(2**31))
+        if s.temperature_coefficient:
+            amb = _drifting_ambient(truth_modes, s, t_sig, amb_seed)
+        else:
+            amb = modal_response(
+                truth_modes.frequencies_hz, truth_modes.damping_ratios, truth_modes.shapes,
+                sample_rate_hz=fs, duration_s=n_sig / fs, noise_ratio=0.0,
+                channel_names=truth_modes.points, seed=amb_seed,
+            ).data
         amb *= s.ambient_rms_m_s2 / max(np.sqrt(np.mean(amb**2)), 1e-30)
         for f_hz, amp, shape in harmonics:
             phase = rng.uniform(0, 2 * np.pi)
@@ -441,7 +460,11 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
                                inclination_deg=incl, **mounting)
         gyro_s = body_to_sensor(CubicSpline(t_sig, gyro[p.id], axis=1)(t_log), axis_normal, axis_along,
                                 add_gravity=False, **mounting)
-        temp = 4.0 + 1.5 * np.sin(2 * np.pi * t_log / 3600.0 + p.id) + rng.normal(scale=0.05, size=n_ref)
+        if s.temperature_coefficient:
+            temp = (structure_temperature(s, t_log) + float(rng.uniform(-0.2, 0.2))
+                    + rng.normal(scale=0.05, size=n_ref))
+        else:
+            temp = 4.0 + 1.5 * np.sin(2 * np.pi * t_log / 3600.0 + p.id) + rng.normal(scale=0.05, size=n_ref)
         cards.append(CardSpec(p.id, acc_s, gyro_s, temp, options={"faults": []}))
 
     injected: list[tuple[int, str]] = []
@@ -479,6 +502,37 @@ def mounted_axes(axis_normal: str, axis_along: str, error: str | None) -> tuple[
     if error == "rotated-180":  # 180 degrees about the normal axis
         return axis_normal, flip[axis_along[0]] + axis_along[1]
     raise ValueError(f"unknown mounting error {error!r}; choose from {MOUNTING_ERRORS}")
+
+
+def structure_temperature(s: SyntheticDumpSettings, t_s: np.ndarray) -> np.ndarray:
+    """The structure's temperature (degC) at times ``t_s`` (s) when its frequencies drift with it."""
+    return s.temperature_ref_degC + s.temperature_swing_degC * np.sin(2 * np.pi * np.asarray(t_s) /
+                                                                      s.temperature_period_s)
+
+
+def _drifting_ambient(modes: ModeSet, s: SyntheticDumpSettings, t_sig: np.ndarray, seed: int) -> np.ndarray:
+    """The ambient response in 20 s blocks, each with the frequencies of its mid-block temperature, cross-faded."""
+    fs = s.sample_rate_hz
+    block, fade = int(20 * fs), int(2 * fs)
+    n = t_sig.size
+    out = np.zeros((len(modes.points), n))
+    k = 0
+    for a in range(0, n, block):
+        b = min(n, a + block + fade)
+        scale = 1 + s.temperature_coefficient * (structure_temperature(s, t_sig[(a + b) // 2]) - s.temperature_ref_degC)
+        # 10 s more before the block so that every mode is in its stationary response where the block starts
+        rec = modal_response(modes.frequencies_hz * scale, modes.damping_ratios, modes.shapes, sample_rate_hz=fs,
+                             duration_s=(b - a) / fs + 10.0, noise_ratio=0.0, seed=[seed, k]).data[:, int(10 * fs):]
+        # independent blocks: power-complementary fades keep the variance through the joint
+        w = np.ones(b - a)
+        ramp = np.sin(0.5 * np.pi * np.linspace(0.0, 1.0, fade))
+        if a > 0:
+            w[:fade] = ramp
+        if b < n:
+            w[-fade:] = ramp[::-1] if b - a > fade else w[-fade:]
+        out[:, a:b] += rec[:, : b - a] * w
+        k += 1
+    return out
 
 
 def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings, n: int) -> np.ndarray:

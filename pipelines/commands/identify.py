@@ -62,6 +62,18 @@ def _band(value: Optional[Tuple[float, float]]) -> Optional[Tuple[float, float]]
     return (lo, hi)
 
 
+def _window(value: Optional[str]) -> Optional[str]:
+    if value is None:
+        return None
+    from pipelines.windows import parse_duration
+
+    try:
+        parse_duration(value)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    return value
+
+
 def _freqs(value: Optional[str]) -> Optional[str]:
     parse_frequencies(value)  # refused here, before the dump is read
     return value
@@ -90,6 +102,9 @@ def identify(
                                              "EFDD where none) or efdd (the paper's procedure alone)."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis",
                                       help="Skip the transit diagnosis (model's crossing against the measurement)."),
+    window: Optional[str] = typer.Option(None, "--window", callback=_window, show_default="the whole record only",
+                                         help="Also identify the battery window by window (e.g. 10min, 600s, 1h): "
+                                              "modes_by_window.parquet and a plot against time and temperature."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
     as_json: bool = typer.Option(False, "--json", help="Print a machine-readable summary on stdout."),
 ) -> None:
@@ -117,6 +132,7 @@ def identify(
             report_formats=report.formats,
             method=method.value,
             diagnose=not no_diagnosis,
+            window_s=_seconds(window),
         )
     except ValueError as exc:
         fail("identify", str(exc), EXIT_BAD_INPUT)
@@ -140,6 +156,14 @@ def identify(
                 + (f" (extended model: coupling {d.coupling:.3g}, {100 * d.gain:.0f} % of it explained)"
                    if d.extended is not None else ""))
         typer.echo(f"results in {files['modes'].parent}")
+
+
+def _seconds(window: Optional[str]) -> Optional[float]:
+    if window is None:
+        return None
+    from pipelines.windows import parse_duration
+
+    return parse_duration(window)
 
 
 def echo_modes(outcome) -> None:
