@@ -7,7 +7,7 @@ Stages (each in a fresh subprocess, so peak RSS is per stage):
            page cache* (the dump was just written / read)
   cold     with --cold (root): ``sync; echo 3 > /proc/sys/vm/drop_caches`` before a raw read and
            before a read_dump, i.e. both from the disk (drops the page cache of the whole machine)
-  crc      CRC-32 per 512-byte sector on one 64 MiB file: zlib loop, numpy table, whole-run zlib
+  crc      CRC-32 per 512-byte sector on one 64 MiB file: zlib loop, whole-run CRC with bisection
   read     sensors.read_dump (headers, CRC of every sector, block tables, faults; samples are
            decoded later, on request): MB/s of card bytes, tracemalloc peak and ru_maxrss
   channels Dump.channels("acc", "normal") for all sensors (orientation + alignment + resampling)
@@ -118,8 +118,7 @@ def stage_crc(dump: Path) -> dict:
     raw = np.fromfile(f, dtype=np.uint8)
     sec = raw[512 : 512 + (raw.size // 512 - 1) * 512].reshape(-1, 512)
     out = {"sectors": int(len(sec))}
-    for name, fn, sub in (("zlib_loop", crc.sector_crc_ok_loop, None), ("numpy_table", crc.sector_crc_ok_table, 20000),
-                          ("run_bisect_default", crc.sector_crc_ok, None)):
+    for name, fn, sub in (("zlib_loop", crc.sector_crc_ok_loop, None), ("run_bisect_default", crc.sector_crc_ok, None)):
         s = sec if sub is None else sec[:sub]
         t = time.perf_counter()
         ok = fn(s)
@@ -223,7 +222,7 @@ def main() -> None:
     total = sum(f.stat().st_size for f in _files(dump))
     print(f"dump {dump}: {len(_files(dump))} files, {total / 1e6:.1f} MB, {os.cpu_count()} CPUs")
     crc = _sub("crc", args)
-    for k in ("zlib_loop", "numpy_table", "run_bisect_default"):
+    for k in ("zlib_loop", "run_bisect_default"):
         print(f"CRC {k:16s}: {crc[k]['us_per_sector']:.3f} us/sector, {crc[k]['MB_s']:.0f} MB/s "
               f"({crc[k]['sectors_timed']} sectors)")
     # interleave raw and decode runs so that both see the same (shared, noisy) machine

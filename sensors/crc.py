@@ -1,14 +1,12 @@
 """CRC-32 (IEEE 802.3, as ``zlib.crc32``) of many 512-byte sectors at once.
 
-Three interchangeable implementations return the same boolean "CRC is good"
+Two interchangeable implementations return the same boolean "CRC is good"
 mask for an ``(n_sectors, 512)`` uint8 array whose last four bytes hold the
 little-endian CRC-32 of bytes 0..507:
 
 - :func:`sector_crc_ok_loop`: ``zlib.crc32`` per sector in a Python loop
-  (~0.4 us/sector on the development machine);
-- :func:`sector_crc_ok_table`: a table-driven CRC processed column-wise in
-  numpy (508 table-lookup steps over all sectors at once);
-- :func:`sector_crc_ok` (the default): one CRC-32 call (ISA-L's when installed, else zlib's) over a whole run
+  (~0.4 us/sector on the development machine), the reference;
+- :func:`sector_crc_ok` (the one the reader uses): one CRC-32 call (ISA-L's when installed, else zlib's) over a whole run
   of sectors, compared with the value that a run of that many *valid* sectors
   must have, bisecting only the runs that fail.  CRC-32 is affine over GF(2):
   the CRC of a concatenation depends only on the CRCs of the parts and their
@@ -39,15 +37,6 @@ _CRC_AT = 508
 _LEAF = 16
 _FANOUT = 16
 _TOP = 4096
-
-#: reflected CRC-32 table (polynomial 0xEDB88320), as zlib uses
-_TABLE = np.zeros(256, dtype=np.uint32)
-for _i in range(256):
-    _c = _i
-    for _ in range(8):
-        _c = (_c >> 1) ^ 0xEDB88320 if _c & 1 else _c >> 1
-    _TABLE[_i] = _c
-del _i, _c
 
 
 def _check_shape(sectors: np.ndarray) -> np.ndarray:
@@ -83,35 +72,6 @@ def sector_crc_ok_loop(sectors: np.ndarray) -> np.ndarray:
         count=len(buf),
     )
     return computed == _stored_crc(buf)
-
-
-def sector_crc_table(sectors: np.ndarray) -> np.ndarray:
-    """CRC-32 of bytes 0..507 of every sector, table-driven and column-wise in numpy.
-
-    Parameters
-    ----------
-    sectors : (n, 512) uint8 array
-
-    Returns
-    -------
-    (n,) uint32 array of CRC-32 values (equal to ``zlib.crc32(sector[:508])``).
-    """
-    sectors = _check_shape(sectors)
-    cols = np.ascontiguousarray(sectors[:, :_CRC_AT].T)  # (508, n): each step reads one contiguous row
-    crc = np.full(sectors.shape[0], 0xFFFFFFFF, dtype=np.uint32)
-    idx = np.empty(sectors.shape[0], dtype=np.uint32)
-    for row in cols:
-        np.bitwise_xor(crc, row, out=idx)
-        idx &= 0xFF
-        crc >>= 8
-        crc ^= _TABLE[idx]
-    return crc ^ np.uint32(0xFFFFFFFF)
-
-
-def sector_crc_ok_table(sectors: np.ndarray) -> np.ndarray:
-    """Per-sector check with :func:`sector_crc_table`; see :func:`sector_crc_ok_loop`."""
-    sectors = _check_shape(sectors)
-    return sector_crc_table(sectors) == _stored_crc(sectors)
 
 
 _VALID_SECTOR = bytes(_CRC_AT) + zlib.crc32(bytes(_CRC_AT)).to_bytes(4, "little")

@@ -18,17 +18,29 @@ def _sectors(n, n_bad, seed=0):
     return s, truth
 
 
-@pytest.mark.parametrize("fn", [crc.sector_crc_ok_loop, crc.sector_crc_ok_table, crc.sector_crc_ok])
+@pytest.mark.parametrize("fn", [crc.sector_crc_ok_loop, crc.sector_crc_ok])
 @pytest.mark.parametrize("n,n_bad", [(0, 0), (1, 0), (1, 1), (17, 3), (5000, 0), (5000, 1), (9000, 200)])
 def test_crc_implementations_agree_with_zlib(fn, n, n_bad):
     s, truth = _sectors(n, n_bad)
     assert np.array_equal(fn(s), truth)
 
 
-def test_table_crc_values_equal_zlib():
-    s, _ = _sectors(50, 0, seed=3)
-    want = np.array([zlib.crc32(r[:508].tobytes()) for r in s], dtype=np.uint32)
-    assert np.array_equal(crc.sector_crc_table(s), want)
+def _crc32_bitwise(data: bytes) -> int:
+    """CRC-32 (reflected, polynomial 0xEDB88320) bit by bit: an implementation independent of zlib."""
+    c = 0xFFFFFFFF
+    for byte in data:
+        c ^= byte
+        for _ in range(8):
+            c = (c >> 1) ^ 0xEDB88320 if c & 1 else c >> 1
+    return c ^ 0xFFFFFFFF
+
+
+def test_zlib_crc_is_the_format_crc():
+    # the format's CRC-32 (docs/sd-card-format.md) is the IEEE one that zlib computes
+    s, _ = _sectors(3, 0, seed=3)
+    for r in s:
+        assert _crc32_bitwise(r[:508].tobytes()) == zlib.crc32(r[:508].tobytes()) == int(r[508:].view("<u4")[0])
+    assert crc.crc32_bytes(b"123456789") == _crc32_bitwise(b"123456789") == 0xCBF43926
 
 
 def test_run_check_catches_identical_damage_in_many_sectors():
