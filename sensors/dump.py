@@ -553,7 +553,7 @@ def read_dump(
     if not path.is_dir():
         raise CardFormatError(f"{path}: not a dump folder (does not exist or is not a directory)")
     manifest = load_manifest(path / "campaign.toml")
-    text = (path / "campaign.toml").read_text(encoding="utf-8")
+    text = (path / "campaign.toml").read_text(encoding="utf-8-sig")
     folders = {int(m.group(1)): p for p in path.iterdir() if p.is_dir() and (m := CARD_DIR_RE.match(p.name))}
     if not folders:
         raise CardFormatError(f"{path}: no card folder (S01..S14) in the dump")

@@ -218,7 +218,11 @@ class _Checker:
 
 
 def parse_manifest(text: str, path: str = "campaign.toml") -> Campaign:
-    """Parse and validate manifest text; see :func:`load_manifest`."""
+    """Parse and validate manifest text; see :func:`load_manifest`.
+
+    A leading UTF-8 byte-order mark (as Windows editors write) is dropped: tomllib refuses it.
+    """
+    text = text.removeprefix("\ufeff")
     c = _Checker(str(path), text)
     try:
         data = tomllib.loads(text)

@@ -123,3 +123,23 @@ def test_sensor_not_on_cards(tmp_path):
     e = ei.value
     assert e.key == "sensor[2].id" and "S03" in str(e)
     assert e.line == _line_of((tmp_path / "campaign.toml").read_text(), "id = 3")
+
+
+def test_utf8_bom_accepted(tmp_path, text):
+    # Windows editors save UTF-8 with a byte-order mark; tomllib alone calls it a syntax error
+    p = tmp_path / "campaign.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    assert load_manifest(p) == parse_manifest(text, str(p))
+    # and a key error after it still names its line (the mark is not a line)
+    p.write_bytes(b"\xef\xbb\xbf" + text.replace('kind = "operational"', 'kind = "bogus"').encode("utf-8"))
+    with pytest.raises(ManifestError) as ei:
+        load_manifest(p)
+    assert ei.value.key == "acquisition.kind" and ei.value.line == _line_of(text, 'kind = "operational"')
+
+
+def test_utf8_bom_dump_reads(tmp_path):
+    pls = small_placements((1, 2))
+    write_dump(tmp_path, [CardSpec(p.id, counts=random_counts(100, p.id)) for p in pls], pls)
+    m = tmp_path / "campaign.toml"
+    m.write_bytes(b"\xef\xbb\xbf" + m.read_bytes())
+    assert read_dump(tmp_path).sensor_ids == [1, 2]
