@@ -100,11 +100,13 @@ class Orientation:
     nominal_rotation : (3, 3) from the manifest's nominal axes.
     gravity_cosines : (3,) direction cosines of the measured upward vertical in the sensor frame (x, y, z).
     gravity_m_s2 : magnitude of the mean acceleration used (~9.81 if truly at rest).
-    tilt_deg : angle between the nominal-normal sensor axis and the measured vertical.
-    misalignment_deg : angle between the measured vertical and the nominally expected one.
+    tilt_deg : angle between the nominal-normal sensor axis and the measured vertical
+        (NaN when nothing was measured: method ``"nominal"``, see ``note``).
+    misalignment_deg : angle between the measured vertical and the nominally expected one (NaN likewise).
     inclination_deg : the body inclination used (phi_R for the battery).
     method : ``"mean"`` (whole record), ``"rest"`` (lowest-variance window), ``"window"`` (given) or ``"nominal"`` (no data).
     window : (start, stop) column indices of the samples used (stop exclusive).
+    note : why the orientation is only nominal ("" when measured).
     """
 
     rotation: np.ndarray
@@ -116,6 +118,7 @@ class Orientation:
     inclination_deg: float
     method: str
     window: tuple[int, int]
+    note: str = ""
 
     def __post_init__(self) -> None:
         R = np.asarray(self.rotation)
@@ -138,6 +141,7 @@ class Orientation:
             "inclination_deg": self.inclination_deg,
             "method": self.method,
             "window": list(self.window),
+            "note": self.note,
         }
 
 
@@ -203,9 +207,11 @@ def estimate_orientation(
     n = acc.shape[1]
     finite = np.isfinite(acc).all(axis=0)
     if not finite.any():
+        # no gravity measured: the nominal rotation is the best guess, but a tilt computed from
+        # it would only restate the manifest and read as a measurement
         v = R0.T @ up
-        return Orientation(R0, R0, v, float("nan"), float(np.degrees(np.arccos(np.clip(R0[0] @ v, -1, 1)))), 0.0,
-                           float(inclination_deg), "nominal", (0, 0))
+        return Orientation(R0, R0, v, float("nan"), float("nan"), float("nan"), float(inclination_deg), "nominal",
+                           (0, 0), note=f"no valid sample in {n} columns: nominal rotation, tilt not measured")
     if isinstance(rest, tuple):
         a, b = max(0, int(rest[0])), min(n, int(rest[1]))
         if b <= a:

@@ -96,3 +96,27 @@ def test_body_to_sensor_round_trip_through_orientation():
     assert o.misalignment_deg < 0.05
     back = o.to_body(acc) - (G * body_up(-7.0))[:, None]
     assert np.allclose(back, a_body, atol=0.01)
+
+
+def test_logger_without_samples_has_no_tilt(tmp_path):
+    """A card whose only file has a header and no block: nominal rotation, no tilt, and the reason."""
+    import warnings
+
+    from sensors import read_dump
+    from sensors.synthetic import random_counts, small_placements
+    from sensors.writer import CardSpec, write_dump
+
+    pls = small_placements((1, 2))
+    write_dump(tmp_path, [CardSpec(p.id, counts=random_counts(3000, p.id)) for p in pls], pls)
+    f = tmp_path / "S02" / "LOG00000.BIN"
+    f.write_bytes(f.read_bytes()[:512])  # header only
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d = read_dump(tmp_path)
+    assert d.recordings[2].n_valid == 0
+    o = d.orientation(2)
+    assert o.method == "nominal" and np.isnan(o.tilt_deg) and np.isnan(o.misalignment_deg)
+    assert "no valid sample" in o.note and o.to_dict()["note"] == o.note
+    assert np.allclose(o.rotation, nominal_rotation(pls[1].axis_normal, pls[1].axis_along))
+    o1 = d.orientation(1)
+    assert o1.method != "nominal" and np.isfinite(o1.tilt_deg) and o1.note == ""
