@@ -91,6 +91,8 @@ class Alignment:
     estimates : sensor id -> DriftEstimate (estimated methods only), refused ones included
         (their ``refused`` says why).
     failed : sensor ids whose estimate failed or was refused; left uncorrected (ppm 0).
+    sample_rate_hz : nominal sample rate (Hz) of the sample indices, for :meth:`to_frame`'s offsets
+        (None: unknown).
     """
 
     reference: int
@@ -99,6 +101,7 @@ class Alignment:
     predicted_walk_samples: float
     estimates: Mapping[int, DriftEstimate] = field(default_factory=dict)
     failed: tuple[int, ...] = ()
+    sample_rate_hz: Optional[float] = None
 
     def __post_init__(self) -> None:
         if self.method not in ("xspectral", "xcorr", "skipped", "none", "given"):
@@ -113,6 +116,58 @@ class Alignment:
             "failed": list(self.failed),
             "estimates": {str(k): e.to_dict() for k, e in self.estimates.items()},
         }
+
+    def to_frame(self, sample_rate_hz: Optional[float] = None):
+        """The clocks as a table, one row per logger (sensor id order): what ``clock.csv`` holds.
+
+        Parameters
+        ----------
+        sample_rate_hz : rate of the sample indices (Hz), for ``offset_ms``; default ``self.sample_rate_hz``.
+
+        Returns
+        -------
+        pandas.DataFrame with columns
+
+        - ``sensor`` (str, ``"S01"``);
+        - ``offset_ms`` (float, ms): intercept of the fitted delay at reference sample 0, other
+          logger minus reference.  It holds the clock offset *and* the structure's own phase
+          between the two points, so it is reported, never applied; NaN when not estimated;
+        - ``rate_ppm`` (float, ppm): the logger counts this many more samples per million than
+          the reference (the rate applied by :meth:`Dump.channels`); NaN for a logger that
+          could not be aligned (it is left uncorrected, at 0 ppm);
+        - ``rate_ppm_std`` (float, ppm): standard error of ``rate_ppm`` (0 for the reference,
+          NaN when not estimated);
+        - ``reference`` (str): the reference logger, the same on every row;
+        - ``note`` (str): "reference", why a logger could not be aligned, a rate routed through
+          another logger, rates given or not estimated; "" for a plain estimate.
+        """
+        import pandas as pd
+
+        fs = sample_rate_hz if sample_rate_hz is not None else self.sample_rate_hz
+        ms = 1e3 / float(fs) if fs else float("nan")
+        ref = f"S{self.reference:02d}"
+        nan = float("nan")
+        rows = []
+        for s in sorted(set(self.ppm) | set(self.estimates) | {self.reference}):
+            e = self.estimates.get(s)
+            off = e.offset_samples * ms if e is not None and e.accepted else nan
+            if s == self.reference:
+                row = (0.0, 0.0, 0.0, "reference")
+            elif self.method == "skipped":
+                row = (nan, 0.0, nan, f"not estimated: the predicted walk ({self.predicted_walk_samples:.3g} samples) "
+                                      "is below the threshold; no correction")
+            elif self.method == "none":
+                row = (nan, 0.0, nan, "alignment not requested; no correction")
+            elif self.method == "given":
+                row = (nan, float(self.ppm.get(s, 0.0)), nan, "rate given by the caller")
+            elif s in self.failed or e is None or not e.accepted:
+                why = e.refused if e is not None and e.refused else "no credible estimate"
+                row = (nan, nan, nan, f"not aligned: {why}; left uncorrected (0 ppm)")
+            else:
+                via = "" if e.via is None else f"via S{e.via:02d} (rates composed, errors added in quadrature)"
+                row = (off, float(self.ppm.get(s, e.ppm)), float(e.ppm_std), via)
+            rows.append((f"S{s:02d}",) + row[:3] + (ref, row[3]))
+        return pd.DataFrame(rows, columns=["sensor", "offset_ms", "rate_ppm", "rate_ppm_std", "reference", "note"])
 
 
 def _prep(x: np.ndarray) -> np.ndarray:
@@ -583,8 +638,16 @@ def estimate_drift_spectral(
         return refuse("delay fit failed (too few blocks after outlier rejection)", offset_samples=float("nan"),
                       **common)
     ppm, ppm_std = slope * 1e6, se * 1e6
+    # The blocks' delays are relative to one another (each against the sum of the others), so
+    # the line's level is arbitrary: the tracking pass pinned it to 0 at the first block.  Its
+    # level comes from the sum of every block rotated onto the fitted line, whose phase is the
+    # structural phase minus 2 pi f c for a constant delay c left over.  Real mode shapes give a
+    # structural phase of 0 or pi, which the doubled phase does not see.
+    line_res = (icpt + slope * cen) - tp
+    S = (G_all * np.exp(2j * np.pi * line_res[:, None, None] * f[None, None, :])).sum(axis=0)
+    c0 = _constant_delay(S, use, f)
     # intercept at reference sample 0
-    offset = icpt - slope * lo
+    offset = icpt + c0 - slope * lo
     est = dict(ppm=float(ppm), ppm_std=float(ppm_std), offset_samples=float(offset), method="xspectral", **common)
     if keep.sum() < max(min_blocks, 0.5 * len(blocks)):
         return DriftEstimate(**est, refused=f"only {int(keep.sum())} of {len(blocks)} blocks agree with the delay line")
@@ -596,6 +659,35 @@ def estimate_drift_spectral(
         return DriftEstimate(**est, refused=f"poor fit: block delays scatter {chi2:.1f} x more than predicted "
                                             f"(rms {rms:.3f} samples)")
     return DriftEstimate(**est)
+
+
+def _constant_delay(S: np.ndarray, use: np.ndarray, f: np.ndarray, max_delay: float = 50.0) -> float:
+    """Delay ``c`` (samples) that best explains ``angle(S) = phi - 2 pi f c`` with ``phi`` in {0, pi}.
+
+    ``S`` (rows, F) is an aligned cross-spectrum, ``use`` (rows, F) the coherent bins, ``f`` (F,) in
+    cycles/sample.  The doubled phase removes the sign of the mode shapes; ``c`` maximises the
+    coherent sum of ``exp(i (2 angle(S) + 4 pi f c)) |S|`` over ``|c| <= max_delay`` (a grid of
+    0.02 samples, then a parabola through the best three).  0 when no bin is usable.
+    """
+    if not np.any(use):
+        return 0.0
+    use = np.broadcast_to(use, S.shape)
+    z = S[use]
+    z = z * z / np.maximum(np.abs(z), 1e-300)  # phase doubled, weighted by |S|
+    ff = np.broadcast_to(f, S.shape)[use]
+    grid = np.arange(-max_delay, max_delay + 1e-9, 0.02)
+    score = np.empty(grid.size)
+    for i in range(0, grid.size, 512):
+        g = grid[i : i + 512]
+        score[i : i + g.size] = np.abs(np.exp(4j * np.pi * g[:, None] * ff[None, :]) @ z)
+    k = int(np.argmax(score))
+    c = float(grid[k])
+    if 0 < k < grid.size - 1:
+        y0, y1, y2 = score[k - 1], score[k], score[k + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            c += 0.02 * float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+    return c
 
 
 def _weights(coh: np.ndarray, nseg: float, min_coherence: float) -> np.ndarray:

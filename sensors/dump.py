@@ -208,11 +208,13 @@ class Dump:
         if ppm is not None:
             given = {s: float(ppm.get(s, 0.0)) for s in self.sensor_ids}
             given[ref] = 0.0
-            self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length)
+            self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length,
+                                        sample_rate_hz=self.sample_rate_hz)
             return self._alignment
         walk = PREDICT_PPM * 1e-6 * length
         if walk < walk_threshold_samples and not force:
-            self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk)
+            self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk,
+                                        sample_rate_hz=self.sample_rate_hz)
             return self._alignment
         rr = self.recordings[ref]
         rates: dict[int, float] = {ref: 0.0}
@@ -284,7 +286,7 @@ class Dump:
             why = "; ".join(f"{card_dir_name(s)}: {est[s].refused if s in est else 'no credible estimate'}" for s in failed)
             warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
                                       f"against {card_dir_name(ref)}: left uncorrected (ppm 0) ({why})"), stacklevel=2)
-        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed))
+        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed), self.sample_rate_hz)
         return self._alignment
 
     def _default_block_s(self) -> float:

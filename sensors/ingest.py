@@ -111,7 +111,8 @@ def ingest_dump(
     else:
         from sensors.alignment import Alignment
 
-        al = Alignment(reference or d.sensor_ids[0], "none", {s: 0.0 for s in d.sensor_ids}, 0.0)
+        al = Alignment(reference or d.sensor_ids[0], "none", {s: 0.0 for s in d.sensor_ids}, 0.0,
+                       sample_rate_hz=d.sample_rate_hz)
         d._alignment = al
     files: dict[int, Path] = {}
     sensors = []

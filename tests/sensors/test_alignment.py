@@ -238,3 +238,40 @@ def test_spectral_estimator_structural_phase_and_refusal():
     assert est.accepted and est.ppm == pytest.approx(ppm, abs=max(0.2, 3 * est.ppm_std)) and est.ppm_std < 0.1
     bad = estimate_drift_spectral(ref, rng.standard_normal(n))
     assert not bad.accepted and "coherence" in bad.refused
+
+
+def test_alignment_to_frame_against_the_known_clocks(tmp_path):
+    """clock.csv's table: rates relative to the reference within their uncertainty, the reference and
+    the cabin logger (no common motion with the battery) noted."""
+    pls = small_placements((1, 2, 3, 4))
+    ppms = {1: 8.0, 2: 22.0, 3: -15.0, 4: 10.0}
+    cards = []
+    for p in pls:
+        R = tilted_rotation(p.axis_normal, p.axis_along, 1.0)
+        # the cabin rides another body: its vibration is not the battery's
+        acc, gyro, temp = logger_signals(300_000, rotation=R, ppm=ppms[p.id], seed=p.id,
+                                         common_seed=999 if p.body == "cabin" else 123)
+        cards.append(CardSpec(p.id, acc, gyro, temp))
+    write_dump(tmp_path, cards, pls)
+    d = read_dump(tmp_path)
+    with pytest.warns(Warning, match="clock alignment failed for S04"):
+        al = d.align()
+    df = al.to_frame()
+    assert list(df.columns) == ["sensor", "offset_ms", "rate_ppm", "rate_ppm_std", "reference", "note"]
+    assert df["sensor"].tolist() == ["S01", "S02", "S03", "S04"] and set(df["reference"]) == {"S01"}
+    row = df.set_index("sensor")
+    assert row.loc["S01", "note"] == "reference" and row.loc["S01", "rate_ppm"] == 0.0
+    for s in ("S03", "S02"):
+        want = ((1 + ppms[int(s[1:])] * 1e-6) / (1 + ppms[1] * 1e-6) - 1) * 1e6
+        r = row.loc[s]
+        assert 0 < r["rate_ppm_std"] < 0.5 and abs(r["rate_ppm"] - want) <= max(0.3, 4 * r["rate_ppm_std"]), (s, r)
+        # every logger starts on the beacon and sees the same vibration in phase: no offset
+        assert abs(r["offset_ms"]) < 0.01, (s, r)
+    c = row.loc["S04"]
+    assert np.isnan(c["rate_ppm"]) and np.isnan(c["rate_ppm_std"]) and c["note"].startswith("not aligned:")
+    assert "0 ppm" in c["note"] and c["note"] == f"not aligned: {al.estimates[4].refused}; left uncorrected (0 ppm)"
+    # the other methods say what they did
+    skipped = d.align(walk_threshold_samples=1e9)
+    assert (skipped.to_frame()["note"].iloc[1:].str.startswith("not estimated")).all()
+    given = d.align(ppm={2: 3.0}).to_frame().set_index("sensor")
+    assert given.loc["S02", "rate_ppm"] == 3.0 and given.loc["S02", "note"] == "rate given by the caller"
