@@ -174,12 +174,24 @@ class _Decimator:
         return y[:, keep], badout[keep]
 
 
+def _array_like(data):
+    """``data`` itself if it is read by slices without conversion: a numpy array (memmap
+    included) or a 2-D array-like with ``ndim``, ``shape``, ``dtype`` and ``__getitem__``
+    (e.g. ``sensors.lazy.LazyArray``, which decodes only the columns sliced); else ``np.asarray(data)``."""
+    if isinstance(data, np.ndarray):
+        return data
+    if getattr(data, "ndim", None) == 2 and hasattr(data, "shape") and hasattr(data, "dtype") \
+            and hasattr(data, "__getitem__") and not isinstance(data, Iterator):
+        return data
+    return np.asarray(data)
+
+
 def _as_chunks(
     data, valid, chunk: int
 ) -> tuple[Iterator[tuple[np.ndarray, np.ndarray | None]], int | None]:
     """Normalise the input to an iterator of (chunk (n_ch, m), valid (m,) or None)."""
     if isinstance(data, np.ndarray) or hasattr(data, "__array__") and not isinstance(data, Iterator):
-        arr = np.asarray(data) if not isinstance(data, np.ndarray) else data
+        arr = _array_like(data)
         if arr.ndim == 1:
             arr = arr[None, :]
         if arr.ndim != 2:
@@ -189,7 +201,9 @@ def _as_chunks(
         n = arr.shape[1]
         v = None
         if valid is not None:
-            v = np.asarray(valid, dtype=bool)
+            v = _array_like(valid)
+            if v.dtype != bool:
+                v = np.asarray(v, dtype=bool)
             if v.ndim == 1:
                 v = v[None, :]
             if v.shape[-1] != n or v.shape[0] not in (1, arr.shape[0]):
@@ -197,7 +211,9 @@ def _as_chunks(
 
         def gen():
             for i in range(0, n, chunk):
-                yield arr[:, i : i + chunk], (None if v is None else v[:, i : i + chunk])
+                # data before valid: a lazy source decodes the pair once
+                x = np.asarray(arr[:, i : i + chunk])
+                yield x, (None if v is None else np.asarray(v[:, i : i + chunk]))
 
         return gen(), n
     if valid is not None:

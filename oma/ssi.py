@@ -42,7 +42,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .spectral import _as_chunks, _bad_samples, _Decimator
+from .spectral import _array_like, _as_chunks, _bad_samples, _Decimator
 
 __all__ = [
     "CorrelationMatrices",
@@ -182,7 +182,7 @@ def correlation_matrices(
     ValueError
         Bad shapes or parameters, or fewer valid pairs than ``10 * max_lag`` at some lag.
     """
-    arr = np.asarray(data) if not isinstance(data, np.ndarray) else data
+    arr = _array_like(data)
     if arr.ndim != 2 or arr.shape[0] < 1:
         raise ValueError(f"data must be (n_channels, n_samples), got shape {arr.shape}")
     n_ch, n = arr.shape

@@ -15,6 +15,8 @@ import warnings
 
 import numpy as np
 
+from .spectral import _array_like
+
 __all__ = ["detect_transits", "window_levels"]
 
 
@@ -24,7 +26,7 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     Computed block by block (memory-mapped arrays are fine); windows holding
     a NaN or inf give NaN.
     """
-    x = np.asarray(data) if not isinstance(data, np.ndarray) else data
+    x = _array_like(data)
     if x.ndim == 1:
         x = x[None, :]
     w = max(1, int(round(window_s * sample_rate_hz)))

@@ -711,10 +711,13 @@ def clock_map(first: int, delta: float, target_first: int, n_target: int, m: int
     so the work is a few contiguous slices instead of gathers.
     """
     n = np.arange(target_first, target_first + n_target, dtype=np.float64)
-    q = n * delta - first  # position = n + q
+    # position = n + n delta - first; the fraction is taken of n delta alone (first is an integer),
+    # so that it does not depend on which column range of the logger is at hand: a record
+    # resampled block by block is bitwise the record resampled whole
+    q = n * delta
     k = np.floor(q)
     frac = q - k
-    k = k.astype(np.int64)
+    k = k.astype(np.int64) - int(first)
     change = np.flatnonzero(k[1:] != k[:-1]) + 1 if n_target > 1 else np.empty(0, np.int64)
     bounds = np.concatenate(([0], change, [n_target]))
     segs = []

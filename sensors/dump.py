@@ -18,8 +18,12 @@ from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, Manif
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
+from sensors.lazy import BlockSource, LazyArray
 from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
+#: ``channels(lazy=None)`` returns lazy arrays above this size of ``data`` (bytes): 64 MB is
+#: 14 minutes of 10 channels in float64
+LAZY_ABOVE_BYTES = 64 * 1024 * 1024
 #: orientation uses at least this many samples of a record (every k-th sample of long records)
 ORIENTATION_SAMPLES = 500_000
 #: worst-case relative rate between two loggers (each +-30 ppm), for the predicted walk
@@ -50,9 +54,14 @@ class ChannelInfo:
 class MultiChannel:
     """Channels x samples on one time base (the reference logger's sample index).
 
+    ``data``, ``valid`` and ``saturated`` are numpy arrays, or (long records, see
+    :meth:`Dump.channels`) :class:`sensors.lazy.LazyArray` views that compute the columns asked
+    from the cards: slice them (``data[:, a:b]``, ``data[i]``) or iterate :meth:`blocks`;
+    ``np.asarray`` materialises them.
+
     Attributes
     ----------
-    data : (n_channels, n_samples) float64, SI units, body frame; NaN where missing.
+    data : (n_channels, n_samples) float64 (or float32), SI units, body frame; NaN where missing.
     valid : (n_channels, n_samples) bool.
     saturated : (n_channels, n_samples) bool (the sensor's accelerometer or gyroscope flagged at full scale).
     sample_rate_hz : nominal rate.
@@ -62,9 +71,9 @@ class MultiChannel:
     alignment : the Alignment used (or None when align=False).
     """
 
-    data: np.ndarray
-    valid: np.ndarray
-    saturated: np.ndarray
+    data: Union[np.ndarray, LazyArray]
+    valid: Union[np.ndarray, LazyArray]
+    saturated: Union[np.ndarray, LazyArray]
     sample_rate_hz: float
     first_sample: int
     start_time_us: int
@@ -95,6 +104,29 @@ class MultiChannel:
     @property
     def names(self) -> list[str]:
         return [c.label for c in self.channels]
+
+    @property
+    def lazy(self) -> bool:
+        """True when the arrays are computed from the cards on request."""
+        return isinstance(self.data, LazyArray)
+
+    def load(self) -> "MultiChannel":
+        """The same channels with numpy arrays (materialised: ``n_channels x n_samples x 10`` bytes)."""
+        if not self.lazy:
+            return self
+        return dataclasses.replace(self, data=np.asarray(self.data), valid=np.asarray(self.valid),
+                                   saturated=np.asarray(self.saturated))
+
+    def blocks(self, chunk_samples: int = CHUNK_SAMPLES):
+        """Iterate over the columns ``chunk_samples`` at a time.
+
+        Yields
+        ------
+        (start column, data (n_channels, m), valid (n_channels, m), saturated (n_channels, m))
+        """
+        for a in range(0, self.n_samples, int(chunk_samples)):
+            b = min(self.n_samples, a + int(chunk_samples))
+            yield a, np.asarray(self.data[:, a:b]), np.asarray(self.valid[:, a:b]), np.asarray(self.saturated[:, a:b])
 
 
 class Dump:
@@ -418,6 +450,9 @@ class Dump:
         bodies: Optional[Iterable[str]] = None,
         align: bool = True,
         span: str = "union",
+        *,
+        lazy: Optional[bool] = None,
+        dtype: Union[str, np.dtype] = "float64",
     ) -> MultiChannel:
         """Assemble channels x samples for the analysis.
 
@@ -429,6 +464,13 @@ class Dump:
         sensors : sensor ids (default all with data); bodies : restrict to body kinds.
         align : resample onto the reference logger's clock (see :meth:`align`).
         span : ``"union"`` (NaN where a logger has no data) or ``"intersection"`` of the loggers' spans.
+        lazy : True: ``data``, ``valid`` and ``saturated`` are :class:`sensors.lazy.LazyArray` views
+            that decode, orient and align only the columns asked (``data[:, a:b]``), so that
+            memory does not grow with the record; False: numpy arrays, computed now
+            (``n_channels x n_samples x 10`` bytes); None (default): lazy when ``data`` would
+            exceed :data:`LAZY_ABOVE_BYTES`.
+        dtype : ``"float64"`` (default) or ``"float32"`` for ``data`` (the counts are int16:
+            float32 holds them times their scale to 6e-8 relative, far below one count).
 
         Returns
         -------
@@ -457,22 +499,46 @@ class Dump:
         alignment = self.alignment if align else None
         lo, hi = self._span(ids, align, span)
         n = hi - lo
-        data = np.full((len(ids) * len(comps), n), np.nan)
-        valid = np.zeros(data.shape, dtype=bool)
-        sat = np.zeros(data.shape, dtype=bool)
-        infos = []
-        row = 0
+        dt = np.dtype(dtype)
+        if dt not in (np.float64, np.float32):
+            raise ValueError(f"dtype must be float64 or float32, got {dtype!r}")
+        infos, row_sensor, row_comp, groups = [], [], [], []
         for s in ids:
-            sig = self.body_signals(s, align=align, first_sample=lo, n_samples=n, quantities=(quantity,),
-                                    components=[c for c in comps if c is not None])
             pl = self.recordings[s].placement
+            groups.append(list(range(len(row_sensor), len(row_sensor) + len(comps))))
             for j, c in enumerate(comps):
-                x = sig[quantity] if c is None else sig[quantity][j]
-                data[row] = x
-                valid[row] = sig["valid"]
-                sat[row] = sig["acc_saturated"] | sig["gyro_saturated"]
                 infos.append(ChannelInfo(s, card_dir_name(s), pl.body, pl.at, pl.fraction, quantity, c, UNITS[quantity]))
-                row += 1
+                row_sensor.append(s)
+                row_comp.append(j)
+        real_comps = [c for c in comps if c is not None]
+
+        def compute(a: int, b: int, rows: Sequence[int]):
+            # one logger at a time, all its requested components from one decode
+            m = b - a
+            data = np.empty((len(rows), m), dtype=dt)
+            valid = np.empty((len(rows), m), dtype=bool)
+            sat = np.empty((len(rows), m), dtype=bool)
+            by_sensor: dict[int, list[int]] = {}
+            for i, r in enumerate(rows):
+                by_sensor.setdefault(row_sensor[r], []).append(i)
+            for sid, pos in by_sensor.items():
+                sig = self.body_signals(sid, align=align, first_sample=lo + a, n_samples=m, quantities=(quantity,),
+                                        components=real_comps)
+                x = sig[quantity]
+                for i in pos:
+                    data[i] = x if x.ndim == 1 else x[row_comp[rows[i]]]
+                    valid[i] = sig["valid"]
+                    np.logical_or(sig["acc_saturated"], sig["gyro_saturated"], out=sat[i])
+            return data, valid, sat
+
+        source = BlockSource(len(row_sensor), n, compute, dt, groups)
+        if lazy is None:
+            lazy = len(row_sensor) * n * dt.itemsize > LAZY_ABOVE_BYTES
+        if lazy:
+            data, valid, sat = LazyArray(source, "data"), LazyArray(source, "valid"), LazyArray(source, "saturated")
+        else:
+            data, valid, sat = source.block(0, n, range(len(row_sensor)))
+            source.clear()
         start = self.start_beacon_us + int(round(lo / self.sample_rate_hz * 1e6))
         return MultiChannel(data, valid, sat, self.sample_rate_hz, lo, start, tuple(infos), alignment)
 
@@ -496,9 +562,17 @@ def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.nda
             out[0, a:b] += sc.temp_offset
         else:
             scale = sc.acc if col == 0 else sc.gyro
-            # float32 for the int16 -> float step halves the memory traffic; exact to 2**-24 relative
-            c = counts[a:b, col : col + 3].astype(np.float32)
-            out[:, a:b] = (rot * scale) @ c.T
+            # (3, m) float64 rows, exact for int16; the 3x3 product written out elementwise
+            # rather than through BLAS, whose kernels round a block's last columns differently:
+            # every column then gets the same value whatever block it falls in
+            c = counts[a:b, col : col + 3].T.astype(np.float64)
+            M = rot * scale
+            tmp = np.empty(b - a)
+            for i in range(M.shape[0]):
+                o = out[i, a:b]
+                np.multiply(c[0], M[i, 0], out=o)
+                o += np.multiply(c[1], M[i, 1], out=tmp)
+                o += np.multiply(c[2], M[i, 2], out=tmp)
     return out
 
 
