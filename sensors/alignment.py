@@ -325,6 +325,9 @@ def _robust_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
 
 
 def _as_rows(x: np.ndarray) -> np.ndarray:
+    """(c, n) rows; a 2-D array-like read by slices (``sensors.lazy.LazyArray``) is kept as it is."""
+    if getattr(x, "ndim", None) == 2 and hasattr(x, "__getitem__") and hasattr(x, "shape"):
+        return x
     x = np.asarray(x)
     return x[None, :] if x.ndim == 1 else x
 
@@ -339,7 +342,8 @@ class _SegmentSpectra:
     """
 
     def __init__(self, ref: np.ndarray, oth: np.ndarray, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
-                 gate: Optional[float] = None):
+                 gate: Optional[float] = None, level_spans: Optional[Sequence[tuple[int, int]]] = None,
+                 ref_cache: Optional[dict] = None):
         self.ref, self.oth = ref, oth
         # bursts (cabin transits) excite the structure with another spatial distribution than the
         # ambient, so the cross-spectral phase between modes differs: segments louder than
@@ -347,14 +351,42 @@ class _SegmentSpectra:
         self.gate = gate
         self.lim_r = self.lim_o = np.inf
         if gate is not None:
-            self.lim_r = gate * _median_level(ref, nperseg)
-            self.lim_o = gate * _median_level(oth, nperseg)
+            # over the reference samples ``level_spans`` when given (the blocks used), else the records
+            spans_r = spans_o = None
+            if level_spans is not None:
+                spans_r = [(a - first_ref, b - first_ref) for a, b in level_spans]
+                spans_o = [(a - first_oth, b - first_oth) for a, b in level_spans]
+            self.lim_r = gate * _median_level(ref, nperseg, spans_r)
+            self.lim_o = gate * _median_level(oth, nperseg, spans_o)
         self.fr, self.fo = int(first_ref), int(first_oth)
         self.nperseg = int(nperseg)
         self.bins = bins
         self.f = bins / float(nperseg)  # cycles per sample
         self.win = signal.windows.hann(nperseg, sym=False)
         self.ar = np.arange(nperseg)
+        # the reference's segment spectra do not depend on the other logger: shared between the
+        # estimates of one reference (``ref_cache``, keyed by the segment starts)
+        self.ref_cache = ref_cache if ref_cache is not None else {}
+        self._cache_key = (id(ref), int(first_ref), int(nperseg), bins.tobytes())
+
+    def _segments(self, x, i: np.ndarray):
+        """Segments starting at columns ``i``: (finite (J,), mean-removed (c, J, L))."""
+        L = self.nperseg
+        i0 = int(i.min())
+        seg = np.asarray(x[:, i0 : int(i.max()) + L])[:, (i - i0)[:, None] + self.ar]  # (c, J, L)
+        fin = np.isfinite(seg).all(axis=(0, 2))
+        return fin, seg - seg.mean(axis=-1, keepdims=True)
+
+    def _ref_spectra(self, ir: np.ndarray):
+        key = (self._cache_key, ir.tobytes())
+        got = self.ref_cache.get(key)
+        if got is None:
+            fin, xr = self._segments(self.ref, ir)
+            rms = np.sqrt(np.mean(xr**2, axis=(0, 2)))
+            Xr = np.fft.rfft(xr * self.win, axis=-1)[..., self.bins]
+            got = (fin, rms, Xr)
+            self.ref_cache[key] = got
+        return got
 
     def block(self, starts: np.ndarray, tau_pred: np.ndarray):
         """Sums over the valid segments starting at reference samples ``starts`` with predicted delays
@@ -371,23 +403,20 @@ class _SegmentSpectra:
         if not ok.any():
             return None
         ir, io, frac, st = ir[ok], io[ok], frac[ok], starts[ok]
-        xr = self.ref[:, ir[:, None] + self.ar]  # (c, J, L)
-        xo = self.oth[:, io[:, None] + self.ar]
-        fin = np.isfinite(xr).all(axis=(0, 2)) & np.isfinite(xo).all(axis=(0, 2))
+        # one contiguous slice of each record (a lazy record decodes just that), then the segments;
+        # the reference's spectra come from the cache when another logger asked for them
+        fin_r, rms_r, Xr = self._ref_spectra(ir)
+        fin_o, xo = self._segments(self.oth, io)
+        fin = fin_r & fin_o
         if not fin.any():
             return None
-        xr, xo, frac, st = xr[:, fin], xo[:, fin], frac[fin], st[fin]
-        xr = xr - xr.mean(axis=-1, keepdims=True)
-        xo = xo - xo.mean(axis=-1, keepdims=True)
+        Xr, xo, frac, st = Xr[:, fin], xo[:, fin], frac[fin], st[fin]
         if self.gate is not None:
-            q = (np.sqrt(np.mean(xr**2, axis=(0, 2))) <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
+            q = (rms_r[fin] <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
             if not q.any():
                 return None
-            xr, xo, frac, st = xr[:, q], xo[:, q], frac[q], st[q]
-        xr = xr * self.win
-        xo = xo * self.win
-        Xr = np.fft.rfft(xr, axis=-1)[..., self.bins]
-        Xo = np.fft.rfft(xo, axis=-1)[..., self.bins]
+            Xr, xo, frac, st = Xr[:, q], xo[:, q], frac[q], st[q]
+        Xo = np.fft.rfft(xo * self.win, axis=-1)[..., self.bins]
         Xo *= np.exp(2j * np.pi * frac[:, None] * self.f[None, :])[None]
         G = np.sum(np.conj(Xr) * Xo, axis=1)
         Prr = np.sum(np.abs(Xr) ** 2, axis=1)
@@ -395,15 +424,30 @@ class _SegmentSpectra:
         return G, Prr, Poo, int(fin.sum()), float(np.mean(st) + L / 2)
 
 
-def _median_level(x: np.ndarray, nperseg: int) -> float:
-    """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples."""
+def _median_level(x: np.ndarray, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:
+    """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples.
+
+    Read 256 chunks at a time (memory does not grow with the record); with ``spans`` (column
+    ranges) only the chunks of ``nperseg`` inside those ranges count.
+    """
     n = x.shape[-1] // nperseg
     if n == 0:
         return float("inf")
-    c = x[:, : n * nperseg].reshape(x.shape[0], n, nperseg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        lev = np.sqrt(np.nanmean(np.nanvar(c, axis=-1), axis=0))
+    ranges = [(0, n * nperseg)] if spans is None else \
+        [(max(0, a), min(n * nperseg, a + ((min(n * nperseg, b) - max(0, a)) // nperseg) * nperseg)) for a, b in spans]
+    levels = []
+    step = 256 * nperseg
+    for a, b in ranges:
+        for c0 in range(a, b, step):
+            c1 = min(b, c0 + step)
+            k = (c1 - c0) // nperseg
+            if k == 0:
+                continue
+            c = np.asarray(x[:, c0 : c0 + k * nperseg]).reshape(x.shape[0], k, nperseg)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                levels.append(np.sqrt(np.nanmean(np.nanvar(c, axis=-1), axis=0)))
+    lev = np.concatenate(levels) if levels else np.empty(0)
     lev = lev[np.isfinite(lev)]
     return float(np.median(lev)) if lev.size else float("inf")
 
@@ -471,6 +515,8 @@ def estimate_drift_spectral(
     initial_offset: float = 0.0,
     gate: Optional[float] = None,
     regather: int = 1,
+    max_blocks: Optional[int] = 128,
+    ref_cache: Optional[dict] = None,
 ) -> DriftEstimate:
     """Relative rate of ``other`` w.r.t. ``reference`` from the slope of the cross-spectral phase.
 
@@ -490,7 +536,8 @@ def estimate_drift_spectral(
     ----------
     reference, other : (n,) or (c, n) float, a broadband quantity on each logger's own sample index
         (e.g. the body-frame normal acceleration; with c rows, row i of each is compared), NaN where
-        missing; column 0 is sample ``first_*``.
+        missing; column 0 is sample ``first_*``.  May be 2-D array-likes read by slices (a
+        ``numpy.memmap``, a :class:`sensors.lazy.LazyArray`): only the blocks used are read.
     sample_rate_hz : nominal rate (for ``block_s`` and ``band_hz``).
     block_s, nperseg : block length (s) and Welch segment length (samples, 50 % overlap, Hann).
     band_hz : (low, high) frequencies considered, high default: Nyquist.
@@ -506,6 +553,11 @@ def estimate_drift_spectral(
         not used (bursts such as cabin transits change the spatial distribution of the excitation,
         hence the structural phase between modes); None (default) uses every segment.
     regather : passes over the data with the fitted delay line after the tracking pass.
+    max_blocks : on longer records only this many blocks are used, so that time and memory do not
+        grow with the record: the first ``max_blocks // 4`` in a row (the tracking learns the rate
+        there), the others spread evenly over the rest of the span.  None: every block.
+    ref_cache : a dict shared by the estimates against one reference record: its segment spectra
+        are computed once (memory: about 50 kB per block used).
 
     Returns
     -------
@@ -533,9 +585,15 @@ def estimate_drift_spectral(
     f_hi = 0.5 * fs if band_hz[1] is None else min(float(band_hz[1]), 0.5 * fs)
     k = np.arange(L // 2 + 1)
     bins = k[(k * fs / L >= band_hz[0]) & (k * fs / L <= f_hi) & (k > 0)]
-    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate)
-    f = seg.f
     n_blocks = (hi - lo) // B
+    chosen = np.arange(n_blocks)
+    if max_blocks is not None and n_blocks > max(int(max_blocks), min_blocks):
+        dense = max(min_blocks, int(max_blocks) // 4)
+        rest = np.unique(np.round(np.linspace(dense, n_blocks - 1, int(max_blocks) - dense)).astype(np.int64))
+        chosen = np.concatenate((np.arange(dense), rest))
+    spans = None if len(chosen) == n_blocks else [(lo + int(b) * B, lo + (int(b) + 1) * B) for b in chosen]
+    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate, spans, ref_cache)
+    f = seg.f
     step = L // 2
     offs = np.arange(0, B - L + 1, step)
 
@@ -546,7 +604,7 @@ def estimate_drift_spectral(
     R = None
     Srr = Soo = None
     rho = []
-    for b in range(n_blocks):
+    for b in chosen.tolist():
         starts = lo + b * B + offs
         centres = starts + L / 2
         tau_pred = a_hat + d_hat * (centres - lo)
@@ -597,7 +655,7 @@ def estimate_drift_spectral(
             if not np.isfinite(slope) or abs(slope) > 2 * max_ppm * 1e-6:
                 break
             blocks = []
-            for b in range(n_blocks):
+            for b in chosen.tolist():
                 starts = lo + b * B + offs
                 out = seg.block(starts, icpt + slope * (starts + L / 2 - lo))
                 if out is not None:
@@ -675,15 +733,23 @@ def _constant_delay(S: np.ndarray, use: np.ndarray, f: np.ndarray, max_delay: fl
     z = S[use]
     z = z * z / np.maximum(np.abs(z), 1e-300)  # phase doubled, weighted by |S|
     ff = np.broadcast_to(f, S.shape)[use]
-    grid = np.arange(-max_delay, max_delay + 1e-9, 0.02)
-    score = np.empty(grid.size)
-    for i in range(0, grid.size, 512):
-        g = grid[i : i + 512]
-        score[i : i + g.size] = np.abs(np.exp(4j * np.pi * g[:, None] * ff[None, :]) @ z)
-    k = int(np.argmax(score))
+    def score(grid: np.ndarray) -> np.ndarray:
+        out = np.empty(grid.size)
+        for i in range(0, grid.size, 256):
+            g = grid[i : i + 256]
+            out[i : i + g.size] = np.abs(np.exp(4j * np.pi * g[:, None] * ff[None, :]) @ z)
+        return out
+
+    # coarse grid at a tenth of the shortest half-period of the doubled phase, then 0.02 samples
+    coarse = max(0.02, min(0.5, 0.1 / (2 * float(ff.max())))) if ff.size else 0.5
+    grid = np.arange(-max_delay, max_delay + 1e-9, coarse)
+    c = float(grid[int(np.argmax(score(grid)))])
+    grid = np.arange(c - coarse, c + coarse + 1e-9, 0.02)
+    sc = score(grid)
+    k = int(np.argmax(sc))
     c = float(grid[k])
     if 0 < k < grid.size - 1:
-        y0, y1, y2 = score[k - 1], score[k], score[k + 1]
+        y0, y1, y2 = sc[k - 1], sc[k], sc[k + 1]
         den = y0 - 2 * y1 + y2
         if den < 0:
             c += 0.02 * float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))

@@ -258,10 +258,13 @@ class Dump:
             x_ref = self._normal_acc(ref)
             if block_s is None:
                 block_s = self._default_block_s()
+        ref_spectra: dict[int, dict] = {}  # reference id -> its segment spectra, computed once
+
         def spectral(a: int, xa: np.ndarray, b: int, xb: np.ndarray) -> DriftEstimate:
             # every segment, then loud segments (transits) left out: the accepted one with the smaller error
             kw = dict(first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
-                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std)
+                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std,
+                      ref_cache=ref_spectra.setdefault(a, {}))
             first = estimate_drift_spectral(xa, xb, **kw)
             if first.accepted:
                 return first
@@ -330,21 +333,23 @@ class Dump:
             return period * max(1, int(np.ceil(8.0 / period - 1e-9)))
         return 8.0
 
-    def _normal_acc(self, sensor_id: int) -> np.ndarray:
-        """(1, n) body-frame normal acceleration (m/s^2) on the logger's own index, NaN where missing."""
+    def _normal_acc(self, sensor_id: int) -> LazyArray:
+        """(1, n) body-frame normal acceleration (m/s^2, float32) on the logger's own index, NaN where
+        missing: a lazy array, so that the alignment decodes only the blocks it reads."""
         r = self.recordings[sensor_id]
-        o = self.orientation(sensor_id)
-        out = np.empty((1, r.n_samples), dtype=np.float32)  # float32 halves the memory of long records
-        buf = np.empty((1, min(CHUNK_SAMPLES, r.n_samples)))
-        for c0 in range(0, r.n_samples, CHUNK_SAMPLES):
-            c1 = min(r.n_samples, c0 + CHUNK_SAMPLES)
-            counts, valid, _, _ = r.decode(c0, c1)
-            b = buf[:, : c1 - c0]
-            _convert_rows(r, 0, o.rotation[[0]], b, counts, c0)
-            b[:, ~valid] = np.nan
-            out[:, c0:c1] = b
-        r.release()
-        return out
+        rot = self.orientation(sensor_id).rotation[[0]]
+
+        def compute(a: int, b: int, rows: Sequence[int]):
+            counts, valid, a_sat, g_sat = r.decode(a, b)
+            buf = np.empty((1, b - a))
+            _convert_rows(r, 0, rot, buf, counts, a)
+            buf[:, ~valid] = np.nan
+            # float32 is plenty for a phase slope and halves the memory traffic
+            return buf.astype(np.float32), valid[None, :], (a_sat | g_sat)[None, :]
+
+        # the reference's blocks are read again for every logger: keep those the alignment uses
+        # (at most 2 x 128 blocks of ~8 s: ~10 MB, whatever the record length)
+        return LazyArray(BlockSource(1, r.n_samples, compute, np.float32, keep=300), "data")
 
     @property
     def alignment(self) -> Alignment:

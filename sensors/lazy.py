@@ -36,6 +36,7 @@ class BlockSource:
     dtype : dtype of ``data``.
     groups : rows that are computed together anyway (e.g. the components of one logger): a
         request for one of them computes the group, so that the next row is cached.
+    keep : blocks kept (least recently used dropped first); memory is ``keep`` blocks.
 
     ``data``, ``valid`` and ``saturated`` are views that share this source: reading
     ``data[:, a:b]`` then ``valid[:, a:b]`` (as :func:`oma.spectral.spectral_matrix` does)
@@ -43,7 +44,7 @@ class BlockSource:
     """
 
     def __init__(self, n_rows: int, n_samples: int, compute: Callable[[int, int, Sequence[int]], Block],
-                 dtype=np.float64, groups: Optional[Sequence[Sequence[int]]] = None):
+                 dtype=np.float64, groups: Optional[Sequence[Sequence[int]]] = None, keep: int = 1):
         self.n_rows, self.n_samples = int(n_rows), int(n_samples)
         self.compute = compute
         self.dtype = np.dtype(dtype)
@@ -51,18 +52,22 @@ class BlockSource:
         for g in groups or [[r] for r in range(self.n_rows)]:
             for r in g:
                 self._group_of[int(r)] = tuple(int(x) for x in g)
-        self._cache: Optional[tuple[int, int, tuple[int, ...], Block]] = None
+        self.keep = max(1, int(keep))
+        self._cache: list[tuple[int, int, tuple[int, ...], Block]] = []  # most recent last
         #: number of columns computed so far x rows (for tests and benchmarks: the decode work)
         self.computed = 0
 
     def block(self, a: int, b: int, rows: Sequence[int]) -> Block:
         """(data, valid, saturated) of ``rows`` over columns ``a..b-1``; see the class docstring."""
         rows = [int(r) for r in rows]
-        c = self._cache
-        if c is not None and c[0] <= a and b <= c[1] and set(rows) <= set(c[2]):
-            pos = {r: i for i, r in enumerate(c[2])}
-            sel = [pos[r] for r in rows]
-            return tuple(x[sel, a - c[0] : b - c[0]] for x in c[3])  # type: ignore[return-value]
+        for i in range(len(self._cache) - 1, -1, -1):
+            c = self._cache[i]
+            if c[0] <= a and b <= c[1] and set(rows) <= set(c[2]):
+                if i != len(self._cache) - 1:
+                    self._cache.append(self._cache.pop(i))
+                pos = {r: j for j, r in enumerate(c[2])}
+                sel = [pos[r] for r in rows]
+                return tuple(x[sel, a - c[0] : b - c[0]] for x in c[3])  # type: ignore[return-value]
         want = sorted({g for r in rows for g in self._group_of.get(r, (r,))})
         m = max(0, b - a)
         data = np.empty((len(want), m), dtype=self.dtype)
@@ -73,7 +78,8 @@ class BlockSource:
             d, v, s = self.compute(p0, p1, want)
             data[:, p0 - a : p1 - a], valid[:, p0 - a : p1 - a], sat[:, p0 - a : p1 - a] = d, v, s
         self.computed += m * len(want)
-        self._cache = (a, b, tuple(want), (data, valid, sat))
+        self._cache.append((a, b, tuple(want), (data, valid, sat)))
+        del self._cache[: -self.keep]
         pos = {r: i for i, r in enumerate(want)}
         sel = [pos[r] for r in rows]
         if sel == list(range(len(want))):
@@ -81,8 +87,8 @@ class BlockSource:
         return data[sel], valid[sel], sat[sel]
 
     def clear(self) -> None:
-        """Drop the cached block."""
-        self._cache = None
+        """Drop the cached blocks."""
+        self._cache = []
 
 
 class LazyArray:

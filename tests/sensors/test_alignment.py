@@ -275,3 +275,28 @@ def test_alignment_to_frame_against_the_known_clocks(tmp_path):
     assert (skipped.to_frame()["note"].iloc[1:].str.startswith("not estimated")).all()
     given = d.align(ppm={2: 3.0}).to_frame().set_index("sensor")
     assert given.loc["S02", "rate_ppm"] == 3.0 and given.loc["S02", "note"] == "rate given by the caller"
+
+
+def test_spectral_estimator_reads_only_the_blocks_it_uses():
+    """On long records a bounded number of blocks (the first quarter in a row, the rest spread out)
+    keeps time and memory independent of the length; the rate is still found."""
+    from sensors.alignment import estimate_drift_spectral
+    from sensors.lazy import BlockSource, LazyArray
+
+    rng = np.random.default_rng(3)
+    n, fs, ppm = 600_000, 1000.0, 21.0
+    ref, oth = _two_point_responses(rng, n, fs, ppm)
+    read = []
+
+    def lazy(x):
+        def compute(a, b, rows):
+            read.append((a, b))
+            return x[None, a:b].astype(np.float32), np.ones((1, b - a), bool), np.zeros((1, b - a), bool)
+        return LazyArray(BlockSource(1, x.size, compute, np.float32), "data")
+
+    full = estimate_drift_spectral(ref, oth, max_blocks=None)
+    est = estimate_drift_spectral(lazy(ref), lazy(oth), max_blocks=24)
+    assert full.accepted and est.accepted and est.n_windows <= 24 < full.n_windows
+    assert est.ppm == pytest.approx(ppm, abs=max(0.2, 3 * est.ppm_std))
+    # 24 blocks of 8 s read (twice: tracking and the regathering pass), not the 75 of the record
+    assert sum(b - a for a, b in read) < 2 * 2 * 24 * 8_500 < 2 * n
