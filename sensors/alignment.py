@@ -803,28 +803,34 @@ def clock_map(first: int, delta: float, target_first: int, n_target: int, m: int
 
 
 def resample_linear(x: np.ndarray, first: int, delta: float, target_first: int, n_target: int,
-                    valid: Optional[np.ndarray] = None, extra: Sequence[np.ndarray] = ()) -> tuple:
+                    valid: Optional[np.ndarray] = None, extra: Sequence[np.ndarray] = (),
+                    out: Optional[np.ndarray] = None) -> tuple:
     """Resample a logger's series onto the reference index.
 
     Parameters
     ----------
     x : (..., m) float series on the logger's own index, column 0 = sample ``first``; NaN where missing.
+        float32 stays float32 (the output has the dtype of ``x``), anything else is float64.
     delta : relative rate (ppm * 1e-6): reference sample n is at logger position ``n (1 + delta)``.
     target_first, n_target : reference samples ``target_first .. target_first + n_target - 1``.
     valid : (m,) bool (default: finite columns).
     extra : (m,) bool arrays (e.g. saturation flags) resampled as "either neighbour set".
+    out : optional (..., n_target) array of the dtype of ``x`` to write ``y`` into.
 
     Returns
     -------
     (y (..., n_target), valid (n_target,)) -- NaN / False outside the record or next to a
     missing sample -- followed by one (n_target,) bool array per ``extra``.
     """
-    x = np.asarray(x, dtype=np.float64)
+    x = np.asarray(x)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float64)
     m = x.shape[-1]
     if valid is None:
         valid = np.isfinite(x).reshape(-1, m).all(axis=0) if m else np.zeros(0, dtype=bool)
     n_target = max(0, int(n_target))
-    y = np.empty(x.shape[:-1] + (n_target,))  # every column not written below is set to NaN at the end
+    # every column not written below is set to NaN at the end
+    y = np.empty(x.shape[:-1] + (n_target,), dtype=x.dtype) if out is None else out
     ok = np.zeros(n_target, dtype=bool)
     ex = [np.zeros(n_target, dtype=bool) for _ in extra]
     if m == 0 or n_target == 0:
@@ -845,11 +851,15 @@ def resample_linear(x: np.ndarray, first: int, delta: float, target_first: int, 
             for e_out, e_in in zip(ex, extra):
                 e_out[a:b] = e_in[s0 : s0 + L]
             continue
-        f = frac[a:b]
+        f = frac[a:b] if x.dtype == np.float64 else frac[a:b].astype(x.dtype)
         x0, x1 = x[..., s0 : s0 + L], x[..., s0 + 1 : s0 + 1 + L]
-        y[..., a:b] = x0 + (x1 - x0) * f
+        ya = y[..., a:b]
+        np.subtract(x1, x0, out=ya)
+        ya *= f
+        ya += x0
         ok[a:b] = valid[s0 : s0 + L] & (valid[s0 + 1 : s0 + 1 + L] | (f == 0.0))
         for e_out, e_in in zip(ex, extra):
             e_out[a:b] = e_in[s0 : s0 + L] | (e_in[s0 + 1 : s0 + 1 + L] & (f > 0.0))
-    y[..., ~ok] = np.nan
+    if not ok.all():
+        y[..., ~ok] = np.nan
     return (y, ok, *ex)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import threading
 import warnings
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Optional, Sequence, Union
+from typing import Callable, Iterable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -205,7 +206,7 @@ class Dump:
     def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
               n_windows: int = 16, max_ppm: float = MAX_PPM, ppm: Optional[Mapping[int, float]] = None,
               method: str = "xspectral", block_s: Optional[float] = None, max_ppm_std: float = 5.0,
-              hub: bool = True) -> Alignment:
+              hub: bool = True, progress: Optional[Callable[[str, float, float], None]] = None) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
@@ -227,6 +228,11 @@ class Dump:
         standard error > ``max_ppm_std``, poor fit) is left uncorrected, listed in ``failed``
         (with the reason in ``estimates[id].refused``) and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
+        ``progress``: optional ``progress("align", loggers_done, loggers_total)``.
+
+        Time and memory do not grow with the record: each estimate reads at most 128 blocks
+        (``max_blocks`` of :func:`sensors.alignment.estimate_drift_spectral`), decoded from the
+        cards as it reads them.
         """
         if method not in ("xspectral", "xcorr"):
             raise ValueError(f"method must be 'xspectral' or 'xcorr', got {method!r}")
@@ -271,10 +277,13 @@ class Dump:
             second = estimate_drift_spectral(xa, xb, gate=2.0, **kw)
             return second if second.accepted else first
 
-        for s in self.sensor_ids:
-            if s == ref:
-                continue
+        others = [s for s in self.sensor_ids if s != ref]
+        if progress is not None:
+            progress("align", 0, len(others))
+        for i_s, s in enumerate(others):
             r = self.recordings[s]
+            if progress is not None and i_s:
+                progress("align", i_s, len(others))
             if not r.n_valid:
                 e = None
             elif method == "xcorr":
@@ -284,6 +293,8 @@ class Dump:
                 e = spectral(ref, x_ref, s, self._normal_acc(s))
             if e is not None:
                 est[s] = e
+        if progress is not None:
+            progress("align", len(others), len(others))
         if method == "xspectral" and hub:
             # Every direct estimate shares the reference's own noise, so a weakly responding
             # reference biases them all alike.  Route each logger through the logger that the
@@ -341,8 +352,10 @@ class Dump:
 
         def compute(a: int, b: int, rows: Sequence[int]):
             counts, valid, a_sat, g_sat = r.decode(a, b)
+            # unmap at once: the touched pages of a mapped card file count in this process's RSS
+            r.release()
             buf = np.empty((1, b - a))
-            _convert_rows(r, 0, rot, buf, counts, a)
+            _convert_rows(r, 0, rot, buf, counts[:, 0:3].T.astype(np.float64), a)
             buf[:, ~valid] = np.nan
             # float32 is plenty for a phase slope and halves the memory traffic
             return buf.astype(np.float32), valid[None, :], (a_sat | g_sat)[None, :]
@@ -382,7 +395,8 @@ class Dump:
 
     def body_signals(self, sensor_id: int, *, align: bool = True, first_sample: Optional[int] = None,
                      n_samples: Optional[int] = None, quantities: Sequence[str] = QUANTITIES,
-                     components: Sequence[str] = COMPONENTS, chunk_samples: int = CHUNK_SAMPLES) -> dict[str, np.ndarray]:
+                     components: Sequence[str] = COMPONENTS, chunk_samples: int = CHUNK_SAMPLES,
+                     dtype: Union[str, np.dtype] = "float64") -> dict[str, np.ndarray]:
         """One logger's signals in its body frame, on the reference time base.
 
         Parameters
@@ -393,6 +407,8 @@ class Dump:
         quantities : subset of ("acc", "gyro", "temperature") to compute.
         components : body components (rows of ``acc`` / ``gyro``), subset of (normal, along, lateral).
         chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding).
+        dtype : float64 (default) or float32 for ``acc``, ``gyro`` and ``temperature``: computed in
+            that precision (float32 holds the int16 counts times their scale to 6e-8 relative).
 
         Returns
         -------
@@ -414,7 +430,8 @@ class Dump:
             k = None if q == "temperature" else len(ci)
             layout[q] = (n_rows, k)
             n_rows += 1 if k is None else k
-        y = np.empty((n_rows, n_samples))
+        dt = np.dtype(dtype)
+        y = np.empty((n_rows, n_samples), dtype=dt)
         ok = np.zeros(n_samples, dtype=bool)
         acc_sat = np.zeros(n_samples, dtype=bool)
         gyro_sat = np.zeros(n_samples, dtype=bool)
@@ -430,16 +447,18 @@ class Dump:
                 y[:, j0:j1] = np.nan
                 continue
             counts, valid, a_sat, g_sat = r.decode(p0, p1)
-            stack = np.empty((n_rows, p1 - p0))
+            # (7, m) rows in the working precision, once: the strided int16 columns are slow to read
+            cf = counts.T.astype(dt)
+            stack = np.empty((n_rows, p1 - p0), dtype=dt)
             for q, (i, k) in layout.items():
                 if k is None:
-                    _convert_rows(r, 6, None, stack[i : i + 1], counts, p0)
+                    _convert_rows(r, 6, None, stack[i : i + 1], cf, p0)
                 else:
-                    _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k], counts, p0)
+                    _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k], cf, p0)
             # saturation flags follow the interpolation: set if either neighbour is flagged
-            yc, okc, asc, gsc = resample_linear(stack, r.first_sample + p0, d, n0, j1 - j0, valid=valid,
-                                                extra=(a_sat, g_sat))
-            y[:, j0:j1], ok[j0:j1], acc_sat[j0:j1], gyro_sat[j0:j1] = yc, okc, asc, gsc
+            _, okc, asc, gsc = resample_linear(stack, r.first_sample + p0, d, n0, j1 - j0, valid=valid,
+                                               extra=(a_sat, g_sat), out=y[:, j0:j1])
+            ok[j0:j1], acc_sat[j0:j1], gyro_sat[j0:j1] = okc, asc, gsc
         r.release()
         out = {"sample": np.arange(first_sample, first_sample + n_samples, dtype=np.int64), "valid": ok,
                "acc_saturated": acc_sat, "gyro_saturated": gyro_sat}
@@ -528,7 +547,7 @@ class Dump:
                 by_sensor.setdefault(row_sensor[r], []).append(i)
             for sid, pos in by_sensor.items():
                 sig = self.body_signals(sid, align=align, first_sample=lo + a, n_samples=m, quantities=(quantity,),
-                                        components=real_comps)
+                                        components=real_comps, dtype=dt)
                 x = sig[quantity]
                 for i in pos:
                     data[i] = x if x.ndim == 1 else x[row_comp[rows[i]]]
@@ -549,35 +568,35 @@ class Dump:
 
 
 def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.ndarray,
-                  counts: Optional[np.ndarray] = None, c0: int = 0) -> np.ndarray:
-    """Counts -> SI straight from the int16 array into ``out`` (k, m): ``rot @ (scale * counts[:, col:col+3]).T``
-    per scale segment, or the temperature row when ``rot`` is None.  ``counts`` holds columns
-    ``c0 .. c0+m-1`` (default: the whole record).  Columns outside every segment are set to 0;
-    invalid columns are left as computed and masked by the caller."""
-    if counts is None:
-        counts, c0 = r.counts, 0
-    m = counts.shape[0]
-    out[...] = 0.0
+                  rows: np.ndarray, c0: int = 0) -> np.ndarray:
+    """Counts -> SI into ``out`` (k, m): ``rot @ (scale * rows[col:col+3])`` per scale segment, or
+    the temperature row when ``rot`` is None.
+
+    ``rows`` is (7, m), the counts of columns ``c0 .. c0+m-1`` transposed, as float32 or float64
+    (exact for int16); ``out`` has the same precision.  Columns outside every segment are set to
+    0; invalid columns are left as computed and masked by the caller.  The 3x3 product is written
+    out elementwise rather than through BLAS, whose kernels round a block's last columns
+    differently: every column gets the same value whatever block it falls in.
+    """
+    m = rows.shape[1]
+    out[...] = 0
+    tmp = np.empty(m, dtype=out.dtype)
     for a, b, sc in r.segments:
         a, b = max(a - c0, 0), min(b - c0, m)
         if b <= a:
             continue
         if rot is None:
-            np.multiply(counts[a:b, 6], sc.temp, out=out[0, a:b])
-            out[0, a:b] += sc.temp_offset
-        else:
-            scale = sc.acc if col == 0 else sc.gyro
-            # (3, m) float64 rows, exact for int16; the 3x3 product written out elementwise
-            # rather than through BLAS, whose kernels round a block's last columns differently:
-            # every column then gets the same value whatever block it falls in
-            c = counts[a:b, col : col + 3].T.astype(np.float64)
-            M = rot * scale
-            tmp = np.empty(b - a)
-            for i in range(M.shape[0]):
-                o = out[i, a:b]
-                np.multiply(c[0], M[i, 0], out=o)
-                o += np.multiply(c[1], M[i, 1], out=tmp)
-                o += np.multiply(c[2], M[i, 2], out=tmp)
+            o = out[0, a:b]
+            np.multiply(rows[6, a:b], out.dtype.type(sc.temp), out=o)
+            o += out.dtype.type(sc.temp_offset)
+            continue
+        M = (rot * (sc.acc if col == 0 else sc.gyro)).astype(out.dtype)
+        x0, x1, x2, t = rows[col, a:b], rows[col + 1, a:b], rows[col + 2, a:b], tmp[: b - a]
+        for i in range(M.shape[0]):
+            o = out[i, a:b]
+            np.multiply(x0, M[i, 0], out=o)
+            o += np.multiply(x1, M[i, 1], out=t)
+            o += np.multiply(x2, M[i, 2], out=t)
     return out
 
 
@@ -606,6 +625,7 @@ def read_dump(
     inclination_deg: Optional[Mapping[str, float]] = None,
     warn: bool = True,
     threads: int = 2,
+    progress: Optional[Callable[[str, float, float], None]] = None,
 ) -> Dump:
     """Read a dump folder (``campaign.toml`` + ``Sxx`` card folders).
 
@@ -618,6 +638,8 @@ def read_dump(
         e.g. ``{"battery": phi_R_deg}``; default 0 for every body.
     warn : issue a :class:`DumpWarning` with the fault summary when there are faults.
     threads : cards read concurrently (default 2: the development machine has 2 cores).
+    progress : optional ``progress("read", bytes_done, bytes_total)`` after each card (bytes of
+        card files).
 
     Returns
     -------
@@ -652,10 +674,20 @@ def read_dump(
         if s not in manifest.sensor_ids:
             raise KeyError(f"sensor {s} is not in {path / 'campaign.toml'}")
     # cards in parallel threads: file I/O, zlib.crc32 and numpy copies release the GIL
-    def one(s: int) -> Recording:
-        return read_card(folders[s], s, dump_root=path, placement=manifest.sensor(s), sample_range=sample_range, threads=1)
-
     ids = sorted(wanted)
+    sizes = {s: sum(p.stat().st_size for p in folders[s].iterdir() if p.is_file()) for s in ids} if progress else {}
+    total, done, lock = float(sum(sizes.values())), [0.0], threading.Lock()
+    if progress is not None:
+        progress("read", 0.0, total)
+
+    def one(s: int) -> Recording:
+        rec = read_card(folders[s], s, dump_root=path, placement=manifest.sensor(s), sample_range=sample_range, threads=1)
+        if progress is not None:
+            with lock:
+                done[0] += sizes[s]
+                progress("read", done[0], total)
+        return rec
+
     if threads > 1 and len(ids) > 1:
         with ThreadPoolExecutor(max_workers=threads) as ex:
             recordings = dict(zip(ids, ex.map(one, ids)))

@@ -26,8 +26,8 @@ The schema metadata holds ``sensor_id``, ``body``, ``at``, ``fraction``,
 ``ingest_report.json``: ``sensors`` (id, name, body, at, fraction, samples =
 valid samples, first_sample/last_sample = first/last valid sample on the
 logger's own clock, rows, tilt_deg, misalignment_deg, gravity_cosines,
-rotation, orientation_method, ppm, clock = reference|estimated|failed|skipped|given|none,
-parquet), ``faults`` (Fault.to_dict: sensor,
+rotation, orientation_method, orientation_note (why a logger has no tilt), ppm,
+clock = reference|estimated|failed|skipped|given|none, parquet), ``faults`` (Fault.to_dict: sensor,
 file, offset, kind, first_sample, last_sample, message), ``fault_counts``,
 ``alignment``, ``acquisition``, ``start_beacon_us``, ``sample_rate_hz``.
 """
@@ -36,11 +36,12 @@ from __future__ import annotations
 
 import json
 import os
-import warnings
+import threading
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Optional, Union
+from typing import Callable, Mapping, Optional, Union
 
 import numpy as np
 import pyarrow as pa
@@ -65,6 +66,11 @@ class IngestResult:
     dump: Dump
 
 
+#: a progress callback: ``progress(stage, done, total)`` (``stage`` a short name such as "read",
+#: "align" or "write"; ``done``/``total`` in the stage's own units: bytes, loggers or rows)
+Progress = Callable[[str, float, float], None]
+
+
 def ingest_dump(
     dump: Union[str, os.PathLike, Dump],
     out_dir: Union[str, os.PathLike],
@@ -74,9 +80,15 @@ def ingest_dump(
     reference: Optional[int] = None,
     compression: str = "snappy",
     float_dtype: str = "float64",
-    chunk_rows: int = 1 << 20,
+    chunk_rows: int = 1 << 19,
+    threads: int = 2,
+    progress: Optional[Progress] = None,
 ) -> IngestResult:
     """Decode a dump and write one Parquet file per sensor plus ``ingest_report.json``.
+
+    One pass over each card: decoded, oriented and resampled onto the reference clock
+    ``chunk_rows`` rows at a time, each chunk a Parquet row group; memory is
+    O(``threads`` x ``chunk_rows``), not O(record).
 
     Parameters
     ----------
@@ -87,8 +99,12 @@ def ingest_dump(
     reference : reference sensor id (default: lowest id with data).
     compression : Parquet compression codec.
     float_dtype : ``"float64"`` (default) or ``"float32"`` for the signal columns (half the
-        size; the counts are int16, so float32 loses nothing measurable).
-    chunk_rows : rows decoded and written per Parquet row group (memory O(chunk_rows), not O(record)).
+        size; the counts are int16, so float32 loses nothing measurable).  The signals are
+        computed in that precision.
+    chunk_rows : rows decoded and written per Parquet row group.
+    threads : loggers written concurrently (numpy and Parquet release the GIL).
+    progress : optional callback, see :data:`Progress`; stages ``"read"`` (bytes of card files,
+        when ``dump`` is a folder), ``"align"`` (loggers) and ``"write"`` (rows).
 
     Returns
     -------
@@ -100,63 +116,72 @@ def ingest_dump(
     """
     if float_dtype not in ("float64", "float32"):
         raise ValueError(f"float_dtype must be 'float64' or 'float32', got {float_dtype!r}")
-    d = dump if isinstance(dump, Dump) else read_dump(dump, inclination_deg=inclination_deg)
+    d = dump if isinstance(dump, Dump) else read_dump(dump, inclination_deg=inclination_deg, progress=progress)
     if isinstance(dump, Dump) and inclination_deg is not None:
         d.inclination_deg = dict(inclination_deg)
         d._orient.clear()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if align:
-        al = d.align(reference)
+        have = d._alignment
+        # a Dump already aligned (by the caller, on the same reference) is not estimated again
+        reuse = have is not None and have.method != "none" and (reference is None or have.reference == int(reference))
+        al = have if reuse else d.align(reference, progress=progress)
     else:
         from sensors.alignment import Alignment
 
         al = Alignment(reference or d.sensor_ids[0], "none", {s: 0.0 for s in d.sensor_ids}, 0.0,
                        sample_rate_hz=d.sample_rate_hz)
         d._alignment = al
-    files: dict[int, Path] = {}
-    sensors = []
+    entries: dict[int, dict] = {}
+    spans: dict[int, tuple[int, int]] = {}
     for s in d.sensor_ids:
         r = d.recordings[s]
         pl = r.placement
         entry = {"id": s, "name": card_dir_name(s), "body": pl.body, "at": list(pl.at), "fraction": pl.fraction,
                  "samples": r.n_valid, "first_sample": None, "last_sample": None, "rows": 0,
                  "tilt_deg": None, "misalignment_deg": None, "gravity_cosines": None, "rotation": None,
-                 "orientation_method": None, "ppm": float(al.ppm.get(s, 0.0)), "clock": _clock_status(al, s),
-                 "parquet": None}
+                 "orientation_method": None, "orientation_note": "", "ppm": float(al.ppm.get(s, 0.0)),
+                 "clock": _clock_status(al, s), "parquet": None}
+        o = d.orientation(s)
+        entry["orientation_note"] = o.note
         if r.n_valid:
             entry["first_sample"] = int(r.first_sample + r.first_valid)
             entry["last_sample"] = int(r.first_sample + r.last_valid)
-            o = d.orientation(s)
-            entry.update(tilt_deg=o.tilt_deg, misalignment_deg=o.misalignment_deg,
+            entry.update(tilt_deg=_finite(o.tilt_deg), misalignment_deg=_finite(o.misalignment_deg),
                          gravity_cosines=np.asarray(o.gravity_cosines).tolist(), rotation=np.asarray(o.rotation).tolist(),
                          orientation_method=o.method)
-            meta = {"sensor_id": str(s), "body": pl.body, "at": json.dumps(list(pl.at)), "fraction": repr(pl.fraction),
-                    "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(entry["ppm"]),
-                    "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
-            p = out / f"{card_dir_name(s)}.parquet"
-            lo, hi = d._span([s], align, "union")
-            rows = 0
-            writer = None
-            try:
-                # one row group per chunk: memory O(chunk) whatever the record length
-                for c0 in range(lo, max(hi, lo + 1), chunk_rows):
-                    c1 = min(hi, c0 + chunk_rows)
-                    sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0)
-                    table = pa.table(_columns(sig, d.sample_rate_hz, float_dtype)).replace_schema_metadata(meta)
-                    if writer is None:
-                        # dictionary encoding only costs time on high-cardinality float columns
-                        writer = pq.ParquetWriter(p, table.schema, compression=compression, use_dictionary=False)
-                    writer.write_table(table)
-                    rows += table.num_rows
-                    del sig, table
-            finally:
-                if writer is not None:
-                    writer.close()
-            files[s] = p
-            entry["rows"] = rows
-            entry["parquet"] = p.name
-        sensors.append(entry)
+            spans[s] = d._span([s], align, "union")
+        entries[s] = entry
+    total_rows = sum(hi - lo for lo, hi in spans.values())
+    done = [0]
+    lock = threading.Lock()
+
+    def rows_written(k: int) -> None:
+        with lock:
+            done[0] += k
+            if progress is not None:
+                progress("write", done[0], total_rows)
+
+    def write_one(s: int) -> tuple[int, Path, int]:
+        p = out / f"{card_dir_name(s)}.parquet"
+        rows = _write_sensor(d, s, p, spans[s], align, float_dtype, compression, chunk_rows, entries[s], rows_written)
+        return s, p, rows
+
+    if progress is not None:
+        progress("write", 0, total_rows)
+    files: dict[int, Path] = {}
+    ids = list(spans)
+    if threads > 1 and len(ids) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            results = list(ex.map(write_one, ids))
+    else:
+        results = [write_one(s) for s in ids]
+    for s, p, rows in results:
+        files[s] = p
+        entries[s]["rows"] = rows
+        entries[s]["parquet"] = p.name
+    sensors = [entries[s] for s in d.sensor_ids]
     counts = Counter(f.kind for f in d.faults)
     report = {
         "dump": str(d.path),
@@ -173,6 +198,45 @@ def ingest_dump(
     rp = out / REPORT_NAME
     rp.write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
     return IngestResult(out, rp, files, report, d)
+
+
+def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: bool, float_dtype: str,
+                  compression: str, chunk_rows: int, entry: dict, on_rows: Callable[[int], None]) -> int:
+    """One logger's Parquet file, ``chunk_rows`` rows (one row group) at a time; returns the rows written."""
+    o = d.orientation(s)
+    pl = d.recordings[s].placement
+    meta = {"sensor_id": str(s), "body": pl.body, "at": json.dumps(list(pl.at)), "fraction": repr(pl.fraction),
+            "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(entry["ppm"]),
+            "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
+    lo, hi = span
+    rows = 0
+    writer = None
+    try:
+        for c0 in range(lo, max(hi, lo + 1), chunk_rows):
+            c1 = min(hi, c0 + chunk_rows)
+            sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0, dtype=float_dtype)
+            table = pa.table(_columns(sig, d.sample_rate_hz, float_dtype)).replace_schema_metadata(meta)
+            if writer is None:
+                # Dictionary encoding only costs time on high-cardinality float columns.  Statistics
+                # only where a reader filters row groups (the time axis): on the signals they cost
+                # 10-20 % of the write and serve nobody.  The float columns byte-stream-split: their
+                # sign/exponent bytes then compress and the mantissa bytes are skipped quickly
+                # (measured on 1M rows of float64: 51 MB in 132 ms against 59 MB in 221 ms plain).
+                floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+                writer = pq.ParquetWriter(path, table.schema, compression=compression, use_dictionary=False,
+                                          write_statistics=["sample", "time_s"], use_byte_stream_split=floats)
+            writer.write_table(table)
+            rows += table.num_rows
+            on_rows(table.num_rows)
+            del sig, table
+    finally:
+        if writer is not None:
+            writer.close()
+    return rows
+
+
+def _finite(v: float) -> Optional[float]:
+    return float(v) if np.isfinite(v) else None
 
 
 def _columns(sig: dict, rate: float, float_dtype: str) -> dict:
