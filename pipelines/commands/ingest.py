@@ -36,8 +36,10 @@ def register(app: typer.Typer) -> None:
         align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
         reference: Optional[int] = typer.Option(None, "--reference", help="Reference sensor id for the clock alignment."),
         float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
+        quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
     ) -> None:
         """Decode a dump: faults located, channels in the body frame, clocks aligned."""
+        from pipelines.progress import progress_bars
         from sensors.faults import DumpError, DumpWarning
         from sensors.ingest import ingest_dump
 
@@ -46,8 +48,10 @@ def register(app: typer.Typer) -> None:
             try:
                 if battery_inclination_deg is None:
                     battery_inclination_deg = _model_inclination_deg(dump)
-                res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
-                                  reference=reference, float_dtype="float32" if float32 else "float64")
+                with progress_bars(not quiet) as progress:
+                    res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
+                                      reference=reference, float_dtype="float32" if float32 else "float64",
+                                      progress=progress)
             except DumpError as exc:
                 typer.echo(f"error: {exc}", err=True)
                 raise typer.Exit(code=1)

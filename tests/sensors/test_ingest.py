@@ -96,3 +96,25 @@ def test_ingest_chunked_row_groups_match_one_chunk(small_dump, tmp_path):
             assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (s, c)
     # nothing of the cards is held decoded: only block tables + on-request chunks
     assert not any(r.decoded for r in b.dump.recordings.values())
+
+
+def test_ingest_progress_callback(small_dump, tmp_path):
+    calls = []
+    with pytest.warns(Warning):
+        r = ingest_dump(small_dump, tmp_path / "p", chunk_rows=4_000, progress=lambda *a: calls.append(a))
+    stages = [c[0] for c in calls]
+    assert stages[0] == "read" and set(stages) == {"read", "align", "write"}
+    for st in ("read", "align", "write"):
+        done = [c[1] for c in calls if c[0] == st]
+        total = {c[2] for c in calls if c[0] == st}
+        assert len(total) == 1 and done == sorted(done) and done[-1] == total.pop() > 0, st
+    rows = [c for c in calls if c[0] == "write"]
+    assert rows[-1][1] == sum(s["rows"] for s in r.report["sensors"]) and len(rows) > 4 * 5
+
+
+def test_ingest_command_progress_and_quiet(small_dump, tmp_path):
+    loud = CliRunner().invoke(_app(), ["ingest", str(small_dump), "--out", str(tmp_path / "a")])
+    quiet = CliRunner().invoke(_app(), ["ingest", str(small_dump), "--out", str(tmp_path / "b"), "--quiet"])
+    assert loud.exit_code == 0 and quiet.exit_code == 0, (loud.output, quiet.output)
+    assert "writing Parquet" in loud.output and "clock alignment" in loud.output
+    assert "writing Parquet" not in quiet.output and "ingest_report.json" in quiet.output
