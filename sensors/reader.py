@@ -17,17 +17,17 @@ from __future__ import annotations
 
 import mmap
 import os
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
+from sensors._runs import runs
 from sensors.crc import sector_crc_ok
-from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, ManifestError, summarize_faults
+from sensors.faults import CardFormatError, Fault
 from sensors.format import (
     BLOCK_DTYPE,
     CARD_DIR_RE,
@@ -45,7 +45,7 @@ from sensors.format import (
     card_dir_name,
     file_name,
 )
-from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
+from sensors.manifest import SensorPlacement
 
 #: a card spanning more than this many hours of samples is refused (memory bound, the battery lasts ~18 h)
 MAX_SPAN_HOURS = 30.0
@@ -88,16 +88,28 @@ class FileInfo:
     sample_range: Optional[tuple[int, int]]
 
 
+@dataclass(frozen=True)
+class _FileHole:
+    """A stretch of one file without good blocks: byte ``offset``, the parse's ``kind`` and a message."""
+
+    offset: int
+    kind: str
+    message: str
+
+
 @dataclass
 class _FileParse:
+    """One file as parsed: its good blocks ((k,) int64 arrays), holes and header faults.
+    ``records`` is mutable: the block copy is released once the card is assembled."""
+
     info: FileInfo
     firsts: np.ndarray  # int64 (k,)
     ns: np.ndarray  # int64 (k,)
     flags: np.ndarray  # int64 (k,)
     offsets: np.ndarray  # int64 (k,)
     records: np.ndarray  # int16 (k, 35, 7)
-    holes: list  # (offset, kind, message, header_first_sample_hint)
-    faults: list  # already complete faults (header problems etc.)
+    holes: list[_FileHole]
+    faults: list[Fault]  # already complete faults (header problems etc.)
     data_usable: bool
     header_scales_trusted: bool
     scattered: bool = False
@@ -123,8 +135,8 @@ class _BlockTable:
                  flags: np.ndarray, span: int):
         self.paths = list(paths)
         self.span = int(span)
-        fidx, dest, n, flags = fidx.astype(np.int64), dest.astype(np.int64), n.astype(np.int64), flags.astype(np.int64)
-        bi = (offset.astype(np.int64) - SECTOR) // SECTOR
+        fidx, dest, n, flags = (np.asarray(x, dtype=np.int64) for x in (fidx, dest, n, flags))
+        bi = (np.asarray(offset, dtype=np.int64) - SECTOR) // SECTOR
         # a run continues while file, block index and sample index continue and the previous block is full
         cont = np.zeros(len(dest), dtype=bool)
         if len(dest) > 1:
@@ -456,15 +468,15 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
         return _FileParse(FileInfo(**base), firsts, ns, flags, offsets, records, holes, faults, usable, trusted)
 
     if size < SECTOR:
-        holes.append((0, "short", f"file is {size} bytes, shorter than its 512-byte header; no data"))
+        holes.append(_FileHole(0, "short", f"file is {size} bytes, shorter than its 512-byte header; no data"))
         return result({})
     h = _parse_header(data)
     crc_ok = bool(sector_crc_ok(data[:SECTOR].reshape(1, SECTOR))[0])
     if bytes(h["magic"]) != MAGIC:
-        holes.append((0, "ignored", f"foreign file: magic {bytes(data[:4])!r} is not {MAGIC!r}; file ignored"))
+        holes.append(_FileHole(0, "ignored", f"foreign file: magic {bytes(data[:4])!r} is not {MAGIC!r}; file ignored"))
         return result({})
     if int(h["version"]) != FORMAT_VERSION:
-        holes.append((HEADER_OFFSETS["version"], "ignored", f"unknown format version {int(h['version'])} (reader knows {FORMAT_VERSION}); file ignored"))
+        holes.append(_FileHole(HEADER_OFFSETS["version"], "ignored", f"unknown format version {int(h['version'])} (reader knows {FORMAT_VERSION}); file ignored"))
         return result({})
     fields = dict(
         sensor_id=int(h["sensor_id"]), file_number=int(h["file_number"]), start_beacon_us=int(h["start_beacon_us"]),
@@ -498,7 +510,7 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
     n_sect = size // SECTOR - 1
     tail = size - SECTOR * (n_sect + 1)
     if tail:
-        holes.append((SECTOR * (n_sect + 1), "partial", f"file ends {tail} bytes into a sector"))
+        holes.append(_FileHole(SECTOR * (n_sect + 1), "partial", f"file ends {tail} bytes into a sector"))
     if n_sect <= 0:
         info = dict(header_ok=trusted, scales=sc if trusted else sc, **(fields if trusted else {}))
         return result(info, usable=True, trusted=trusted)
@@ -529,22 +541,19 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
     offsets_all = SECTOR + SECTOR * np.arange(n_sect, dtype=np.int64)
 
     # runs of bad / unwritten sectors -> holes
-    def runs(mask):
-        if not mask.any():
-            return []
-        d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
-        return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    def sector_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+        return list(zip(*(x.tolist() for x in runs(mask)))) if mask.any() else []
 
     bad = written & ~crc_good
-    for a, b in runs(bad):
-        holes.append((int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with CRC mismatch"))
-    for a, b in runs(bad_content):
-        holes.append((int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with a valid CRC but impossible content (n or sample index out of range)"))
-    for a, b in runs(unwritten):
+    for a, b in sector_runs(bad):
+        holes.append(_FileHole(int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with CRC mismatch"))
+    for a, b in sector_runs(bad_content):
+        holes.append(_FileHole(int(offsets_all[a]), "bad_crc", f"{b - a} block(s) with a valid CRC but impossible content (n or sample index out of range)"))
+    for a, b in sector_runs(unwritten):
         fill = "0x00" if sectors[a, 0] == 0 else "0xFF"
-        holes.append((int(offsets_all[a]), "unwritten_end" if b == n_sect else "unwritten",
-                      f"{b - a} never-written sector(s) ({fill})"))
-    holes.sort(key=lambda h: h[0])
+        holes.append(_FileHole(int(offsets_all[a]), "unwritten_end" if b == n_sect else "unwritten",
+                               f"{b - a} never-written sector(s) ({fill})"))
+    holes.sort(key=lambda h: h.offset)
     info = dict(header_ok=trusted, scales=sc, **fields)
     want_recs = keep_records or sink is not None
     if good.all():
@@ -573,18 +582,77 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
 # ------------------------------------------------------------------ one card
 
 
-def _runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
-    if not mask.any():
-        return []
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+@dataclass(frozen=True)
+class _Hole:
+    """A stretch of a card with no good block, before it becomes a :class:`Fault`.
+
+    ``pos`` orders holes and blocks over the card (file number * 2**40 + byte offset); ``kind``
+    is the parse's kind (``bad_crc``, ``unwritten``, ``unwritten_end``, ``partial``, ``short``,
+    ``ignored``, ``missing``, ``sequence``); ``hint`` is the file's header first sample, the lower
+    bound of the missing range when no good block precedes the hole.
+    """
+
+    pos: int
+    kind: str
+    file: str
+    offset: Optional[int]
+    message: str
+    hint: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class _Collected:
+    """Stage 1 of :func:`read_card`: the card's files, their parses and what their headers agree on."""
+
+    sensor_id: int
+    rel_dir: str
+    paths: tuple[Path, ...]  # in file-number order, as ``parses``
+    parses: tuple[_FileParse, ...]
+    trusted_scales: Optional[CountScales]  # the first trusted header's; damaged headers borrow them
+    rate: int
+    beacon: Optional[int]
+    missing: tuple[int, ...]  # file numbers absent below the last one (0 alone: no file at all)
+    any_file: bool
+    last_number: int
+    faults: tuple[Fault, ...]  # file-numbering faults
+    scattered: bool  # every file with blocks was scattered into the pre-allocated card arrays
+
+
+@dataclass(frozen=True)
+class _Blocks:
+    """Every CRC-good block of a card in file order (k,) int64 arrays; ``outlier`` marks the blocks
+    whose sample index breaks the increasing order (set aside)."""
+
+    pos: np.ndarray
+    first: np.ndarray
+    n: np.ndarray
+    flags: np.ndarray
+    fidx: np.ndarray  # index into _Collected.parses
+    outlier: np.ndarray
+
+    def kept(self) -> "_Blocks":
+        """The blocks that are not outliers."""
+        if not self.outlier.any():
+            return self
+        sel = ~self.outlier
+        return _Blocks(self.pos[sel], self.first[sel], self.n[sel], self.flags[sel], self.fidx[sel], self.outlier[sel])
+
+
+@dataclass(frozen=True)
+class _Located:
+    """Stage 2 of :func:`read_card`: the card's blocks and every fault found between and in them."""
+
+    blocks: _Blocks
+    faults: tuple[Fault, ...]
 
 
 def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dump_root: Optional[str | os.PathLike] = None,
               placement: Optional[SensorPlacement] = None,
-              sample_range: Optional[tuple[int, int]] = None, threads: int = 2, lazy: bool = True,
-              _direct: bool = True) -> Recording:
+              sample_range: Optional[tuple[int, int]] = None, threads: int = 2, lazy: bool = True) -> Recording:
     """Read one card folder.
+
+    Three stages: :func:`_collect` (files and headers), :func:`_locate` (block table, faults) and
+    :func:`_assemble` (the recording).
 
     Parameters
     ----------
@@ -623,119 +691,144 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
         m = FILE_NAME_RE.match(p.name)
         if m and p.is_file():
             numbered.setdefault(int(m.group(1)), p)
-    faults: list[Fault] = []
-    # fast path: card arrays sized from the headers, blocks scattered straight from a reused
-    # read buffer; anything unusual (blocks outside the predicted span, out-of-sequence blocks)
-    # falls back to the general path below, which re-reads the card.
-    sink = _make_sink(numbered) if (_direct and sample_range is None and not lazy) else None
+    # fast path for a whole-card decode: card arrays sized from the headers, blocks scattered
+    # straight from the mapped files; anything unusual (blocks outside the predicted span,
+    # out-of-sequence blocks) reads the card again without it
+    sink = _make_sink(numbered) if (sample_range is None and not lazy) else None
+    card = _collect(numbered, sensor_id, rel_dir, sink, threads, lazy)
+    if sink is not None and not card.scattered:
+        sink, card = None, _collect(numbered, sensor_id, rel_dir, None, threads, lazy)
+    located = _locate(card)
+    if sink is not None and located.blocks.outlier.any():
+        sink, card = None, _collect(numbered, sensor_id, rel_dir, None, threads, lazy)
+        located = _locate(card)
+    return _assemble(card, located, placement, sample_range, lazy, sink)
+
+
+def _collect(numbered: dict[int, Path], sensor_id: int, rel_dir: str, sink: Optional[_Sink], threads: int,
+             lazy: bool) -> _Collected:
+    """Stage 1: parse every file (headers, CRCs, holes) and find what the trusted headers agree on."""
     order = sorted(numbered)
     mapped = sink is not None or lazy
+
+    def work(num: int) -> _FileParse:
+        p = numbered[num]
+        return _parse_file(p, f"{rel_dir}/{p.name}", num, sensor_id, sink, mapped, keep_records=not lazy)
+
     if mapped and threads > 1 and len(order) > 1:
-        def work(num: int) -> _FileParse:
-            p = numbered[num]
-            return _parse_file(p, f"{rel_dir}/{p.name}", num, sensor_id, sink, True, keep_records=not lazy)
-
         with ThreadPoolExecutor(max_workers=threads) as ex:
-            parses = list(ex.map(work, order))
+            parses = tuple(ex.map(work, order))
     else:
-        parses = [_parse_file(numbered[num], f"{rel_dir}/{numbered[num].name}", num, sensor_id, sink, mapped,
-                              keep_records=not lazy)
-                  for num in order]
-    if sink is not None and any(len(fp.firsts) and not fp.scattered for fp in parses):
-        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, lazy=False,
-                         _direct=False)
-
-    # scales: the first trusted header; damaged headers borrow it
-    trusted_scales = next((fp.info.scales for fp in parses if fp.header_scales_trusted and fp.info.scales), None)
-    rates = [fp.info.sample_rate_hz for fp in parses if fp.header_scales_trusted and fp.info.sample_rate_hz]
-    rate = Counter(rates).most_common(1)[0][0] if rates else 1000
-    beacons = [fp.info.start_beacon_us for fp in parses if fp.header_scales_trusted and fp.info.start_beacon_us is not None]
-    beacon = Counter(beacons).most_common(1)[0][0] if beacons else None
-
-    # file numbering
-    hdr_numbers = Counter(fp.info.file_number for fp in parses if fp.header_scales_trusted)
-    for fp in parses:
-        fn = fp.info.file_number
-        if fp.header_scales_trusted and fn is not None and hdr_numbers[fn] > 1:
-            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["file_number"], "file_sequence",
-                                None, None, f"file number {fn} is claimed by {hdr_numbers[fn]} files on this card"))
+        parses = tuple(work(num) for num in order)
+    trusted = [fp for fp in parses if fp.header_scales_trusted]
+    trusted_scales = next((fp.info.scales for fp in trusted if fp.info.scales), None)
+    rates = [fp.info.sample_rate_hz for fp in trusted if fp.info.sample_rate_hz]
+    beacons = [fp.info.start_beacon_us for fp in trusted if fp.info.start_beacon_us is not None]
+    hdr_numbers = Counter(fp.info.file_number for fp in trusted)
+    faults = tuple(
+        Fault(sensor_id, fp.info.file, HEADER_OFFSETS["file_number"], "file_sequence", None, None,
+              f"file number {fp.info.file_number} is claimed by {hdr_numbers[fp.info.file_number]} files on this card")
+        for fp in trusted if fp.info.file_number is not None and hdr_numbers[fp.info.file_number] > 1)
     present = set(numbered)
     last_num = max(present) if present else -1
-    missing = [k for k in range(0, last_num + 1) if k not in present] if present else [0]
+    missing = tuple(k for k in range(0, last_num + 1) if k not in present) if present else (0,)
+    return _Collected(
+        sensor_id=sensor_id, rel_dir=rel_dir, paths=tuple(numbered[num] for num in order), parses=parses,
+        trusted_scales=trusted_scales, rate=Counter(rates).most_common(1)[0][0] if rates else 1000,
+        beacon=Counter(beacons).most_common(1)[0][0] if beacons else None, missing=missing, any_file=bool(present),
+        last_number=last_num, faults=faults,
+        scattered=sink is not None and not any(len(fp.firsts) and not fp.scattered for fp in parses))
 
-    # all good blocks of the card in file order
-    blk_pos, blk_first, blk_n, blk_flags, blk_file = [], [], [], [], []
-    for i, fp in enumerate(parses):
+
+def _card_blocks(parses: Sequence[_FileParse]) -> _Blocks:
+    """All good blocks of the card in file order, outliers of the sample sequence marked."""
+    def cat(xs: list) -> np.ndarray:
+        # one file per card is the rule below 64 MB: no copy then
+        return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, np.int64))
+
+    pos = cat([fp.info.number * _POS_SHIFT + fp.offsets for fp in parses])
+    first = cat([fp.firsts for fp in parses])
+    n = cat([fp.ns for fp in parses])
+    flags = cat([fp.flags for fp in parses])
+    fidx = cat([np.full(len(fp.firsts), i, dtype=np.int64) for i, fp in enumerate(parses)])
+    return _Blocks(pos, first, n, flags, fidx, _sequence_outliers(first, first + n))
+
+
+def _locate(card: _Collected) -> _Located:
+    """Stage 2: the card's block sequence and its faults -- holes (bad, unwritten, truncated,
+    missing files, out-of-sequence blocks), index jumps, saturation, header/first-block mismatch."""
+    sid, parses = card.sensor_id, card.parses
+    faults: list[Fault] = []
+    for fp in parses:
         faults.extend(fp.faults)
-        blk_pos.append(fp.info.number * _POS_SHIFT + fp.offsets)
-        blk_first.append(fp.firsts)
-        blk_n.append(fp.ns)
-        blk_flags.append(fp.flags)
-        blk_file.append(np.full(len(fp.firsts), i, dtype=np.int64))
-    cat = lambda xs: np.concatenate(xs) if xs else np.empty(0, np.int64)  # noqa: E731
-    pos, first, n, flags, fidx = map(cat, (blk_pos, blk_first, blk_n, blk_flags, blk_file))
-    # blocks whose (CRC-valid) sample index breaks the increasing order are set aside
-    outlier = _sequence_outliers(first, first + n)
-    seq_holes = []
-    for k in np.flatnonzero(outlier):
-        fp = parses[int(fidx[k])]
-        off = int(pos[k] % _POS_SHIFT)
-        seq_holes.append((int(pos[k]), "sequence", fp.info.file, off,
-                          f"block with sample index {int(first[k])} (n={int(n[k])}) is out of sequence: ignored", None))
-    all_first, all_n, all_fidx = first, n, fidx
-    if outlier.any() and sink is not None:
-        return read_card(folder, sensor_id, dump_root=dump_root, placement=placement, threads=threads, lazy=False,
-                         _direct=False)
-    if outlier.any():
-        sel = ~outlier
-        pos, first, n, flags, fidx = pos[sel], first[sel], n[sel], flags[sel], fidx[sel]
+    every = _card_blocks(parses)
+    seq_holes = [
+        _Hole(int(every.pos[k]), "sequence", parses[int(every.fidx[k])].info.file, int(every.pos[k] % _POS_SHIFT),
+              f"block with sample index {int(every.first[k])} (n={int(every.n[k])}) is out of sequence: ignored")
+        for k in np.flatnonzero(every.outlier)]
+    blk = every.kept()
+    pos, first, n, flags, fidx = blk.pos, blk.first, blk.n, blk.flags, blk.fidx
     end = first + n  # exclusive
 
-    # holes: (pos, kind, file, offset, message, file-start hint)
-    holes = []
+    holes: list[_Hole] = []
     for fp in parses:
         hint = fp.info.first_sample if fp.header_scales_trusted else None
-        for off, kind, msg in fp.holes:
-            holes.append((fp.info.number * _POS_SHIFT + off, kind, fp.info.file, off, msg, hint))
-    for k in missing:
-        holes.append((k * _POS_SHIFT, "missing", f"{rel_dir}/{file_name(k)}", None,
-                      f"file {file_name(k)} is missing from the card (file numbers not consecutive)" if present
-                      else f"card folder {rel_dir} holds no LOGnnnnn.BIN file", None))
+        holes.extend(_Hole(fp.info.number * _POS_SHIFT + h.offset, h.kind, fp.info.file, h.offset, h.message, hint)
+                     for h in fp.holes)
+    for k in card.missing:
+        holes.append(_Hole(k * _POS_SHIFT, "missing", f"{card.rel_dir}/{file_name(k)}", None,
+                           f"file {file_name(k)} is missing from the card (file numbers not consecutive)" if card.any_file
+                           else f"card folder {card.rel_dir} holds no LOGnnnnn.BIN file"))
     holes.extend(seq_holes)
-    holes.sort(key=lambda h: h[0])
-    hole_pos = np.array([h[0] for h in holes], dtype=np.int64)
-    last_file_number = last_num
-    for hpos, kind, rel, off, msg, hint in holes:
-        j = int(np.searchsorted(pos, hpos))  # next good block index
-        lo = int(end[j - 1]) if j > 0 else hint
-        hi = int(first[j]) - 1 if j < len(first) else None
-        if kind in ("partial", "unwritten_end", "short"):
-            is_last = (hpos // _POS_SHIFT) == last_file_number
-            kind_out = "truncated" if (kind in ("partial", "short") or is_last) else "unwritten"
-            if kind_out == "truncated":
-                msg += "; the logging stops here" if is_last else "; file cut short but later files follow"
-            if kind == "unwritten_end" and not is_last:
-                msg += " at the end of the file"
-        else:
-            kind_out = {"bad_crc": "bad_crc", "unwritten": "unwritten", "missing": "file_sequence", "ignored": "bad_header",
-                        "sequence": "gap"}[kind]
-        if kind_out == "truncated" and j >= len(first):
-            fr = lr = None
-        elif lo is not None and hi is not None and hi >= lo:
-            fr, lr = lo, hi
-        else:
-            fr = lr = None
-        faults.append(Fault(sensor_id, rel, off, kind_out, fr, lr, msg + ("" if fr is not None else "; missing sample range unknown")))
+    holes.sort(key=lambda h: h.pos)
+    faults.extend(_hole_fault(sid, h, pos, first, end, card.last_number) for h in holes)
+    faults.extend(_jump_faults(sid, parses, blk, np.array([h.pos for h in holes], dtype=np.int64)))
+    faults.extend(_saturation_faults(sid, parses, blk))
+    # header first_sample vs the file's first good block
+    for fp in parses:
+        if fp.header_scales_trusted and len(fp.firsts) and fp.offsets[0] == SECTOR and fp.firsts[0] != fp.info.first_sample:
+            faults.append(Fault(sid, fp.info.file, HEADER_OFFSETS["first_sample"], "bad_header", None, None,
+                                f"header first sample {fp.info.first_sample} but the first block starts at {int(fp.firsts[0])}"))
+    return _Located(every, tuple(faults))
 
-    # index jumps between consecutive good blocks
+
+def _hole_fault(sid: int, h: _Hole, pos: np.ndarray, first: np.ndarray, end: np.ndarray, last_number: int) -> Fault:
+    """The fault of one hole, with the sample range between the good blocks around it."""
+    j = int(np.searchsorted(pos, h.pos))  # next good block index
+    lo = int(end[j - 1]) if j > 0 else h.hint
+    hi = int(first[j]) - 1 if j < len(first) else None
+    msg = h.message
+    if h.kind in ("partial", "unwritten_end", "short"):
+        is_last = (h.pos // _POS_SHIFT) == last_number
+        kind = "truncated" if (h.kind in ("partial", "short") or is_last) else "unwritten"
+        if kind == "truncated":
+            msg += "; the logging stops here" if is_last else "; file cut short but later files follow"
+        if h.kind == "unwritten_end" and not is_last:
+            msg += " at the end of the file"
+    else:
+        kind = {"bad_crc": "bad_crc", "unwritten": "unwritten", "missing": "file_sequence", "ignored": "bad_header",
+                "sequence": "gap"}[h.kind]
+    if kind == "truncated" and j >= len(first):
+        fr = lr = None
+    elif lo is not None and hi is not None and hi >= lo:
+        fr, lr = lo, hi
+    else:
+        fr = lr = None
+    return Fault(sid, h.file, h.offset, kind, fr, lr, msg + ("" if fr is not None else "; missing sample range unknown"))
+
+
+def _jump_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks, hole_pos: np.ndarray) -> list[Fault]:
+    """Sample-index jumps between consecutive good blocks that no hole explains, and FIFO flags."""
+    pos, first, flags, fidx = blk.pos, blk.first, blk.flags, blk.fidx
+    end = first + blk.n
+    faults = []
     if len(first) > 1:
         exp = end[:-1]
         nxt = first[1:]
         fifo = (flags[1:] & FLAG_FIFO_OVERFLOW) != 0
         jump = nxt != exp
         # a hole between the two blocks explains the jump
-        n_holes_between = np.searchsorted(hole_pos, pos[1:]) - np.searchsorted(hole_pos, pos[:-1], side="right")
-        explained = n_holes_between > 0
+        explained = (np.searchsorted(hole_pos, pos[1:]) - np.searchsorted(hole_pos, pos[:-1], side="right")) > 0
         for i in np.flatnonzero((jump & ~explained) | fifo):
             b = i + 1
             fp = parses[int(fidx[b])]
@@ -743,44 +836,53 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
             off = int(pos[b] % _POS_SHIFT)
             if f > e:
                 msg = f"FIFO overflow: {f - e} sample(s) lost" if fifo[i] else f"sample index jumps by {f - e} without FIFO flag"
-                faults.append(Fault(sensor_id, fp.info.file, off, "gap", e, f - 1, msg))
+                faults.append(Fault(sid, fp.info.file, off, "gap", e, f - 1, msg))
             elif f < e:
-                faults.append(Fault(sensor_id, fp.info.file, off, "gap", None, None,
+                faults.append(Fault(sid, fp.info.file, off, "gap", None, None,
                                     f"sample index goes back from {e} to {f} (overlapping blocks; later block wins)"))
             elif fifo[i]:
-                faults.append(Fault(sensor_id, fp.info.file, off, "gap", None, None, "FIFO overflow flag set but the sample index does not jump"))
+                faults.append(Fault(sid, fp.info.file, off, "gap", None, None, "FIFO overflow flag set but the sample index does not jump"))
     if len(first) and (flags[0] & FLAG_FIFO_OVERFLOW):
         fp = parses[int(fidx[0])]
-        faults.append(Fault(sensor_id, fp.info.file, int(pos[0] % _POS_SHIFT), "gap", None, None,
+        faults.append(Fault(sid, fp.info.file, int(pos[0] % _POS_SHIFT), "gap", None, None,
                             "FIFO overflow flag on the first block: samples before it were lost"))
+    return faults
 
-    # saturation runs, per file
+
+def _saturation_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks) -> list[Fault]:
+    """One fault per run of saturated blocks that follow each other in a file and in sample index."""
+    pos, first, flags, fidx = blk.pos, blk.first, blk.flags, blk.fidx
+    end = first + blk.n
     sat = (flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED)) != 0
-    if sat.any():
-        brk = np.concatenate(([True], (fidx[1:] != fidx[:-1]) | (first[1:] != end[:-1])))
-        for a, b in _runs_of(sat):
-            starts = [a] + [k for k in range(a + 1, b) if brk[k]]
-            for s0, s1 in zip(starts, starts[1:] + [b]):
-                fp = parses[int(fidx[s0])]
-                what = []
-                if (flags[s0:s1] & FLAG_ACC_SATURATED).any():
-                    what.append("accelerometer")
-                if (flags[s0:s1] & FLAG_GYRO_SATURATED).any():
-                    what.append("gyroscope")
-                faults.append(Fault(sensor_id, fp.info.file, int(pos[s0] % _POS_SHIFT), "saturation",
-                                    int(first[s0]), int(end[s1 - 1] - 1),
-                                    f"{' and '.join(what)} at full scale in {s1 - s0} block(s) (data kept, flagged)"))
+    faults = []
+    if not sat.any():
+        return faults
+    brk = np.concatenate(([True], (fidx[1:] != fidx[:-1]) | (first[1:] != end[:-1])))
+    for a, b in zip(*(x.tolist() for x in runs(sat))):
+        starts = [a] + [k for k in range(a + 1, b) if brk[k]]
+        for s0, s1 in zip(starts, starts[1:] + [b]):
+            fp = parses[int(fidx[s0])]
+            what = []
+            if (flags[s0:s1] & FLAG_ACC_SATURATED).any():
+                what.append("accelerometer")
+            if (flags[s0:s1] & FLAG_GYRO_SATURATED).any():
+                what.append("gyroscope")
+            faults.append(Fault(sid, fp.info.file, int(pos[s0] % _POS_SHIFT), "saturation",
+                                int(first[s0]), int(end[s1 - 1] - 1),
+                                f"{' and '.join(what)} at full scale in {s1 - s0} block(s) (data kept, flagged)"))
+    return faults
 
-    # header first_sample vs the file's first good block
-    for fp in parses:
-        if fp.header_scales_trusted and len(fp.firsts) and fp.offsets[0] == SECTOR and fp.firsts[0] != fp.info.first_sample:
-            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["first_sample"], "bad_header", None, None,
-                                f"header first sample {fp.info.first_sample} but the first block starts at {int(fp.firsts[0])}"))
 
-    # assemble (over all blocks, outliers dropped)
-    first, n, fidx = all_first, all_n, all_fidx
+def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPlacement],
+              sample_range: Optional[tuple[int, int]], lazy: bool, sink: Optional[_Sink]) -> Recording:
+    """Stage 3: the recording over every block (outliers dropped): its span, scale segments and either
+    the block table (lazy) or the decoded card arrays."""
+    sid, parses, rate = card.sensor_id, card.parses, card.rate
+    faults = list(card.faults) + list(located.faults)
+    blk = located.blocks
+    first, n, fidx = blk.first, blk.n, blk.fidx
     end = first + n
-    keep = ~outlier
+    keep = ~blk.outlier
     if sample_range is not None:
         keep &= (end > sample_range[0]) & (first <= sample_range[1])
     if keep.any():
@@ -793,7 +895,7 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     span = top - base
     if span > MAX_SPAN_HOURS * 3600 * rate:
         worst = parses[int(fidx[int(np.argmax(end))])].info.file
-        raise CardFormatError(f"{worst}: card {rel_dir} spans {span} samples ({span / rate / 3600:.1f} h at {rate} Hz), "
+        raise CardFormatError(f"{worst}: card {card.rel_dir} spans {span} samples ({span / rate / 3600:.1f} h at {rate} Hz), "
                               f"more than {MAX_SPAN_HOURS} h: sample indices are not plausible")
     if sink is not None:
         lo_rel = base - sink.base
@@ -812,26 +914,33 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
         counts = valid = acc_sat = gyro_sat = None
     tab_f, tab_off, tab_dest, tab_n, tab_flags = [], [], [], [], []
     segments = []
+    single = len(parses) == 1
     for i, fp in enumerate(parses):
-        sel = np.flatnonzero(keep[fidx == i]) if len(fp.firsts) else np.empty(0, np.int64)
-        if sel.size == 0:
+        if not len(fp.firsts):
             continue
-        f_first, f_n, f_flags = fp.firsts[sel] - base, fp.ns[sel], fp.flags[sel]
-        sc = fp.info.scales if fp.header_scales_trusted else (trusted_scales or fp.info.scales)
+        k_i = keep if single else keep[fidx == i]
+        whole = bool(k_i.all())
+        sel = None if whole else np.flatnonzero(k_i)
+        if sel is not None and sel.size == 0:
+            continue
+        f_first = (fp.firsts if whole else fp.firsts[sel]) - base
+        f_n = fp.ns if whole else fp.ns[sel]
+        f_flags = fp.flags if whole else fp.flags[sel]
+        sc = fp.info.scales if fp.header_scales_trusted else (card.trusted_scales or fp.info.scales)
         if sc is None:
-            sc = trusted_scales
+            sc = card.trusted_scales
         if lazy:
             if sc is not None:  # without scales the file's samples are missing: not in the table
-                tab_f.append(np.full(sel.size, i, np.int32))
-                tab_off.append(fp.offsets[sel])
+                tab_f.append(np.full(f_first.size, i, np.int64))
+                tab_off.append(fp.offsets if whole else fp.offsets[sel])
                 tab_dest.append(f_first)
                 tab_n.append(f_n)
                 tab_flags.append(f_flags)
         elif not fp.scattered:
-            recs = fp.records[sel] if sel.size != len(fp.firsts) else fp.records
+            recs = fp.records if whole else fp.records[sel]
             _scatter(counts, valid, acc_sat, gyro_sat, f_first, f_n, f_flags, recs, span)
         if sc is None:
-            faults.append(Fault(sensor_id, fp.info.file, HEADER_OFFSETS["acc_scale"], "bad_header", None, None,
+            faults.append(Fault(sid, fp.info.file, HEADER_OFFSETS["acc_scale"], "bad_header", None, None,
                                 "no trustworthy scales on this card: the file's samples are marked missing"))
             lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
             if valid is not None:
@@ -846,10 +955,11 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     faults.sort(key=lambda f: (f.file, -1 if f.offset is None else f.offset, f.kind))
     table = None
     if lazy:
-        cat = lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.empty(0, dt)  # noqa: E731
-        table = _BlockTable([numbered[num] for num in order], cat(tab_f, np.int64), cat(tab_off, np.int64),
-                            cat(tab_dest, np.int64), cat(tab_n, np.int64), cat(tab_flags, np.int64), span)
-    return Recording(sensor_id, placement, rate, beacon if beacon is not None else 0, base, counts, valid, acc_sat,
+        def cat(xs: list) -> np.ndarray:
+            return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, np.int64))
+
+        table = _BlockTable(list(card.paths), cat(tab_f), cat(tab_off), cat(tab_dest), cat(tab_n), cat(tab_flags), span)
+    return Recording(sid, placement, rate, card.beacon if card.beacon is not None else 0, base, counts, valid, acc_sat,
                      gyro_sat, segments, files, faults, table=table, span=span)
 
 

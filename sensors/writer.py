@@ -23,6 +23,8 @@ from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from sensors._runs import runs
+
 from sensors.format import (
     BLOCK_DTYPE,
     DEFAULT_ACC_SCALE,
@@ -230,20 +232,17 @@ def _plan_blocks(n_samples: int, first_sample: int, gaps: Sequence[FifoGap]) -> 
         if g.lost <= 0 or not 0 < g.sample < n_samples:
             raise ValueError(f"{g}: need 0 < sample < {n_samples} and lost > 0")
         keep[g.sample : g.sample + g.lost] = False
-    idx = np.flatnonzero(keep)
-    if idx.size == 0:
-        raise ValueError("no samples left to write")
     # contiguous segments of kept samples
-    breaks = np.flatnonzero(np.diff(idx) != 1) + 1
-    seg_start = np.concatenate(([0], breaks))
-    seg_stop = np.concatenate((breaks, [idx.size]))
+    seg_start, seg_stop = runs(keep)
+    if seg_start.size == 0:
+        raise ValueError("no samples left to write")
     firsts, ns, flags, src = [], [], [], []
-    for k, (a, b) in enumerate(zip(seg_start, seg_stop)):
+    for k, (a, b) in enumerate(zip(seg_start.tolist(), seg_stop.tolist())):
         length = b - a
         starts = np.arange(0, length, RECORDS_PER_BLOCK)
         n = np.minimum(RECORDS_PER_BLOCK, length - starts)
-        src.append(idx[a] + starts)
-        firsts.append(first_sample + idx[a] + starts)
+        src.append(a + starts)
+        firsts.append(first_sample + a + starts)
         ns.append(n)
         f = np.zeros(len(starts), dtype=np.int64)
         if k > 0:

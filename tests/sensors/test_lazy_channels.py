@@ -116,3 +116,24 @@ def test_oma_streams_lazy_channels(dump):
     assert np.allclose(C_l.values, C_e.values, rtol=1e-9, atol=0)
     L_l = window_levels(lazy.data, 1000.0, 2.0)
     assert np.allclose(L_l, window_levels(eager.data, 1000.0, 2.0), equal_nan=True)
+
+
+@pytest.mark.slow
+def test_identify_on_lazy_channels_equals_materialised(monkeypatch):
+    """The whole battery identification on the sample dump, once with numpy channels and once
+    with lazy ones (the cards decoded block by block in every pass): the same modes."""
+    from pathlib import Path
+
+    import sensors.dump as sd
+    from pipelines.identify import analyse_dump
+
+    dump = Path(__file__).resolve().parents[2] / "sample_data" / "tower5-uphill"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        eager = analyse_dump(dump)
+        monkeypatch.setattr(sd, "LAZY_ABOVE_BYTES", 0)
+        lazy = analyse_dump(dump)
+    assert len(eager.battery.modes) == len(lazy.battery.modes) >= 5
+    for a, b in zip(eager.battery.modes, lazy.battery.modes):
+        assert a.frequency_hz == pytest.approx(b.frequency_hz, rel=1e-9)
+        assert a.damping_ratio == pytest.approx(b.damping_ratio, rel=1e-7)
