@@ -213,6 +213,10 @@ def main() -> None:
     if args.run_step:
         res = STEPS[args.run_step](args.dump, args.out, args)
         res["maxrss_MB"] = _maxrss_mb()
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        # CPU seconds of the step's process (user + system): on a shared machine the wall time
+        # depends on the other jobs, this much less (an idle 2-core machine needs about cpu_s / 2)
+        res["cpu_s"] = ru.ru_utime + ru.ru_stime
         print(json.dumps(res))
         return
     hours = [float(h) for h in args.hours.split(",")]

@@ -10,7 +10,8 @@ Stages (each in a fresh subprocess, so peak RSS is per stage):
   crc      CRC-32 per 512-byte sector on one 64 MiB file: zlib loop, whole-run CRC with bisection
   read     sensors.read_dump (headers, CRC of every sector, block tables, faults; samples are
            decoded later, on request): MB/s of card bytes, tracemalloc peak and ru_maxrss
-  channels Dump.channels("acc", "normal") for all sensors (orientation + alignment + resampling)
+  channels Dump.channels("acc", "normal") for all sensors (orientation + alignment, then the lazy
+           channels streamed once over the record, 2**18 columns at a time, as the oma functions read them)
   parquet  sensors.ingest.ingest_dump -> Parquet + report (optional, --parquet)
 """
 
@@ -161,11 +162,14 @@ def stage_channels(dump: Path) -> dict:
         al = d.align()
         t_al = time.perf_counter() - t
         t = time.perf_counter()
-        mc = d.channels("acc", "normal")
+        mc = d.channels("acc", "normal", lazy=True)
+        n_valid = 0
+        for _, x, v, _ in mc.blocks(1 << 18):
+            n_valid += int(v.sum())
         t_ch = time.perf_counter() - t
-    return {"align_s": t_al, "channels_s": t_ch, "shape": list(mc.data.shape),
+    return {"align_s": t_al, "channels_s": t_ch, "shape": list(mc.data.shape), "valid": n_valid,
             "ppm": {str(k): round(v, 3) for k, v in al.ppm.items()},
-            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}
+            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s()}
 
 
 def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> dict:
@@ -178,7 +182,14 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
         ingest_dump(dump, out_dir, float_dtype=float_dtype)
     dt = time.perf_counter() - t
     return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6, "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
-            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}
+            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s()}
+
+
+def _cpu_s() -> float:
+    """User + system CPU seconds of this process: on a machine shared with other jobs the wall time
+    depends on them, this much less (an idle 2-core machine needs about half of it with 2 threads)."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
 
 
 def _sub(stage: str, args, threads: int = 2, trace: bool = False) -> dict:
@@ -248,8 +259,8 @@ def main() -> None:
           f"retained {tm['tracemalloc_retained_MB']:.0f} MB for {tm['bytes'] / 1e6:.0f} MB of card files "
           f"(largest file {tm['largest_file_MB']:.0f} MB); ru_maxrss {tm['ru_maxrss_MB']:.0f} MB")
     ch = _sub("channels", args)
-    print(f"align {ch['align_s']:.2f} s, channels('acc','normal') {ch['channels_s']:.2f} s -> {ch['shape']}, "
-          f"ru_maxrss {ch['ru_maxrss_MB']:.0f} MB")
+    print(f"align {ch['align_s']:.2f} s, channels('acc','normal') streamed in {ch['channels_s']:.2f} s -> {ch['shape']}, "
+          f"ru_maxrss {ch['ru_maxrss_MB']:.0f} MB, CPU {ch['cpu_s']:.1f} s")
     result = {"raw": raw, "crc": crc, "read": rd, "memory": tm, "channels": ch}
     if args.cold:
         cold = _sub("cold", args)
@@ -263,7 +274,7 @@ def main() -> None:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
             print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, {pq_['MB_s']:.0f} MB/s of card bytes, "
-                  f"output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
+                  f"CPU {pq_['cpu_s']:.1f} s, output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
                   f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")
             result[st] = pq_
     print(json.dumps(result))

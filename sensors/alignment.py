@@ -515,7 +515,7 @@ def estimate_drift_spectral(
     initial_offset: float = 0.0,
     gate: Optional[float] = None,
     regather: int = 1,
-    max_blocks: Optional[int] = 128,
+    max_blocks: Optional[int] = 64,
     ref_cache: Optional[dict] = None,
 ) -> DriftEstimate:
     """Relative rate of ``other`` w.r.t. ``reference`` from the slope of the cross-spectral phase.

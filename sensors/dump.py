@@ -22,6 +22,9 @@ from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
 from sensors.lazy import BlockSource, LazyArray
 from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
+#: columns decoded, rotated and resampled at a time by body_signals: 16 k samples x 7 rows of
+#: float64 stay in the CPU cache (1M-sample chunks were 2-3 x slower, memory-bound)
+BODY_CHUNK_SAMPLES = 1 << 14
 #: ``channels(lazy=None)`` returns lazy arrays above this size of ``data`` (bytes): 64 MB is
 #: 14 minutes of 10 channels in float64
 LAZY_ABOVE_BYTES = 64 * 1024 * 1024
@@ -230,7 +233,7 @@ class Dump:
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
         ``progress``: optional ``progress("align", loggers_done, loggers_total)``.
 
-        Time and memory do not grow with the record: each estimate reads at most 128 blocks
+        Time and memory do not grow with the record: each estimate reads at most 64 blocks
         (``max_blocks`` of :func:`sensors.alignment.estimate_drift_spectral`), decoded from the
         cards as it reads them.
         """
@@ -361,7 +364,7 @@ class Dump:
             return buf.astype(np.float32), valid[None, :], (a_sat | g_sat)[None, :]
 
         # the reference's blocks are read again for every logger: keep those the alignment uses
-        # (at most 2 x 128 blocks of ~8 s: ~10 MB, whatever the record length)
+        # (at most 64 blocks of ~8 s per estimate: a few MB, whatever the record length)
         return LazyArray(BlockSource(1, r.n_samples, compute, np.float32, keep=300), "data")
 
     @property
@@ -395,7 +398,7 @@ class Dump:
 
     def body_signals(self, sensor_id: int, *, align: bool = True, first_sample: Optional[int] = None,
                      n_samples: Optional[int] = None, quantities: Sequence[str] = QUANTITIES,
-                     components: Sequence[str] = COMPONENTS, chunk_samples: int = CHUNK_SAMPLES,
+                     components: Sequence[str] = COMPONENTS, chunk_samples: int = BODY_CHUNK_SAMPLES,
                      dtype: Union[str, np.dtype] = "float64") -> dict[str, np.ndarray]:
         """One logger's signals in its body frame, on the reference time base.
 
@@ -406,7 +409,9 @@ class Dump:
         first_sample, n_samples : reference sample range (default: the logger's own span).
         quantities : subset of ("acc", "gyro", "temperature") to compute.
         components : body components (rows of ``acc`` / ``gyro``), subset of (normal, along, lateral).
-        chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding).
+        chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding);
+            the default keeps a chunk's decoding, rotation and resampling in the CPU cache (measured
+            2-3 x faster than chunks of 1M samples), the values do not depend on it.
         dtype : float64 (default) or float32 for ``acc``, ``gyro`` and ``temperature``: computed in
             that precision (float32 holds the int16 counts times their scale to 6e-8 relative).
 

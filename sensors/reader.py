@@ -209,6 +209,17 @@ class _BlockTable:
         else:
             sel = np.flatnonzero((self.r_dest0 < b) & (self.r_end > a))
         R = RECORDS_PER_BLOCK
+        if len(sel) == 1 and self.r_dest0[sel[0]] <= a and b <= self.r_end[sel[0]]:
+            # the usual case: the range lies in one run of full blocks (every sample present); one
+            # contiguous copy of its blocks instead of the general scatter
+            k = int(sel[0])
+            d0 = int(self.r_dest0[k])
+            j0, j1 = (a - d0) // R, -(-(b - d0) // R)
+            recs = self._records(int(self.r_fidx[k]))[self.r_bi0[k] + j0 : self.r_bi0[k] + j1]
+            off = a - d0 - j0 * R
+            counts[...] = np.ascontiguousarray(recs).reshape(-1, N_FIELDS)[off : off + m]
+            valid[...] = True
+            sel = sel[:0]
         for k in sel.tolist():
             d0, nb, e = int(self.r_dest0[k]), int(self.r_nblk[k]), int(self.r_end[k])
             j0 = max(0, (a - d0) // R)
@@ -238,6 +249,27 @@ class _BlockTable:
                 if self.s_flags[i] & FLAG_GYRO_SATURATED:
                     gyro_sat[lo:hi] = True
         return counts, valid, acc_sat, gyro_sat
+
+    def decode_strided(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
+        """Columns ``0, stride, 2 stride, ...`` of the span, gathered from their blocks only:
+        (counts (k, 7) int16, valid (k,) bool), as ``decode(0, span)[0][::stride]`` would give."""
+        stride = max(1, int(stride))
+        cols = np.arange(0, self.span, stride, dtype=np.int64)
+        counts = np.zeros((cols.size, N_FIELDS), dtype=np.int16)
+        valid = np.zeros(cols.size, dtype=bool)
+        R = RECORDS_PER_BLOCK
+        # runs in file order, so that an overlapping later block wins, as in decode()
+        for k in range(len(self.r_dest0)):
+            d0, e = int(self.r_dest0[k]), int(self.r_end[k])
+            i0, i1 = int(np.searchsorted(cols, d0)), int(np.searchsorted(cols, e))
+            if i1 <= i0:
+                continue
+            rel = cols[i0:i1] - d0
+            recs = self._records(int(self.r_fidx[k]))
+            counts[i0:i1] = recs[self.r_bi0[k] + rel // R, rel % R]
+            valid[i0:i1] = True
+        self.release()
+        return counts, valid
 
 
 class Recording:
@@ -369,6 +401,20 @@ class Recording:
         stride = max(1, int(stride))
         n_out = -(-self.n_samples // stride)
         out = np.full((cols.stop - cols.start, n_out), np.nan)
+        if stride > 1 and self._counts is None:
+            # only the blocks that hold the columns kept are read: time O(n / stride), not O(n)
+            counts, valid = self._table.decode_strided(stride)
+            for a, b, sc in self.segments:
+                a2, b2 = -(-a // stride), -(-b // stride)
+                if b2 <= a2:
+                    continue
+                seg = counts[a2:b2, cols].T.astype(np.float64)
+                seg *= getattr(sc, which)
+                if offset:
+                    seg += sc.temp_offset
+                out[:, a2:b2] = seg
+            out[:, ~valid] = np.nan
+            return out
         step = max(stride, (CHUNK_SAMPLES // stride) * stride)
         for c0 in range(0, self.n_samples, step):
             c1 = min(self.n_samples, c0 + step)

@@ -67,3 +67,17 @@ def test_body_signals_in_chunks_and_channels_stay_lazy(tmp_path):
     assert not whole["valid"][i - 40 : i + 40].any() and whole["valid"][: i - 60].all() and whole["valid"][i + 60 :].all()
     mc = d.channels("acc", "all")
     assert mc.data.shape[0] == 6 and not any(r.decoded for r in d.recordings.values())
+
+
+@pytest.mark.parametrize("stride", [1, 2, 7, 35, 36, 100])
+def test_strided_conversion_matches_whole_card(faulty_card, stride):
+    """acc(stride) gathers only the blocks of the columns kept: the same values as a whole decode."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        eager = read_card(faulty_card, lazy=False)
+        lazy = read_card(faulty_card)
+    for fn in ("acc", "gyro", "temperature"):
+        a, b = getattr(eager, fn)(stride), getattr(lazy, fn)(stride)
+        assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), (fn, stride)
+    c, v = lazy._table.decode_strided(stride)
+    assert np.array_equal(c, eager.counts[::stride]) and np.array_equal(v, eager.valid[::stride])
