@@ -213,10 +213,15 @@ def main() -> None:
     if args.run_step:
         res = STEPS[args.run_step](args.dump, args.out, args)
         res["maxrss_MB"] = _maxrss_mb()
+        # ingest writes in forked worker processes: the largest of them, and parent + 2 workers as an
+        # upper bound of what the machine holds at once (pages shared with the parent count twice)
+        res["worker_maxrss_MB"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3
+        res["total_maxrss_MB"] = res["maxrss_MB"] + 2 * res["worker_maxrss_MB"]
         ru = resource.getrusage(resource.RUSAGE_SELF)
         # CPU seconds of the step's process (user + system): on a shared machine the wall time
         # depends on the other jobs, this much less (an idle 2-core machine needs about cpu_s / 2)
-        res["cpu_s"] = ru.ru_utime + ru.ru_stime
+        rc = resource.getrusage(resource.RUSAGE_CHILDREN)
+        res["cpu_s"] = ru.ru_utime + ru.ru_stime + rc.ru_utime + rc.ru_stime
         print(json.dumps(res))
         return
     hours = [float(h) for h in args.hours.split(",")]
@@ -246,7 +251,9 @@ def main() -> None:
             extra = "".join(f", {k} {r[k]:.1f} s" for k in ("read_s", "align_s", "stream_s") if k in r)
             print(f"{h:>4g} h  {s:<9} {r['s']:7.1f} s  {r['MB_s']:6.0f} MB/s of {total / 1e9:.2f} GB of cards "
                   f"({100 * r['raw_share']:.0f} % of the raw read, {total / raw / 1e6:.0f} MB/s)  "
-                  f"peak RSS {r['maxrss_MB']:.0f} MB{extra}", flush=True)
+                  f"peak RSS {r['maxrss_MB']:.0f} MB" + (f" + workers {r['worker_maxrss_MB']:.0f} MB each"
+                                                            if r.get("worker_maxrss_MB") else "")
+                  + f", CPU {r['cpu_s']:.0f} s{extra}", flush=True)
     if len(hours) > 1:
         h0, h1 = min(hours), max(hours)
         print(f"growth from {h0:g} h to {h1:g} h ({h1 / h0:.1f} x the record):")
@@ -254,9 +261,9 @@ def main() -> None:
             a = next(r for r in rows if r["step"] == s and r["hours"] == h0)
             b = next(r for r in rows if r["step"] == s and r["hours"] == h1)
             t18 = b["s"] / h1 * 18
-            m18 = b["maxrss_MB"] + (b["maxrss_MB"] - a["maxrss_MB"]) / (h1 - h0) * (18 - h1)
-            print(f"  {s:<9} time x {b['s'] / a['s']:.2f}, peak RSS {a['maxrss_MB']:.0f} -> {b['maxrss_MB']:.0f} MB "
-                  f"(x {b['maxrss_MB'] / a['maxrss_MB']:.2f}); 18 h: about {t18 / 60:.1f} min, "
+            m18 = b["total_maxrss_MB"] + (b["total_maxrss_MB"] - a["total_maxrss_MB"]) / (h1 - h0) * (18 - h1)
+            print(f"  {s:<9} time x {b['s'] / a['s']:.2f}, peak RSS {a['total_maxrss_MB']:.0f} -> {b['total_maxrss_MB']:.0f} MB "
+                  f"(x {b['total_maxrss_MB'] / a['total_maxrss_MB']:.2f}, parent + 2 workers); 18 h: about {t18 / 60:.1f} min, "
                   f"peak RSS about {m18:.0f} MB (extrapolated linearly)")
     print(json.dumps(rows))
     if args.clean:

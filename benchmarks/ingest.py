@@ -182,14 +182,16 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
         ingest_dump(dump, out_dir, float_dtype=float_dtype)
     dt = time.perf_counter() - t
     return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6, "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
-            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s()}
+            "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s(),
+            # the loggers are written in forked worker processes: the largest of them
+            "worker_maxrss_MB": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3}
 
 
 def _cpu_s() -> float:
     """User + system CPU seconds of this process: on a machine shared with other jobs the wall time
     depends on them, this much less (an idle 2-core machine needs about half of it with 2 threads)."""
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime + ru.ru_stime
+    ru, rc = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime + rc.ru_utime + rc.ru_stime
 
 
 def _sub(stage: str, args, threads: int = 2, trace: bool = False) -> dict:
@@ -275,6 +277,7 @@ def main() -> None:
             pq_ = _sub(st, args)
             print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, {pq_['MB_s']:.0f} MB/s of card bytes, "
                   f"CPU {pq_['cpu_s']:.1f} s, output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
+                  f"+ 2 workers of at most {pq_['worker_maxrss_MB']:.0f} MB "
                   f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")
             result[st] = pq_
     print(json.dumps(result))

@@ -81,14 +81,15 @@ def ingest_dump(
     compression: str = "snappy",
     float_dtype: str = "float64",
     chunk_rows: int = 1 << 19,
-    threads: int = 2,
+    workers: int = 2,
+    processes: bool = True,
     progress: Optional[Progress] = None,
 ) -> IngestResult:
     """Decode a dump and write one Parquet file per sensor plus ``ingest_report.json``.
 
     One pass over each card: decoded, oriented and resampled onto the reference clock
     ``chunk_rows`` rows at a time, each chunk a Parquet row group; memory is
-    O(``threads`` x ``chunk_rows``), not O(record).
+    O(``workers`` x ``chunk_rows``), not O(record).
 
     Parameters
     ----------
@@ -102,7 +103,10 @@ def ingest_dump(
         size; the counts are int16, so float32 loses nothing measurable).  The signals are
         computed in that precision.
     chunk_rows : rows decoded and written per Parquet row group.
-    threads : loggers written concurrently (numpy and Parquet release the GIL).
+    workers : loggers written concurrently.
+    processes : write them in forked worker processes (Linux; elsewhere, or False: threads).
+        The decoding runs as many short numpy calls, so threads share one core through the GIL
+        (measured on 0.6 GB: 6.7 s with 2 threads against 7.6 s with one); processes use both.
     progress : optional callback, see :data:`Progress`; stages ``"read"`` (bytes of card files,
         when ``dump`` is a folder), ``"align"`` (loggers) and ``"write"`` (rows).
 
@@ -163,17 +167,20 @@ def ingest_dump(
             if progress is not None:
                 progress("write", done[0], total_rows)
 
-    def write_one(s: int) -> tuple[int, Path, int]:
+    def write_one(s: int, on_rows: Callable[[int], None] = rows_written) -> tuple[int, Path, int]:
         p = out / f"{card_dir_name(s)}.parquet"
-        rows = _write_sensor(d, s, p, spans[s], align, float_dtype, compression, chunk_rows, entries[s], rows_written)
+        rows = _write_sensor(d, s, p, spans[s], align, float_dtype, compression, chunk_rows, entries[s], on_rows)
         return s, p, rows
 
     if progress is not None:
         progress("write", 0, total_rows)
     files: dict[int, Path] = {}
     ids = list(spans)
-    if threads > 1 and len(ids) > 1:
-        with ThreadPoolExecutor(max_workers=threads) as ex:
+    ctx = _fork_context() if processes else None
+    if workers > 1 and len(ids) > 1 and ctx is not None:
+        results = _write_in_processes(ctx, workers, ids, write_one, rows_written)
+    elif workers > 1 and len(ids) > 1:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
             results = list(ex.map(write_one, ids))
     else:
         results = [write_one(s) for s in ids]
@@ -233,6 +240,54 @@ def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: boo
         if writer is not None:
             writer.close()
     return rows
+
+
+#: (write function, row queue) of the ingest in progress, inherited by the forked workers
+_FORKED: Optional[tuple[Callable, object]] = None
+
+
+def _fork_context():
+    """The "fork" multiprocessing context where the platform has it (the workers inherit the read
+    Dump instead of reading the cards again), else None."""
+    import multiprocessing as mp
+
+    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+
+
+def _forked_write(s: int) -> tuple[int, Path, int]:
+    write_one, queue = _FORKED  # type: ignore[misc]
+    return write_one(s, lambda k: queue.put(k))
+
+
+def _write_in_processes(ctx, workers: int, ids: list[int], write_one: Callable, on_rows: Callable[[int], None]) -> list:
+    """``write_one(s, on_rows)`` for every logger in ``workers`` forked processes; the rows they
+    report come back through a queue to ``on_rows`` (the progress bar)."""
+    import queue as queue_mod
+    from concurrent.futures import ProcessPoolExecutor, wait
+
+    global _FORKED
+    q = ctx.Queue()
+    _FORKED = (write_one, q)
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            futures = {ex.submit(_forked_write, s): s for s in ids}
+            pending = set(futures)
+            while pending:
+                _, pending = wait(pending, timeout=0.2)
+                while True:
+                    try:
+                        on_rows(q.get_nowait())
+                    except queue_mod.Empty:
+                        break
+            results = {futures[f]: f.result() for f in futures}
+        while True:  # the last chunks' rows
+            try:
+                on_rows(q.get(timeout=0.05))
+            except queue_mod.Empty:
+                break
+    finally:
+        _FORKED = None
+    return [results[s] for s in ids]
 
 
 def _finite(v: float) -> Optional[float]:

@@ -118,3 +118,22 @@ def test_ingest_command_progress_and_quiet(small_dump, tmp_path):
     assert loud.exit_code == 0 and quiet.exit_code == 0, (loud.output, quiet.output)
     assert "writing Parquet" in loud.output and "clock alignment" in loud.output
     assert "writing Parquet" not in quiet.output and "ingest_report.json" in quiet.output
+
+
+def test_ingest_processes_threads_and_serial_write_the_same(small_dump, tmp_path):
+    runs = {}
+    for name, kw in (("serial", dict(workers=1)), ("threads", dict(workers=2, processes=False)),
+                     ("processes", dict(workers=2, processes=True))):
+        calls = []
+        with pytest.warns(Warning):
+            runs[name] = ingest_dump(small_dump, tmp_path / name, chunk_rows=5_000, progress=lambda *a: calls.append(a), **kw)
+        w = [c for c in calls if c[0] == "write"]
+        assert w[-1][1] == w[-1][2] == sum(s["rows"] for s in runs[name].report["sensors"]), name
+    for s in (1, 2, 3, 4):
+        ref = pq.read_table(runs["serial"].parquet_files[s])
+        for name in ("threads", "processes"):
+            t = pq.read_table(runs[name].parquet_files[s])
+            assert t.schema == ref.schema and t.schema.metadata == ref.schema.metadata, (name, s)
+            for c in COLUMNS:
+                x, y = t[c].to_numpy(), ref[c].to_numpy()
+                assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, s, c)
