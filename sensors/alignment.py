@@ -20,7 +20,9 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from scipy import signal
 
-MAX_PPM = 50.0
+#: largest credible rate between two loggers (ppm): each crystal is within +-30 ppm, so two of
+#: them differ by up to 60 (a 50 ppm limit refused a true +56 ppm logger of a 60-minute dump)
+MAX_PPM = 65.0
 
 
 @dataclass(frozen=True)

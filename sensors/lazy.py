@@ -20,6 +20,9 @@ import numpy as np
 
 #: columns computed per piece when a large range is asked (memory: rows x this x 8 bytes)
 PIECE_SAMPLES = 1 << 20
+#: blocks larger than this (bytes of data + masks) are returned without being cached: a
+#: materialised record (``np.asarray``) must not be held twice
+CACHE_MAX_BYTES = 64 * 1024 * 1024
 
 Block = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -54,6 +57,7 @@ class BlockSource:
                 self._group_of[int(r)] = tuple(int(x) for x in g)
         self.keep = max(1, int(keep))
         self._cache: list[tuple[int, int, tuple[int, ...], Block]] = []  # most recent last
+        self.fresh = False  # the last block returned is nobody else's (not cached): no copy needed
         #: number of columns computed so far x rows (for tests and benchmarks: the decode work)
         self.computed = 0
 
@@ -67,6 +71,7 @@ class BlockSource:
                     self._cache.append(self._cache.pop(i))
                 pos = {r: j for j, r in enumerate(c[2])}
                 sel = [pos[r] for r in rows]
+                self.fresh = False
                 return tuple(x[sel, a - c[0] : b - c[0]] for x in c[3])  # type: ignore[return-value]
         want = sorted({g for r in rows for g in self._group_of.get(r, (r,))})
         m = max(0, b - a)
@@ -78,10 +83,15 @@ class BlockSource:
             d, v, s = self.compute(p0, p1, want)
             data[:, p0 - a : p1 - a], valid[:, p0 - a : p1 - a], sat[:, p0 - a : p1 - a] = d, v, s
         self.computed += m * len(want)
-        self._cache.append((a, b, tuple(want), (data, valid, sat)))
-        del self._cache[: -self.keep]
         pos = {r: i for i, r in enumerate(want)}
         sel = [pos[r] for r in rows]
+        if data.nbytes + valid.nbytes + sat.nbytes > CACHE_MAX_BYTES:
+            # the caller gets the only copy (see LazyArray.__getitem__)
+            self.fresh = True
+        else:
+            self.fresh = False
+            self._cache.append((a, b, tuple(want), (data, valid, sat)))
+            del self._cache[: -self.keep]
         if sel == list(range(len(want))):
             return data, valid, sat
         return data[sel], valid[sel], sat[sel]
@@ -197,7 +207,11 @@ class LazyArray:
                 pos = {r: i for i, r in enumerate(order)}
                 out = out[[pos[r] for r in rows]]
             # a copy: the source keeps its block for the next view, and callers may write into theirs
-            out = out[:, local] if not isinstance(local, slice) else np.array(out[:, local])
+            # (a large block is not kept: it is the caller's already)
+            if isinstance(local, slice):
+                out = out[:, local] if self.source.fresh else np.array(out[:, local])
+            else:
+                out = out[:, local]
         if drop_col:
             out = out[:, 0]
         if drop_row:

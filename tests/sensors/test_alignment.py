@@ -300,3 +300,13 @@ def test_spectral_estimator_reads_only_the_blocks_it_uses():
     assert est.ppm == pytest.approx(ppm, abs=max(0.2, 3 * est.ppm_std))
     # 24 blocks of 8 s read (twice: tracking and the regathering pass), not the 75 of the record
     assert sum(b - a for a, b in read) < 2 * 2 * 24 * 8_500 < 2 * n
+
+
+def test_two_loggers_at_opposite_crystal_limits_are_aligned():
+    """+-30 ppm crystals differ by up to 60 ppm: such a pair is a credible rate, not a refusal."""
+    from sensors.alignment import MAX_PPM, estimate_drift_spectral
+
+    rng = np.random.default_rng(8)
+    ref, oth = _two_point_responses(rng, 300_000, 1000.0, 57.0)
+    est = estimate_drift_spectral(ref, oth)
+    assert MAX_PPM >= 60 and est.accepted and est.ppm == pytest.approx(57.0, abs=max(0.2, 3 * est.ppm_std))

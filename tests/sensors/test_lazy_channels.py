@@ -137,3 +137,17 @@ def test_identify_on_lazy_channels_equals_materialised(monkeypatch):
     for a, b in zip(eager.battery.modes, lazy.battery.modes):
         assert a.frequency_hz == pytest.approx(b.frequency_hz, rel=1e-9)
         assert a.damping_ratio == pytest.approx(b.damping_ratio, rel=1e-7)
+
+
+def test_large_blocks_are_not_held_twice(dump, monkeypatch):
+    import sensors.lazy as lz
+
+    lazy = dump.channels("acc", "normal", lazy=True)
+    eager = dump.channels("acc", "normal", lazy=False)
+    monkeypatch.setattr(lz, "CACHE_MAX_BYTES", 1_000_000)
+    whole = np.asarray(lazy.data)
+    assert lazy.data.source._cache == [] and np.array_equal(whole, eager.data, equal_nan=True)
+    small = lazy.data[:, :1000]
+    assert len(lazy.data.source._cache) == 1
+    small[:] = 0.0  # the caller's copy: the cached block is untouched
+    _same(lazy.data[:, :1000], eager.data[:, :1000])
