@@ -29,6 +29,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .spectral import _array_like
+
 __all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
            "mask_crossings", "merge_intervals", "TransitSearch"]
 
@@ -50,7 +52,7 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     Computed block by block (memory-mapped arrays are fine); windows holding
     a NaN or inf give NaN.
     """
-    x = np.asarray(data) if not isinstance(data, np.ndarray) else data
+    x = _array_like(data)
     if x.ndim == 1:
         x = x[None, :]
     w = max(1, int(round(window_s * sample_rate_hz)))

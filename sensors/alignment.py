@@ -20,7 +20,9 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from scipy import signal
 
-MAX_PPM = 50.0
+#: largest credible rate between two loggers (ppm): each crystal is within +-30 ppm, so two of
+#: them differ by up to 60 (a 50 ppm limit refused a true +56 ppm logger of a 60-minute dump)
+MAX_PPM = 65.0
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,8 @@ class Alignment:
     estimates : sensor id -> DriftEstimate (estimated methods only), refused ones included
         (their ``refused`` says why).
     failed : sensor ids whose estimate failed or was refused; left uncorrected (ppm 0).
+    sample_rate_hz : nominal sample rate (Hz) of the sample indices, for :meth:`to_frame`'s offsets
+        (None: unknown).
     """
 
     reference: int
@@ -99,6 +103,7 @@ class Alignment:
     predicted_walk_samples: float
     estimates: Mapping[int, DriftEstimate] = field(default_factory=dict)
     failed: tuple[int, ...] = ()
+    sample_rate_hz: Optional[float] = None
 
     def __post_init__(self) -> None:
         if self.method not in ("xspectral", "xcorr", "skipped", "none", "given"):
@@ -113,6 +118,58 @@ class Alignment:
             "failed": list(self.failed),
             "estimates": {str(k): e.to_dict() for k, e in self.estimates.items()},
         }
+
+    def to_frame(self, sample_rate_hz: Optional[float] = None):
+        """The clocks as a table, one row per logger (sensor id order): what ``clock.csv`` holds.
+
+        Parameters
+        ----------
+        sample_rate_hz : rate of the sample indices (Hz), for ``offset_ms``; default ``self.sample_rate_hz``.
+
+        Returns
+        -------
+        pandas.DataFrame with columns
+
+        - ``sensor`` (str, ``"S01"``);
+        - ``offset_ms`` (float, ms): intercept of the fitted delay at reference sample 0, other
+          logger minus reference.  It holds the clock offset *and* the structure's own phase
+          between the two points, so it is reported, never applied; NaN when not estimated;
+        - ``rate_ppm`` (float, ppm): the logger counts this many more samples per million than
+          the reference (the rate applied by :meth:`Dump.channels`); NaN for a logger that
+          could not be aligned (it is left uncorrected, at 0 ppm);
+        - ``rate_ppm_std`` (float, ppm): standard error of ``rate_ppm`` (0 for the reference,
+          NaN when not estimated);
+        - ``reference`` (str): the reference logger, the same on every row;
+        - ``note`` (str): "reference", why a logger could not be aligned, a rate routed through
+          another logger, rates given or not estimated; "" for a plain estimate.
+        """
+        import pandas as pd
+
+        fs = sample_rate_hz if sample_rate_hz is not None else self.sample_rate_hz
+        ms = 1e3 / float(fs) if fs else float("nan")
+        ref = f"S{self.reference:02d}"
+        nan = float("nan")
+        rows = []
+        for s in sorted(set(self.ppm) | set(self.estimates) | {self.reference}):
+            e = self.estimates.get(s)
+            off = e.offset_samples * ms if e is not None and e.accepted else nan
+            if s == self.reference:
+                row = (0.0, 0.0, 0.0, "reference")
+            elif self.method == "skipped":
+                row = (nan, 0.0, nan, f"not estimated: the predicted walk ({self.predicted_walk_samples:.3g} samples) "
+                                      "is below the threshold; no correction")
+            elif self.method == "none":
+                row = (nan, 0.0, nan, "alignment not requested; no correction")
+            elif self.method == "given":
+                row = (nan, float(self.ppm.get(s, 0.0)), nan, "rate given by the caller")
+            elif s in self.failed or e is None or not e.accepted:
+                why = e.refused if e is not None and e.refused else "no credible estimate"
+                row = (nan, nan, nan, f"not aligned: {why}; left uncorrected (0 ppm)")
+            else:
+                via = "" if e.via is None else f"via S{e.via:02d} (rates composed, errors added in quadrature)"
+                row = (off, float(self.ppm.get(s, e.ppm)), float(e.ppm_std), via)
+            rows.append((f"S{s:02d}",) + row[:3] + (ref, row[3]))
+        return pd.DataFrame(rows, columns=["sensor", "offset_ms", "rate_ppm", "rate_ppm_std", "reference", "note"])
 
 
 def _prep(x: np.ndarray) -> np.ndarray:
@@ -270,6 +327,9 @@ def _robust_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
 
 
 def _as_rows(x: np.ndarray) -> np.ndarray:
+    """(c, n) rows; a 2-D array-like read by slices (``sensors.lazy.LazyArray``) is kept as it is."""
+    if getattr(x, "ndim", None) == 2 and hasattr(x, "__getitem__") and hasattr(x, "shape"):
+        return x
     x = np.asarray(x)
     return x[None, :] if x.ndim == 1 else x
 
@@ -284,7 +344,8 @@ class _SegmentSpectra:
     """
 
     def __init__(self, ref: np.ndarray, oth: np.ndarray, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
-                 gate: Optional[float] = None):
+                 gate: Optional[float] = None, level_spans: Optional[Sequence[tuple[int, int]]] = None,
+                 ref_cache: Optional[dict] = None):
         self.ref, self.oth = ref, oth
         # bursts (cabin transits) excite the structure with another spatial distribution than the
         # ambient, so the cross-spectral phase between modes differs: segments louder than
@@ -292,14 +353,42 @@ class _SegmentSpectra:
         self.gate = gate
         self.lim_r = self.lim_o = np.inf
         if gate is not None:
-            self.lim_r = gate * _median_level(ref, nperseg)
-            self.lim_o = gate * _median_level(oth, nperseg)
+            # over the reference samples ``level_spans`` when given (the blocks used), else the records
+            spans_r = spans_o = None
+            if level_spans is not None:
+                spans_r = [(a - first_ref, b - first_ref) for a, b in level_spans]
+                spans_o = [(a - first_oth, b - first_oth) for a, b in level_spans]
+            self.lim_r = gate * _median_level(ref, nperseg, spans_r)
+            self.lim_o = gate * _median_level(oth, nperseg, spans_o)
         self.fr, self.fo = int(first_ref), int(first_oth)
         self.nperseg = int(nperseg)
         self.bins = bins
         self.f = bins / float(nperseg)  # cycles per sample
         self.win = signal.windows.hann(nperseg, sym=False)
         self.ar = np.arange(nperseg)
+        # the reference's segment spectra do not depend on the other logger: shared between the
+        # estimates of one reference (``ref_cache``, keyed by the segment starts)
+        self.ref_cache = ref_cache if ref_cache is not None else {}
+        self._cache_key = (id(ref), int(first_ref), int(nperseg), bins.tobytes())
+
+    def _segments(self, x, i: np.ndarray):
+        """Segments starting at columns ``i``: (finite (J,), mean-removed (c, J, L))."""
+        L = self.nperseg
+        i0 = int(i.min())
+        seg = np.asarray(x[:, i0 : int(i.max()) + L])[:, (i - i0)[:, None] + self.ar]  # (c, J, L)
+        fin = np.isfinite(seg).all(axis=(0, 2))
+        return fin, seg - seg.mean(axis=-1, keepdims=True)
+
+    def _ref_spectra(self, ir: np.ndarray):
+        key = (self._cache_key, ir.tobytes())
+        got = self.ref_cache.get(key)
+        if got is None:
+            fin, xr = self._segments(self.ref, ir)
+            rms = np.sqrt(np.mean(xr**2, axis=(0, 2)))
+            Xr = np.fft.rfft(xr * self.win, axis=-1)[..., self.bins]
+            got = (fin, rms, Xr)
+            self.ref_cache[key] = got
+        return got
 
     def block(self, starts: np.ndarray, tau_pred: np.ndarray):
         """Sums over the valid segments starting at reference samples ``starts`` with predicted delays
@@ -316,23 +405,20 @@ class _SegmentSpectra:
         if not ok.any():
             return None
         ir, io, frac, st = ir[ok], io[ok], frac[ok], starts[ok]
-        xr = self.ref[:, ir[:, None] + self.ar]  # (c, J, L)
-        xo = self.oth[:, io[:, None] + self.ar]
-        fin = np.isfinite(xr).all(axis=(0, 2)) & np.isfinite(xo).all(axis=(0, 2))
+        # one contiguous slice of each record (a lazy record decodes just that), then the segments;
+        # the reference's spectra come from the cache when another logger asked for them
+        fin_r, rms_r, Xr = self._ref_spectra(ir)
+        fin_o, xo = self._segments(self.oth, io)
+        fin = fin_r & fin_o
         if not fin.any():
             return None
-        xr, xo, frac, st = xr[:, fin], xo[:, fin], frac[fin], st[fin]
-        xr = xr - xr.mean(axis=-1, keepdims=True)
-        xo = xo - xo.mean(axis=-1, keepdims=True)
+        Xr, xo, frac, st = Xr[:, fin], xo[:, fin], frac[fin], st[fin]
         if self.gate is not None:
-            q = (np.sqrt(np.mean(xr**2, axis=(0, 2))) <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
+            q = (rms_r[fin] <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
             if not q.any():
                 return None
-            xr, xo, frac, st = xr[:, q], xo[:, q], frac[q], st[q]
-        xr = xr * self.win
-        xo = xo * self.win
-        Xr = np.fft.rfft(xr, axis=-1)[..., self.bins]
-        Xo = np.fft.rfft(xo, axis=-1)[..., self.bins]
+            Xr, xo, frac, st = Xr[:, q], xo[:, q], frac[q], st[q]
+        Xo = np.fft.rfft(xo * self.win, axis=-1)[..., self.bins]
         Xo *= np.exp(2j * np.pi * frac[:, None] * self.f[None, :])[None]
         G = np.sum(np.conj(Xr) * Xo, axis=1)
         Prr = np.sum(np.abs(Xr) ** 2, axis=1)
@@ -340,15 +426,30 @@ class _SegmentSpectra:
         return G, Prr, Poo, int(fin.sum()), float(np.mean(st) + L / 2)
 
 
-def _median_level(x: np.ndarray, nperseg: int) -> float:
-    """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples."""
+def _median_level(x: np.ndarray, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:
+    """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples.
+
+    Read 256 chunks at a time (memory does not grow with the record); with ``spans`` (column
+    ranges) only the chunks of ``nperseg`` inside those ranges count.
+    """
     n = x.shape[-1] // nperseg
     if n == 0:
         return float("inf")
-    c = x[:, : n * nperseg].reshape(x.shape[0], n, nperseg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        lev = np.sqrt(np.nanmean(np.nanvar(c, axis=-1), axis=0))
+    ranges = [(0, n * nperseg)] if spans is None else \
+        [(max(0, a), min(n * nperseg, a + ((min(n * nperseg, b) - max(0, a)) // nperseg) * nperseg)) for a, b in spans]
+    levels = []
+    step = 256 * nperseg
+    for a, b in ranges:
+        for c0 in range(a, b, step):
+            c1 = min(b, c0 + step)
+            k = (c1 - c0) // nperseg
+            if k == 0:
+                continue
+            c = np.asarray(x[:, c0 : c0 + k * nperseg]).reshape(x.shape[0], k, nperseg)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                levels.append(np.sqrt(np.nanmean(np.nanvar(c, axis=-1), axis=0)))
+    lev = np.concatenate(levels) if levels else np.empty(0)
     lev = lev[np.isfinite(lev)]
     return float(np.median(lev)) if lev.size else float("inf")
 
@@ -416,6 +517,8 @@ def estimate_drift_spectral(
     initial_offset: float = 0.0,
     gate: Optional[float] = None,
     regather: int = 1,
+    max_blocks: Optional[int] = 64,
+    ref_cache: Optional[dict] = None,
 ) -> DriftEstimate:
     """Relative rate of ``other`` w.r.t. ``reference`` from the slope of the cross-spectral phase.
 
@@ -435,7 +538,8 @@ def estimate_drift_spectral(
     ----------
     reference, other : (n,) or (c, n) float, a broadband quantity on each logger's own sample index
         (e.g. the body-frame normal acceleration; with c rows, row i of each is compared), NaN where
-        missing; column 0 is sample ``first_*``.
+        missing; column 0 is sample ``first_*``.  May be 2-D array-likes read by slices (a
+        ``numpy.memmap``, a :class:`sensors.lazy.LazyArray`): only the blocks used are read.
     sample_rate_hz : nominal rate (for ``block_s`` and ``band_hz``).
     block_s, nperseg : block length (s) and Welch segment length (samples, 50 % overlap, Hann).
     band_hz : (low, high) frequencies considered, high default: Nyquist.
@@ -451,6 +555,11 @@ def estimate_drift_spectral(
         not used (bursts such as cabin transits change the spatial distribution of the excitation,
         hence the structural phase between modes); None (default) uses every segment.
     regather : passes over the data with the fitted delay line after the tracking pass.
+    max_blocks : on longer records only this many blocks are used, so that time and memory do not
+        grow with the record: the first ``max_blocks // 4`` in a row (the tracking learns the rate
+        there), the others spread evenly over the rest of the span.  None: every block.
+    ref_cache : a dict shared by the estimates against one reference record: its segment spectra
+        are computed once (memory: about 50 kB per block used).
 
     Returns
     -------
@@ -478,9 +587,15 @@ def estimate_drift_spectral(
     f_hi = 0.5 * fs if band_hz[1] is None else min(float(band_hz[1]), 0.5 * fs)
     k = np.arange(L // 2 + 1)
     bins = k[(k * fs / L >= band_hz[0]) & (k * fs / L <= f_hi) & (k > 0)]
-    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate)
-    f = seg.f
     n_blocks = (hi - lo) // B
+    chosen = np.arange(n_blocks)
+    if max_blocks is not None and n_blocks > max(int(max_blocks), min_blocks):
+        dense = max(min_blocks, int(max_blocks) // 4)
+        rest = np.unique(np.round(np.linspace(dense, n_blocks - 1, int(max_blocks) - dense)).astype(np.int64))
+        chosen = np.concatenate((np.arange(dense), rest))
+    spans = None if len(chosen) == n_blocks else [(lo + int(b) * B, lo + (int(b) + 1) * B) for b in chosen]
+    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate, spans, ref_cache)
+    f = seg.f
     step = L // 2
     offs = np.arange(0, B - L + 1, step)
 
@@ -491,7 +606,7 @@ def estimate_drift_spectral(
     R = None
     Srr = Soo = None
     rho = []
-    for b in range(n_blocks):
+    for b in chosen.tolist():
         starts = lo + b * B + offs
         centres = starts + L / 2
         tau_pred = a_hat + d_hat * (centres - lo)
@@ -542,7 +657,7 @@ def estimate_drift_spectral(
             if not np.isfinite(slope) or abs(slope) > 2 * max_ppm * 1e-6:
                 break
             blocks = []
-            for b in range(n_blocks):
+            for b in chosen.tolist():
                 starts = lo + b * B + offs
                 out = seg.block(starts, icpt + slope * (starts + L / 2 - lo))
                 if out is not None:
@@ -583,8 +698,16 @@ def estimate_drift_spectral(
         return refuse("delay fit failed (too few blocks after outlier rejection)", offset_samples=float("nan"),
                       **common)
     ppm, ppm_std = slope * 1e6, se * 1e6
+    # The blocks' delays are relative to one another (each against the sum of the others), so
+    # the line's level is arbitrary: the tracking pass pinned it to 0 at the first block.  Its
+    # level comes from the sum of every block rotated onto the fitted line, whose phase is the
+    # structural phase minus 2 pi f c for a constant delay c left over.  Real mode shapes give a
+    # structural phase of 0 or pi, which the doubled phase does not see.
+    line_res = (icpt + slope * cen) - tp
+    S = (G_all * np.exp(2j * np.pi * line_res[:, None, None] * f[None, None, :])).sum(axis=0)
+    c0 = _constant_delay(S, use, f)
     # intercept at reference sample 0
-    offset = icpt - slope * lo
+    offset = icpt + c0 - slope * lo
     est = dict(ppm=float(ppm), ppm_std=float(ppm_std), offset_samples=float(offset), method="xspectral", **common)
     if keep.sum() < max(min_blocks, 0.5 * len(blocks)):
         return DriftEstimate(**est, refused=f"only {int(keep.sum())} of {len(blocks)} blocks agree with the delay line")
@@ -596,6 +719,43 @@ def estimate_drift_spectral(
         return DriftEstimate(**est, refused=f"poor fit: block delays scatter {chi2:.1f} x more than predicted "
                                             f"(rms {rms:.3f} samples)")
     return DriftEstimate(**est)
+
+
+def _constant_delay(S: np.ndarray, use: np.ndarray, f: np.ndarray, max_delay: float = 50.0) -> float:
+    """Delay ``c`` (samples) that best explains ``angle(S) = phi - 2 pi f c`` with ``phi`` in {0, pi}.
+
+    ``S`` (rows, F) is an aligned cross-spectrum, ``use`` (rows, F) the coherent bins, ``f`` (F,) in
+    cycles/sample.  The doubled phase removes the sign of the mode shapes; ``c`` maximises the
+    coherent sum of ``exp(i (2 angle(S) + 4 pi f c)) |S|`` over ``|c| <= max_delay`` (a grid of
+    0.02 samples, then a parabola through the best three).  0 when no bin is usable.
+    """
+    if not np.any(use):
+        return 0.0
+    use = np.broadcast_to(use, S.shape)
+    z = S[use]
+    z = z * z / np.maximum(np.abs(z), 1e-300)  # phase doubled, weighted by |S|
+    ff = np.broadcast_to(f, S.shape)[use]
+    def score(grid: np.ndarray) -> np.ndarray:
+        out = np.empty(grid.size)
+        for i in range(0, grid.size, 256):
+            g = grid[i : i + 256]
+            out[i : i + g.size] = np.abs(np.exp(4j * np.pi * g[:, None] * ff[None, :]) @ z)
+        return out
+
+    # coarse grid at a tenth of the shortest half-period of the doubled phase, then 0.02 samples
+    coarse = max(0.02, min(0.5, 0.1 / (2 * float(ff.max())))) if ff.size else 0.5
+    grid = np.arange(-max_delay, max_delay + 1e-9, coarse)
+    c = float(grid[int(np.argmax(score(grid)))])
+    grid = np.arange(c - coarse, c + coarse + 1e-9, 0.02)
+    sc = score(grid)
+    k = int(np.argmax(sc))
+    c = float(grid[k])
+    if 0 < k < grid.size - 1:
+        y0, y1, y2 = sc[k - 1], sc[k], sc[k + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            c += 0.02 * float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+    return c
 
 
 def _weights(coh: np.ndarray, nseg: float, min_coherence: float) -> np.ndarray:
@@ -619,10 +779,13 @@ def clock_map(first: int, delta: float, target_first: int, n_target: int, m: int
     so the work is a few contiguous slices instead of gathers.
     """
     n = np.arange(target_first, target_first + n_target, dtype=np.float64)
-    q = n * delta - first  # position = n + q
+    # position = n + n delta - first; the fraction is taken of n delta alone (first is an integer),
+    # so that it does not depend on which column range of the logger is at hand: a record
+    # resampled block by block is bitwise the record resampled whole
+    q = n * delta
     k = np.floor(q)
     frac = q - k
-    k = k.astype(np.int64)
+    k = k.astype(np.int64) - int(first)
     change = np.flatnonzero(k[1:] != k[:-1]) + 1 if n_target > 1 else np.empty(0, np.int64)
     bounds = np.concatenate(([0], change, [n_target]))
     segs = []
@@ -642,28 +805,34 @@ def clock_map(first: int, delta: float, target_first: int, n_target: int, m: int
 
 
 def resample_linear(x: np.ndarray, first: int, delta: float, target_first: int, n_target: int,
-                    valid: Optional[np.ndarray] = None, extra: Sequence[np.ndarray] = ()) -> tuple:
+                    valid: Optional[np.ndarray] = None, extra: Sequence[np.ndarray] = (),
+                    out: Optional[np.ndarray] = None) -> tuple:
     """Resample a logger's series onto the reference index.
 
     Parameters
     ----------
     x : (..., m) float series on the logger's own index, column 0 = sample ``first``; NaN where missing.
+        float32 stays float32 (the output has the dtype of ``x``), anything else is float64.
     delta : relative rate (ppm * 1e-6): reference sample n is at logger position ``n (1 + delta)``.
     target_first, n_target : reference samples ``target_first .. target_first + n_target - 1``.
     valid : (m,) bool (default: finite columns).
     extra : (m,) bool arrays (e.g. saturation flags) resampled as "either neighbour set".
+    out : optional (..., n_target) array of the dtype of ``x`` to write ``y`` into.
 
     Returns
     -------
     (y (..., n_target), valid (n_target,)) -- NaN / False outside the record or next to a
     missing sample -- followed by one (n_target,) bool array per ``extra``.
     """
-    x = np.asarray(x, dtype=np.float64)
+    x = np.asarray(x)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float64)
     m = x.shape[-1]
     if valid is None:
         valid = np.isfinite(x).reshape(-1, m).all(axis=0) if m else np.zeros(0, dtype=bool)
     n_target = max(0, int(n_target))
-    y = np.empty(x.shape[:-1] + (n_target,))  # every column not written below is set to NaN at the end
+    # every column not written below is set to NaN at the end
+    y = np.empty(x.shape[:-1] + (n_target,), dtype=x.dtype) if out is None else out
     ok = np.zeros(n_target, dtype=bool)
     ex = [np.zeros(n_target, dtype=bool) for _ in extra]
     if m == 0 or n_target == 0:
@@ -684,11 +853,15 @@ def resample_linear(x: np.ndarray, first: int, delta: float, target_first: int, 
             for e_out, e_in in zip(ex, extra):
                 e_out[a:b] = e_in[s0 : s0 + L]
             continue
-        f = frac[a:b]
+        f = frac[a:b] if x.dtype == np.float64 else frac[a:b].astype(x.dtype)
         x0, x1 = x[..., s0 : s0 + L], x[..., s0 + 1 : s0 + 1 + L]
-        y[..., a:b] = x0 + (x1 - x0) * f
+        ya = y[..., a:b]
+        np.subtract(x1, x0, out=ya)
+        ya *= f
+        ya += x0
         ok[a:b] = valid[s0 : s0 + L] & (valid[s0 + 1 : s0 + 1 + L] | (f == 0.0))
         for e_out, e_in in zip(ex, extra):
             e_out[a:b] = e_in[s0 : s0 + L] | (e_in[s0 + 1 : s0 + 1 + L] & (f > 0.0))
-    y[..., ~ok] = np.nan
+    if not ok.all():
+        y[..., ~ok] = np.nan
     return (y, ok, *ex)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import threading
 import warnings
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Optional, Sequence, Union
+from typing import Callable, Iterable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -18,8 +19,15 @@ from sensors.faults import CardFormatError, DumpError, DumpWarning, Fault, Manif
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
+from sensors.lazy import BlockSource, LazyArray
 from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
+#: columns decoded, rotated and resampled at a time by body_signals: 16 k samples x 7 rows of
+#: float64 stay in the CPU cache (1M-sample chunks were 2-3 x slower, memory-bound)
+BODY_CHUNK_SAMPLES = 1 << 14
+#: ``channels(lazy=None)`` returns lazy arrays above this size of ``data`` (bytes): 64 MB is
+#: 14 minutes of 10 channels in float64
+LAZY_ABOVE_BYTES = 64 * 1024 * 1024
 #: orientation uses at least this many samples of a record (every k-th sample of long records)
 ORIENTATION_SAMPLES = 500_000
 #: worst-case relative rate between two loggers (each +-30 ppm), for the predicted walk
@@ -50,9 +58,14 @@ class ChannelInfo:
 class MultiChannel:
     """Channels x samples on one time base (the reference logger's sample index).
 
+    ``data``, ``valid`` and ``saturated`` are numpy arrays, or (long records, see
+    :meth:`Dump.channels`) :class:`sensors.lazy.LazyArray` views that compute the columns asked
+    from the cards: slice them (``data[:, a:b]``, ``data[i]``) or iterate :meth:`blocks`;
+    ``np.asarray`` materialises them.
+
     Attributes
     ----------
-    data : (n_channels, n_samples) float64, SI units, body frame; NaN where missing.
+    data : (n_channels, n_samples) float64 (or float32), SI units, body frame; NaN where missing.
     valid : (n_channels, n_samples) bool.
     saturated : (n_channels, n_samples) bool (the sensor's accelerometer or gyroscope flagged at full scale).
     sample_rate_hz : nominal rate.
@@ -62,9 +75,9 @@ class MultiChannel:
     alignment : the Alignment used (or None when align=False).
     """
 
-    data: np.ndarray
-    valid: np.ndarray
-    saturated: np.ndarray
+    data: Union[np.ndarray, LazyArray]
+    valid: Union[np.ndarray, LazyArray]
+    saturated: Union[np.ndarray, LazyArray]
     sample_rate_hz: float
     first_sample: int
     start_time_us: int
@@ -95,6 +108,29 @@ class MultiChannel:
     @property
     def names(self) -> list[str]:
         return [c.label for c in self.channels]
+
+    @property
+    def lazy(self) -> bool:
+        """True when the arrays are computed from the cards on request."""
+        return isinstance(self.data, LazyArray)
+
+    def load(self) -> "MultiChannel":
+        """The same channels with numpy arrays (materialised: ``n_channels x n_samples x 10`` bytes)."""
+        if not self.lazy:
+            return self
+        return dataclasses.replace(self, data=np.asarray(self.data), valid=np.asarray(self.valid),
+                                   saturated=np.asarray(self.saturated))
+
+    def blocks(self, chunk_samples: int = CHUNK_SAMPLES):
+        """Iterate over the columns ``chunk_samples`` at a time.
+
+        Yields
+        ------
+        (start column, data (n_channels, m), valid (n_channels, m), saturated (n_channels, m))
+        """
+        for a in range(0, self.n_samples, int(chunk_samples)):
+            b = min(self.n_samples, a + int(chunk_samples))
+            yield a, np.asarray(self.data[:, a:b]), np.asarray(self.valid[:, a:b]), np.asarray(self.saturated[:, a:b])
 
 
 class Dump:
@@ -173,7 +209,7 @@ class Dump:
     def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
               n_windows: int = 16, max_ppm: float = MAX_PPM, ppm: Optional[Mapping[int, float]] = None,
               method: str = "xspectral", block_s: Optional[float] = None, max_ppm_std: float = 5.0,
-              hub: bool = True) -> Alignment:
+              hub: bool = True, progress: Optional[Callable[[str, float, float], None]] = None) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
@@ -195,6 +231,11 @@ class Dump:
         standard error > ``max_ppm_std``, poor fit) is left uncorrected, listed in ``failed``
         (with the reason in ``estimates[id].refused``) and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
+        ``progress``: optional ``progress("align", loggers_done, loggers_total)``.
+
+        Time and memory do not grow with the record: each estimate reads at most 64 blocks
+        (``max_blocks`` of :func:`sensors.alignment.estimate_drift_spectral`), decoded from the
+        cards as it reads them.
         """
         if method not in ("xspectral", "xcorr"):
             raise ValueError(f"method must be 'xspectral' or 'xcorr', got {method!r}")
@@ -208,11 +249,13 @@ class Dump:
         if ppm is not None:
             given = {s: float(ppm.get(s, 0.0)) for s in self.sensor_ids}
             given[ref] = 0.0
-            self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length)
+            self._alignment = Alignment(ref, "given", given, PREDICT_PPM * 1e-6 * length,
+                                        sample_rate_hz=self.sample_rate_hz)
             return self._alignment
         walk = PREDICT_PPM * 1e-6 * length
         if walk < walk_threshold_samples and not force:
-            self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk)
+            self._alignment = Alignment(ref, "skipped", {s: 0.0 for s in self.sensor_ids}, walk,
+                                        sample_rate_hz=self.sample_rate_hz)
             return self._alignment
         rr = self.recordings[ref]
         rates: dict[int, float] = {ref: 0.0}
@@ -224,20 +267,26 @@ class Dump:
             x_ref = self._normal_acc(ref)
             if block_s is None:
                 block_s = self._default_block_s()
+        ref_spectra: dict[int, dict] = {}  # reference id -> its segment spectra, computed once
+
         def spectral(a: int, xa: np.ndarray, b: int, xb: np.ndarray) -> DriftEstimate:
             # every segment, then loud segments (transits) left out: the accepted one with the smaller error
             kw = dict(first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
-                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std)
+                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std,
+                      ref_cache=ref_spectra.setdefault(a, {}))
             first = estimate_drift_spectral(xa, xb, **kw)
             if first.accepted:
                 return first
             second = estimate_drift_spectral(xa, xb, gate=2.0, **kw)
             return second if second.accepted else first
 
-        for s in self.sensor_ids:
-            if s == ref:
-                continue
+        others = [s for s in self.sensor_ids if s != ref]
+        if progress is not None:
+            progress("align", 0, len(others))
+        for i_s, s in enumerate(others):
             r = self.recordings[s]
+            if progress is not None and i_s:
+                progress("align", i_s, len(others))
             if not r.n_valid:
                 e = None
             elif method == "xcorr":
@@ -247,6 +296,8 @@ class Dump:
                 e = spectral(ref, x_ref, s, self._normal_acc(s))
             if e is not None:
                 est[s] = e
+        if progress is not None:
+            progress("align", len(others), len(others))
         if method == "xspectral" and hub:
             # Every direct estimate shares the reference's own noise, so a weakly responding
             # reference biases them all alike.  Route each logger through the logger that the
@@ -284,7 +335,7 @@ class Dump:
             why = "; ".join(f"{card_dir_name(s)}: {est[s].refused if s in est else 'no credible estimate'}" for s in failed)
             warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
                                       f"against {card_dir_name(ref)}: left uncorrected (ppm 0) ({why})"), stacklevel=2)
-        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed))
+        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed), self.sample_rate_hz)
         return self._alignment
 
     def _default_block_s(self) -> float:
@@ -296,21 +347,25 @@ class Dump:
             return period * max(1, int(np.ceil(8.0 / period - 1e-9)))
         return 8.0
 
-    def _normal_acc(self, sensor_id: int) -> np.ndarray:
-        """(1, n) body-frame normal acceleration (m/s^2) on the logger's own index, NaN where missing."""
+    def _normal_acc(self, sensor_id: int) -> LazyArray:
+        """(1, n) body-frame normal acceleration (m/s^2, float32) on the logger's own index, NaN where
+        missing: a lazy array, so that the alignment decodes only the blocks it reads."""
         r = self.recordings[sensor_id]
-        o = self.orientation(sensor_id)
-        out = np.empty((1, r.n_samples), dtype=np.float32)  # float32 halves the memory of long records
-        buf = np.empty((1, min(CHUNK_SAMPLES, r.n_samples)))
-        for c0 in range(0, r.n_samples, CHUNK_SAMPLES):
-            c1 = min(r.n_samples, c0 + CHUNK_SAMPLES)
-            counts, valid, _, _ = r.decode(c0, c1)
-            b = buf[:, : c1 - c0]
-            _convert_rows(r, 0, o.rotation[[0]], b, counts, c0)
-            b[:, ~valid] = np.nan
-            out[:, c0:c1] = b
-        r.release()
-        return out
+        rot = self.orientation(sensor_id).rotation[[0]]
+
+        def compute(a: int, b: int, rows: Sequence[int]):
+            counts, valid, a_sat, g_sat = r.decode(a, b)
+            # unmap at once: the touched pages of a mapped card file count in this process's RSS
+            r.release()
+            buf = np.empty((1, b - a))
+            _convert_rows(r, 0, rot, buf, counts[:, 0:3].T.astype(np.float64), a)
+            buf[:, ~valid] = np.nan
+            # float32 is plenty for a phase slope and halves the memory traffic
+            return buf.astype(np.float32), valid[None, :], (a_sat | g_sat)[None, :]
+
+        # the reference's blocks are read again for every logger: keep those the alignment uses
+        # (at most 64 blocks of ~8 s per estimate: a few MB, whatever the record length)
+        return LazyArray(BlockSource(1, r.n_samples, compute, np.float32, keep=300), "data")
 
     @property
     def alignment(self) -> Alignment:
@@ -343,7 +398,8 @@ class Dump:
 
     def body_signals(self, sensor_id: int, *, align: bool = True, first_sample: Optional[int] = None,
                      n_samples: Optional[int] = None, quantities: Sequence[str] = QUANTITIES,
-                     components: Sequence[str] = COMPONENTS, chunk_samples: int = CHUNK_SAMPLES) -> dict[str, np.ndarray]:
+                     components: Sequence[str] = COMPONENTS, chunk_samples: int = BODY_CHUNK_SAMPLES,
+                     dtype: Union[str, np.dtype] = "float64") -> dict[str, np.ndarray]:
         """One logger's signals in its body frame, on the reference time base.
 
         Parameters
@@ -353,7 +409,11 @@ class Dump:
         first_sample, n_samples : reference sample range (default: the logger's own span).
         quantities : subset of ("acc", "gyro", "temperature") to compute.
         components : body components (rows of ``acc`` / ``gyro``), subset of (normal, along, lateral).
-        chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding).
+        chunk_samples : output samples computed per chunk (memory: the output + one chunk of decoding);
+            the default keeps a chunk's decoding, rotation and resampling in the CPU cache (measured
+            2-3 x faster than chunks of 1M samples), the values do not depend on it.
+        dtype : float64 (default) or float32 for ``acc``, ``gyro`` and ``temperature``: computed in
+            that precision (float32 holds the int16 counts times their scale to 6e-8 relative).
 
         Returns
         -------
@@ -375,7 +435,8 @@ class Dump:
             k = None if q == "temperature" else len(ci)
             layout[q] = (n_rows, k)
             n_rows += 1 if k is None else k
-        y = np.empty((n_rows, n_samples))
+        dt = np.dtype(dtype)
+        y = np.empty((n_rows, n_samples), dtype=dt)
         ok = np.zeros(n_samples, dtype=bool)
         acc_sat = np.zeros(n_samples, dtype=bool)
         gyro_sat = np.zeros(n_samples, dtype=bool)
@@ -391,16 +452,18 @@ class Dump:
                 y[:, j0:j1] = np.nan
                 continue
             counts, valid, a_sat, g_sat = r.decode(p0, p1)
-            stack = np.empty((n_rows, p1 - p0))
+            # (7, m) rows in the working precision, once: the strided int16 columns are slow to read
+            cf = counts.T.astype(dt)
+            stack = np.empty((n_rows, p1 - p0), dtype=dt)
             for q, (i, k) in layout.items():
                 if k is None:
-                    _convert_rows(r, 6, None, stack[i : i + 1], counts, p0)
+                    _convert_rows(r, 6, None, stack[i : i + 1], cf, p0)
                 else:
-                    _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k], counts, p0)
+                    _convert_rows(r, 0 if q == "acc" else 3, o.rotation[ci], stack[i : i + k], cf, p0)
             # saturation flags follow the interpolation: set if either neighbour is flagged
-            yc, okc, asc, gsc = resample_linear(stack, r.first_sample + p0, d, n0, j1 - j0, valid=valid,
-                                                extra=(a_sat, g_sat))
-            y[:, j0:j1], ok[j0:j1], acc_sat[j0:j1], gyro_sat[j0:j1] = yc, okc, asc, gsc
+            _, okc, asc, gsc = resample_linear(stack, r.first_sample + p0, d, n0, j1 - j0, valid=valid,
+                                               extra=(a_sat, g_sat), out=y[:, j0:j1])
+            ok[j0:j1], acc_sat[j0:j1], gyro_sat[j0:j1] = okc, asc, gsc
         r.release()
         out = {"sample": np.arange(first_sample, first_sample + n_samples, dtype=np.int64), "valid": ok,
                "acc_saturated": acc_sat, "gyro_saturated": gyro_sat}
@@ -416,6 +479,9 @@ class Dump:
         bodies: Optional[Iterable[str]] = None,
         align: bool = True,
         span: str = "union",
+        *,
+        lazy: Optional[bool] = None,
+        dtype: Union[str, np.dtype] = "float64",
     ) -> MultiChannel:
         """Assemble channels x samples for the analysis.
 
@@ -427,6 +493,13 @@ class Dump:
         sensors : sensor ids (default all with data); bodies : restrict to body kinds.
         align : resample onto the reference logger's clock (see :meth:`align`).
         span : ``"union"`` (NaN where a logger has no data) or ``"intersection"`` of the loggers' spans.
+        lazy : True: ``data``, ``valid`` and ``saturated`` are :class:`sensors.lazy.LazyArray` views
+            that decode, orient and align only the columns asked (``data[:, a:b]``), so that
+            memory does not grow with the record; False: numpy arrays, computed now
+            (``n_channels x n_samples x 10`` bytes); None (default): lazy when ``data`` would
+            exceed :data:`LAZY_ABOVE_BYTES`.
+        dtype : ``"float64"`` (default) or ``"float32"`` for ``data`` (the counts are int16:
+            float32 holds them times their scale to 6e-8 relative, far below one count).
 
         Returns
         -------
@@ -455,48 +528,80 @@ class Dump:
         alignment = self.alignment if align else None
         lo, hi = self._span(ids, align, span)
         n = hi - lo
-        data = np.full((len(ids) * len(comps), n), np.nan)
-        valid = np.zeros(data.shape, dtype=bool)
-        sat = np.zeros(data.shape, dtype=bool)
-        infos = []
-        row = 0
+        dt = np.dtype(dtype)
+        if dt not in (np.float64, np.float32):
+            raise ValueError(f"dtype must be float64 or float32, got {dtype!r}")
+        infos, row_sensor, row_comp, groups = [], [], [], []
         for s in ids:
-            sig = self.body_signals(s, align=align, first_sample=lo, n_samples=n, quantities=(quantity,),
-                                    components=[c for c in comps if c is not None])
             pl = self.recordings[s].placement
+            groups.append(list(range(len(row_sensor), len(row_sensor) + len(comps))))
             for j, c in enumerate(comps):
-                x = sig[quantity] if c is None else sig[quantity][j]
-                data[row] = x
-                valid[row] = sig["valid"]
-                sat[row] = sig["acc_saturated"] | sig["gyro_saturated"]
                 infos.append(ChannelInfo(s, card_dir_name(s), pl.body, pl.at, pl.fraction, quantity, c, UNITS[quantity]))
-                row += 1
+                row_sensor.append(s)
+                row_comp.append(j)
+        real_comps = [c for c in comps if c is not None]
+
+        def compute(a: int, b: int, rows: Sequence[int]):
+            # one logger at a time, all its requested components from one decode
+            m = b - a
+            data = np.empty((len(rows), m), dtype=dt)
+            valid = np.empty((len(rows), m), dtype=bool)
+            sat = np.empty((len(rows), m), dtype=bool)
+            by_sensor: dict[int, list[int]] = {}
+            for i, r in enumerate(rows):
+                by_sensor.setdefault(row_sensor[r], []).append(i)
+            for sid, pos in by_sensor.items():
+                sig = self.body_signals(sid, align=align, first_sample=lo + a, n_samples=m, quantities=(quantity,),
+                                        components=real_comps, dtype=dt)
+                x = sig[quantity]
+                for i in pos:
+                    data[i] = x if x.ndim == 1 else x[row_comp[rows[i]]]
+                    valid[i] = sig["valid"]
+                    np.logical_or(sig["acc_saturated"], sig["gyro_saturated"], out=sat[i])
+            return data, valid, sat
+
+        source = BlockSource(len(row_sensor), n, compute, dt, groups)
+        if lazy is None:
+            lazy = len(row_sensor) * n * dt.itemsize > LAZY_ABOVE_BYTES
+        if lazy:
+            data, valid, sat = LazyArray(source, "data"), LazyArray(source, "valid"), LazyArray(source, "saturated")
+        else:
+            data, valid, sat = source.block(0, n, range(len(row_sensor)))
+            source.clear()
         start = self.start_beacon_us + int(round(lo / self.sample_rate_hz * 1e6))
         return MultiChannel(data, valid, sat, self.sample_rate_hz, lo, start, tuple(infos), alignment)
 
 
 def _convert_rows(r: Recording, col: int, rot: Optional[np.ndarray], out: np.ndarray,
-                  counts: Optional[np.ndarray] = None, c0: int = 0) -> np.ndarray:
-    """Counts -> SI straight from the int16 array into ``out`` (k, m): ``rot @ (scale * counts[:, col:col+3]).T``
-    per scale segment, or the temperature row when ``rot`` is None.  ``counts`` holds columns
-    ``c0 .. c0+m-1`` (default: the whole record).  Columns outside every segment are set to 0;
-    invalid columns are left as computed and masked by the caller."""
-    if counts is None:
-        counts, c0 = r.counts, 0
-    m = counts.shape[0]
-    out[...] = 0.0
+                  rows: np.ndarray, c0: int = 0) -> np.ndarray:
+    """Counts -> SI into ``out`` (k, m): ``rot @ (scale * rows[col:col+3])`` per scale segment, or
+    the temperature row when ``rot`` is None.
+
+    ``rows`` is (7, m), the counts of columns ``c0 .. c0+m-1`` transposed, as float32 or float64
+    (exact for int16); ``out`` has the same precision.  Columns outside every segment are set to
+    0; invalid columns are left as computed and masked by the caller.  The 3x3 product is written
+    out elementwise rather than through BLAS, whose kernels round a block's last columns
+    differently: every column gets the same value whatever block it falls in.
+    """
+    m = rows.shape[1]
+    out[...] = 0
+    tmp = np.empty(m, dtype=out.dtype)
     for a, b, sc in r.segments:
         a, b = max(a - c0, 0), min(b - c0, m)
         if b <= a:
             continue
         if rot is None:
-            np.multiply(counts[a:b, 6], sc.temp, out=out[0, a:b])
-            out[0, a:b] += sc.temp_offset
-        else:
-            scale = sc.acc if col == 0 else sc.gyro
-            # float32 for the int16 -> float step halves the memory traffic; exact to 2**-24 relative
-            c = counts[a:b, col : col + 3].astype(np.float32)
-            out[:, a:b] = (rot * scale) @ c.T
+            o = out[0, a:b]
+            np.multiply(rows[6, a:b], out.dtype.type(sc.temp), out=o)
+            o += out.dtype.type(sc.temp_offset)
+            continue
+        M = (rot * (sc.acc if col == 0 else sc.gyro)).astype(out.dtype)
+        x0, x1, x2, t = rows[col, a:b], rows[col + 1, a:b], rows[col + 2, a:b], tmp[: b - a]
+        for i in range(M.shape[0]):
+            o = out[i, a:b]
+            np.multiply(x0, M[i, 0], out=o)
+            o += np.multiply(x1, M[i, 1], out=t)
+            o += np.multiply(x2, M[i, 2], out=t)
     return out
 
 
@@ -525,6 +630,7 @@ def read_dump(
     inclination_deg: Optional[Mapping[str, float]] = None,
     warn: bool = True,
     threads: int = 2,
+    progress: Optional[Callable[[str, float, float], None]] = None,
 ) -> Dump:
     """Read a dump folder (``campaign.toml`` + ``Sxx`` card folders).
 
@@ -537,6 +643,8 @@ def read_dump(
         e.g. ``{"battery": phi_R_deg}``; default 0 for every body.
     warn : issue a :class:`DumpWarning` with the fault summary when there are faults.
     threads : cards read concurrently (default 2: the development machine has 2 cores).
+    progress : optional ``progress("read", bytes_done, bytes_total)`` after each card (bytes of
+        card files).
 
     Returns
     -------
@@ -553,7 +661,7 @@ def read_dump(
     if not path.is_dir():
         raise CardFormatError(f"{path}: not a dump folder (does not exist or is not a directory)")
     manifest = load_manifest(path / "campaign.toml")
-    text = (path / "campaign.toml").read_text(encoding="utf-8")
+    text = (path / "campaign.toml").read_text(encoding="utf-8-sig")
     folders = {int(m.group(1)): p for p in path.iterdir() if p.is_dir() and (m := CARD_DIR_RE.match(p.name))}
     if not folders:
         raise CardFormatError(f"{path}: no card folder (S01..S14) in the dump")
@@ -571,10 +679,20 @@ def read_dump(
         if s not in manifest.sensor_ids:
             raise KeyError(f"sensor {s} is not in {path / 'campaign.toml'}")
     # cards in parallel threads: file I/O, zlib.crc32 and numpy copies release the GIL
-    def one(s: int) -> Recording:
-        return read_card(folders[s], s, dump_root=path, placement=manifest.sensor(s), sample_range=sample_range, threads=1)
-
     ids = sorted(wanted)
+    sizes = {s: sum(p.stat().st_size for p in folders[s].iterdir() if p.is_file()) for s in ids} if progress else {}
+    total, done, lock = float(sum(sizes.values())), [0.0], threading.Lock()
+    if progress is not None:
+        progress("read", 0.0, total)
+
+    def one(s: int) -> Recording:
+        rec = read_card(folders[s], s, dump_root=path, placement=manifest.sensor(s), sample_range=sample_range, threads=1)
+        if progress is not None:
+            with lock:
+                done[0] += sizes[s]
+                progress("read", done[0], total)
+        return rec
+
     if threads > 1 and len(ids) > 1:
         with ThreadPoolExecutor(max_workers=threads) as ex:
             recordings = dict(zip(ids, ex.map(one, ids)))

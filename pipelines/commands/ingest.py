@@ -48,11 +48,13 @@ def ingest(
                                             show_default="the lowest sensor id with data",
                                             help="Reference sensor id for the clock alignment."),
     float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
 ) -> None:
     """Decode a dump: faults located, channels in the body frame, clocks aligned."""
     require_dump("ingest", dump)
     writable_folder("ingest", out)
 
+    from pipelines.progress import progress_bars
     from sensors.faults import DumpError, DumpWarning
     from sensors.ingest import ingest_dump
 
@@ -61,8 +63,10 @@ def ingest(
         try:
             if battery_inclination_deg is None:
                 battery_inclination_deg = _model_inclination_deg(dump)
-            res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
-                              reference=reference, float_dtype="float32" if float32 else "float64")
+            with progress_bars(not quiet) as progress:
+                res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
+                                  reference=reference, float_dtype="float32" if float32 else "float64",
+                                  progress=progress)
         except DumpError as exc:
             fail("ingest", str(exc), EXIT_BAD_INPUT)
         except KeyError as exc:  # a --reference that is not in the dump
