@@ -356,6 +356,9 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
             finally:
                 rep.close_figures()
             outcome.timings_s["report"] = time.perf_counter() - t0
+        if outcome.settings.align:
+            outcome.dump.alignment.to_frame(outcome.dump.sample_rate_hz).to_csv(tmp / "clock.csv", index=False)
+            names["clock"] = "clock.csv"
         if outcome.windows is not None:
             outcome.windows.to_parquet(tmp / "modes_by_window.parquet", index=False)
             names["modes_by_window"] = "modes_by_window.parquet"

@@ -251,6 +251,16 @@ def build_identify_report(outcome: IdentifyOutcome,
                      "clock [ppm]": _clock_ppm(align, s)})
     rep.add_table(pd.DataFrame(rows), caption="Loggers: valid samples, tilt of the normal axis from the measured "
                                               "vertical, mounting misalignment, estimated clock error", float_format="{:.3g}")
+    if align is not None:
+        rates = {s: r for s, r in align.ppm.items() if s != align.reference and s not in align.failed}
+        if rates:
+            worst = max(rates, key=lambda s: abs(rates[s]))
+            dur_s = n_samples / dump.sample_rate_hz
+            rep.add_text(f"Clocks: every logger resampled onto S{align.reference:02d}'s sample index at its estimated "
+                         f"rate (clock.csv); the largest, S{worst:02d} at {rates[worst]:+.2f} ppm, walks "
+                         f"{abs(rates[worst]) * 1e-3 * dur_s:.2f} ms over the record."
+                         + (f" Not aligned (no common motion with the battery): "
+                            + ", ".join(f"S{s:02d}" for s in align.failed) + "." if align.failed else ""))
 
     rep.add_heading("Card faults")
     if outcome.faults:

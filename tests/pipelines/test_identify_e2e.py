@@ -248,6 +248,14 @@ def test_sample_data_result(tmp_path):
     assert {"wire_pitch", "roller_spacing"} <= set(results.forcing["source"])
     assert {f["kind"] for f in results.summary["faults"]} == {"bad_crc", "gap", "truncated"}
     assert len(results.comparison) == len(battery)
+    # clock.csv: a row per logger, rates relative to S01 against the generator's clocks (measured within 0.4 ppm)
+    clock = pd.read_csv(tmp_path / "clock.csv").set_index("sensor")
+    assert list(clock.index) == [f"S{i:02d}" for i in range(1, 15)]
+    ppm = truth["clock_ppm"]
+    for s in [f"S{i:02d}" for i in range(2, 11)]:
+        true = ((1 + ppm[s] * 1e-6) / (1 + ppm["S01"] * 1e-6) - 1) * 1e6
+        assert abs(clock.loc[s, "rate_ppm"] - true) < 1.0, (s, clock.loc[s, "rate_ppm"], true)
+    assert all("not aligned" in clock.loc[s, "note"] for s in ("S12", "S13", "S14"))
 
 
 def test_operational_cabin_modes_by_fdd(tmp_path):
