@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +47,16 @@ def merge_intervals(intervals) -> tuple[tuple[int, int], ...]:
     return tuple(merged)
 
 
-def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0) -> np.ndarray:
+def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0,
+                  band_hz: tuple[float, float] | None = None) -> np.ndarray:
     """Per-channel standard deviation in consecutive windows, shape (n_channels, n_windows).
 
-    Computed block by block (memory-mapped arrays are fine); windows holding
-    a NaN or inf give NaN.
+    Computed block by block (memory-mapped and lazy arrays are fine); windows
+    holding a NaN or inf give NaN. With ``band_hz``, of the record band-passed
+    there first (4th-order Butterworth, streamed): a strong steady line
+    outside the band (the cable's wire pitch, 100 times the ambient) must not
+    hide a transit's energy (measured: no train found at 0.6 sigma, against
+    transits found one by one in the battery's band).
     """
     x = _array_like(data)
     if x.ndim == 1:
@@ -59,9 +65,26 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     n_win = x.shape[1] // w
     out = np.full((x.shape[0], n_win), np.nan)
     step = max(1, (1 << 22) // max(w * x.shape[0], 1))
+    sos = zi = None
+    if band_hz is not None:
+        from scipy import signal
+
+        lo, hi = band_hz
+        hi = min(hi, 0.45 * sample_rate_hz)
+        sos = signal.butter(4, [lo, hi], btype="bandpass", fs=sample_rate_hz, output="sos")
+        zi = np.zeros((sos.shape[0], x.shape[0], 2))
     for k0 in range(0, n_win, step):
         k1 = min(n_win, k0 + step)
-        blk = np.asarray(x[:, k0 * w : k1 * w], dtype=np.float64).reshape(x.shape[0], k1 - k0, w)
+        blk = np.asarray(x[:, k0 * w : k1 * w], dtype=np.float64)
+        if sos is not None:
+            bad = ~np.isfinite(blk)
+            if k0 == 0:
+                # start from the first level (gravity), not from zero: no step response
+                first = np.array([row[np.isfinite(row)][0] if np.isfinite(row).any() else 0.0 for row in blk])
+                zi = signal.sosfilt_zi(sos)[:, None, :] * first[None, :, None]
+            filt, zi = signal.sosfilt(sos, np.where(bad, 0.0, blk), axis=1, zi=zi)
+            blk = np.where(bad, np.nan, filt)
+        blk = blk.reshape(x.shape[0], k1 - k0, w)
         with np.errstate(invalid="ignore", over="ignore"):
             sd = blk.std(axis=-1)
         out[:, k0:k1] = np.where(np.isfinite(sd), sd, np.nan)
@@ -78,6 +101,7 @@ def detect_transits(
     release: float = 1.5,
     margin_s: float = 2.0,
     post_margin_s: float | None = None,
+    band_hz: tuple[float, float] | None = None,
 ) -> list[tuple[int, int]]:
     """Sample intervals ``[start, stop)`` of transit-like events.
 
@@ -102,6 +126,8 @@ def detect_transits(
         Padding after each event (s): the residual ring-down once the window
         ratio is below ``release``, e.g. 3 time constants ``3 / (zeta w)`` of
         the lowest mode (about 2 s at 5 Hz and 5 %).
+    band_hz : (float, float), optional
+        Levels of the record band-passed there (see :func:`window_levels`).
 
     Returns
     -------
@@ -112,7 +138,7 @@ def detect_transits(
     if not (threshold > release > 0):
         raise ValueError(f"need threshold > release > 0, got {threshold} and {release}")
     x = data if channels is None else np.asarray(data)[channels]
-    lev = window_levels(x, sample_rate_hz, window_s)
+    lev = window_levels(x, sample_rate_hz, window_s, band_hz)
     if lev.shape[1] < 3:
         return []
     with warnings.catch_warnings():
@@ -194,13 +220,14 @@ class TransitSearch:
         return int(sum(self.confirmed))
 
 
-def _energy(data, fs: float, window_s: float, channels: list[int] | None) -> np.ndarray:
+def _energy(data, fs: float, window_s: float, channels: list[int] | None,
+            band_hz: tuple[float, float] | None = None) -> np.ndarray:
     """Mean over the channels of each window's energy over the channel's median window energy.
 
     Window standard deviations: the static mean (gravity) does not count.
     """
     x = data if channels is None else np.asarray(data)[channels]
-    lev = window_levels(x, fs, window_s)
+    lev = window_levels(x, fs, window_s, band_hz)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-missing windows and channels
         e = lev**2
@@ -224,6 +251,7 @@ def find_transits(
     pre_s: float = 0.5,
     post_s: float = 2.0,
     level_options: dict | None = None,
+    band_hz: tuple[float, float] | None = None,
 ) -> TransitSearch:
     """The cabin transits of a record, using the cabin period and crossing time when known.
 
@@ -260,6 +288,9 @@ def find_transits(
     level_options : dict, optional
         Keywords of :func:`detect_transits` (defaults: 0.5 s windows, 0.5 s
         before, 2 s after).
+    band_hz : (float, float), optional
+        Both detectors look at the record band-passed there (Hz), e.g. the
+        battery's modes: a strong steady line outside it cannot hide a transit.
 
     Returns
     -------
@@ -269,13 +300,13 @@ def find_transits(
     if not fs > 0:
         raise ValueError(f"sample_rate_hz must be > 0, got {sample_rate_hz}")
     n = int(np.shape(data)[-1])
-    opts = {"window_s": 0.5, "margin_s": 0.5, "post_margin_s": 2.0, **(level_options or {})}
+    opts = {"window_s": 0.5, "margin_s": 0.5, "post_margin_s": 2.0, "band_hz": band_hz, **(level_options or {})}
     level = detect_transits(data, fs, channels=channels, **opts)
     if not (period_s and crossing_s) or not (period_s > 0 and crossing_s > 0):
         return TransitSearch(tuple(level), level_events=len(level),
                              note=f"{len(level)} transit(s) found by level (no cabin period given)")
     expected_all = n / fs / period_s
-    E = _energy(data, fs, window_s, channels)
+    E = _energy(data, fs, window_s, channels, band_hz)
     L = max(1, int(round(crossing_s / window_s)))
     if E.size < L + 2 or expected_all < 2:
         return TransitSearch(tuple(level), expected=int(np.floor(expected_all)), level_events=len(level),
@@ -368,7 +399,7 @@ def mask_crossings(data: np.ndarray, sample_rate_hz: float, entries, crossing_s:
 
 
 def find_second_train(data: np.ndarray, sample_rate_hz: float, first: TransitSearch, *, period_s: float,
-                      crossing_s: float, post_s: float = 3.0, **kw) -> TransitSearch:
+                      crossing_s: float, post_s: float = 3.0, **kw: Any) -> TransitSearch:
     """A second train of events at the cabin period, once ``first``'s transits are left out.
 
     The cabins crossing the tower's other battery repeat with the same period
@@ -390,7 +421,8 @@ def find_second_train(data: np.ndarray, sample_rate_hz: float, first: TransitSea
 
 
 def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: float | None = None,
-                        crossing_s: float | None = None, level_options: dict | None = None) -> TransitSearch:
+                        crossing_s: float | None = None, level_options: dict | None = None,
+                        band_hz: tuple[float, float] | None = None) -> TransitSearch:
     """This battery's transits (:func:`find_transits`) and, when there is one, a second train left out too.
 
     The second train (:func:`find_second_train`: the cabins on the tower's
@@ -398,10 +430,11 @@ def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: fl
     its intervals join ``intervals`` and ``second_train`` holds its onsets.
     """
     search = find_transits(data, sample_rate_hz, period_s=period_s, crossing_s=crossing_s,
-                           level_options=level_options)
+                           level_options=level_options, band_hz=band_hz)
     if not (search.entries and period_s and crossing_s):
         return search
-    second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s)
+    second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s,
+                               band_hz=band_hz)
     if second.found < max(3, len(second.entries) // 2):
         return search
     return replace(search, intervals=merge_intervals(list(search.intervals) + list(second.intervals)),

@@ -102,8 +102,9 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
     crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
     progress("finding the cabin transits")
+    mode_band = settings.band_hz or (band[0], settings.max_mode_frequency_nd / dump.manifest.scales.time_s)
     search = find_cabin_transits(mc.data, fs, period_s=period_s if acq.kind == "operational" else None,
-                                 crossing_s=crossing_s, level_options=TRANSIT_DEFAULTS)
+                                 crossing_s=crossing_s, level_options=TRANSIT_DEFAULTS, band_hz=mode_band)
     # two trains of transits (the other battery's cabins too) leave half the period between them: segments
     # that fit there, placed stretch by stretch (measured on 200 s with both: 2 modes with one grid of 4096-sample
     # segments, 6 with 2048 samples placed per stretch)

@@ -259,7 +259,7 @@ def build_identify_report(outcome: IdentifyOutcome,
             rep.add_text(f"Clocks: every logger resampled onto S{align.reference:02d}'s sample index at its estimated "
                          f"rate (clock.csv); the largest, S{worst:02d} at {rates[worst]:+.2f} ppm, walks "
                          f"{abs(rates[worst]) * 1e-3 * dur_s:.2f} ms over the record."
-                         + (f" Not aligned (no common motion with the battery): "
+                         + (" Not aligned (no common motion with the battery): "
                             + ", ".join(f"S{s:02d}" for s in align.failed) + "." if align.failed else ""))
 
     rep.add_heading("Card faults")
