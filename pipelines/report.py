@@ -387,7 +387,8 @@ def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None =
     exe = chromium or find_chromium()
     if exe is None:
         raise FileNotFoundError("no chromium executable on PATH (Debian package 'chromium')")
-    path = Path(path)
+    # absolute: a relative output folder (the README's own command) cannot be a file:// URI
+    path = Path(path).resolve()
     # the page and the profile next to the output: a confined (snap) Chromium may not see the system /tmp
     with tempfile.TemporaryDirectory(prefix=".oma-print-", dir=path.parent) as tmp:
         page = Path(tmp) / "report.html"

@@ -1,6 +1,7 @@
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -57,6 +58,19 @@ def test_pdf_pages(tmp_path, engine):
     out = tmp_path / "page"
     subprocess.run(["pdftoppm", "-png", "-r", "30", "-f", "1", "-l", "1", str(path), str(out)], check=True)
     assert any(p.name.startswith("page") and p.suffix == ".png" for p in tmp_path.iterdir())
+
+
+@pytest.mark.browser
+def test_chromium_prints_to_a_relative_path(tmp_path, monkeypatch):
+    """The README's command writes DUMP/oma-results, a relative path: Chromium needs a file:// URI (it raised)."""
+    if find_chromium() is None:
+        if _REQUIRE:
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    path = _report().save_pdf("out/r.pdf", engine="chromium")
+    assert path == Path("out/r.pdf") and (tmp_path / "out" / "r.pdf").read_bytes()[:5] == b"%PDF-"
 
 
 def test_each_figure_is_rendered_once_for_both_formats(tmp_path, monkeypatch):
