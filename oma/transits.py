@@ -420,6 +420,24 @@ def find_second_train(data: np.ndarray, sample_rate_hz: float, first: TransitSea
                                                                                            "release": 1.0}, **kw)
 
 
+def _is_tail(first: TransitSearch, second: TransitSearch, fs: float, crossing_s: float, post_s: float) -> bool:
+    """The second train is the first's own ring-down where the mask ends: right after it, and far weaker.
+
+    Measured on the sample dump: 'events' 5.0 s after each onset, just past the 5.3 s mask, at 0.5 % of the
+    first train's matched filter; the other battery's cabins came 8.0-8.8 s after them.
+    """
+    own = np.asarray(first.entries)
+    if own.size == 0 or not second.entries:
+        return False
+    delays = [(e - own[own <= e].max()) / fs for e in second.entries if np.any(own <= e)]
+    if not delays:
+        return False
+    d = float(np.median(delays))
+    end = crossing_s + post_s
+    weak = second.train_snr < 0.05 * first.train_snr
+    return bool(end - 1.0 <= d <= end + 1.5 and weak)
+
+
 def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: float | None = None,
                         crossing_s: float | None = None, level_options: dict | None = None,
                         band_hz: tuple[float, float] | None = None) -> TransitSearch:
@@ -433,9 +451,11 @@ def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: fl
                            level_options=level_options, band_hz=band_hz)
     if not (search.entries and period_s and crossing_s):
         return search
+    post_s = 3.0
     second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s,
-                               band_hz=band_hz)
-    if second.found < max(3, len(second.entries) // 2):
+                               band_hz=band_hz, post_s=post_s)
+    if second.found < max(3, len(second.entries) // 2) or _is_tail(search, second, sample_rate_hz, crossing_s,
+                                                                    post_s):
         return search
     return replace(search, intervals=merge_intervals(list(search.intervals) + list(second.intervals)),
                    second_train=second.entries,

@@ -233,10 +233,11 @@ def test_sample_data_result(tmp_path):
     assert res.exit_code == 0, res.output
     results = read_results(tmp_path)
     battery = results.mode_set("battery")
-    # 120 s with six transits: FDD picks 8.0, 10.1 and 23.9 Hz; SSI-cov adds columns of stable poles at 5.2 and
-    # 16.0 Hz that FDD does not separate in so short a record (measured: 5 of the 8 modes; whether the 13.2 and
-    # 16.0 Hz columns are stable changes with a few block rows more or less: 4-6 modes over 2-3 periods)
-    assert len(battery) >= 5
+    # 120 s with six transits: FDD picks 8.0, 10.1 and 23.9 Hz; SSI-cov adds the column of stable poles at 5.2 Hz
+    # that FDD does not separate in so short a record (measured: 4 of the 8 modes). Whether the 13.2, 14.0 and
+    # 16.0 Hz columns are stable in the 60 s between the transits changes with a few block rows more or less, the
+    # anti-alias filter and the transit windows (measured: 4-6 modes over such changes, every one a true mode)
+    assert len(battery) >= 4
     pairs = compare_modes(battery, true_set, max_frequency_error=0.03)
     assert len(pairs) == len(battery)
     for p in pairs:
