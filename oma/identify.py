@@ -566,7 +566,7 @@ def identify_modes(
             forcing.extend(ssi_lines)
         except ValueError as exc:
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
-    found = _flag_merged_pairs(found, sp_a)
+    found = _flag_merged_pairs(found, sp_a, [fl.frequency_hz for fl in forcing])
     comb = [(f, k) for f, src, k in expected if src == "roller_spacing" and k >= 1]
     if comb:
         # each crossing lasts crossing_s: the comb's lines are about 1 / crossing_s wide
@@ -608,10 +608,10 @@ def identify_modes(
 MERGED_PAIR_MAC = 0.9
 
 
-def _flag_merged_pairs(found: list, sp: SingularSpectra) -> list:
-    """Flag modes whose half-power band holds a second shape that no other reported mode accounts for."""
+def _flag_merged_pairs(found: list, sp: SingularSpectra, lines_hz: Sequence[float] = ()) -> list:
+    """Flag modes whose half-power band holds a second shape that no other reported mode or forcing line accounts for."""
     f = sp.frequencies_hz
-    freqs = [m.frequency_hz for m, _, _ in found]
+    freqs = [m.frequency_hz for m, _, _ in found] + list(lines_hz)
     out = []
     for m, r, p in found:
         zeta = m.damping_ratio if np.isfinite(m.damping_ratio) else 0.02
