@@ -463,12 +463,6 @@ def identify_modes(
             ia = int(np.argmin(np.abs(sp_a.frequencies_hz - p.frequency_hz)))
             sk = _peak_sk(S_a, replace(p, line=ia, vector=sp_a.vectors[ia, :, 0]))
             m = match_speed_line(p.frequency_hz, expected, tolerance=speed_tolerance, resolution_hz=sp.resolution_hz) if expected else None
-            if m is not None and m[1] == "roller_spacing" and transits_kept and frequencies is None:
-                # the grip's passage under the rollers, every crossing: intermittent, so not sinusoidal in its
-                # statistics, but a forcing line all the same when the transits stay in the record
-                forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/(2 d_A) = {m[0]:.4f} Hz, the "
-                                           f"roller-passage comb of the transits kept in the record", sk))
-                continue
             if m is not None and not (np.isfinite(sk) and sk > -0.25) and frequencies is None:
                 forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/L = {m[0]:.4f} Hz; spectral kurtosis {sk:.2f}", sk))
                 continue
@@ -568,6 +562,14 @@ def identify_modes(
             warnings.append(f"SSI-cov not possible ({exc}); EFDD values kept")
     found = _flag_merged_pairs(found, sp_a, [fl.frequency_hz for fl in forcing])
     comb = [(f, k) for f, src, k in expected if src == "roller_spacing" and k >= 1]
+    if transits_kept and frequencies is None:
+        # the grips' passage under the rollers, at every crossing kept in the record: intermittent, so not
+        # sinusoidal in its statistics, and a mode may sit under it; the comb is listed as forcing where it is
+        # expected, and the modes within its width are flagged below (a peak is not taken from a mode for it)
+        for f, k in comb:
+            if lo_b <= f <= hi_b and not any(abs(fl.frequency_hz - f) <= df_a for fl in forcing):
+                forcing.append(ForcingLine(f, "roller_spacing", k, f"{k:g} x V/(2 d_A): the roller-passage comb of "
+                                           f"the transits kept in the record", float("nan")))
     if comb:
         # each crossing lasts crossing_s: the comb's lines are about 1 / crossing_s wide
         width = max(1.0 / crossing_s if crossing_s else 0.0, df_a)

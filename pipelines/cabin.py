@@ -8,9 +8,11 @@
   an hour, a third of a period at 3.6 Hz). Each logger is identified alone:
   the suspension bounce on its normal and along accelerations (0.5-10 Hz,
   decimated to 50 Hz, 20 s segments, from 160 s of record), the pendulum on
-  its angular rate about the lateral axis and its along acceleration
-  (0.08-1 Hz, decimated to 5 Hz, 100 s segments, from 600 s of record: a
-  0.23 Hz, 8 % mode needs lines of a few mHz and ~100 periods).
+  its sway, the along acceleration (0.08-1 Hz, decimated to 5 Hz, 200 s
+  segments, from 600 s of record: a 0.23 Hz, 8 % mode needs lines of a few
+  mHz and ~100 periods; even then its damping is uncertain by about
+  1/sqrt(pi zeta f T), 16 % on 700 s, and a free-oscillation test remains
+  the way to measure it).
 
 A cabin mode is reported only with evidence (issue #9 found the roller-passage
 line, its harmonic and four bumps of the spectra in the cabin table):
@@ -51,7 +53,7 @@ BOUNCE_BAND_HZ = (0.5, 10.0)
 PENDULUM_BAND_HZ = (0.08, 1.0)
 #: 8 segments of 20 s
 MIN_BOUNCE_RECORD_S = 160.0
-#: the pendulum (0.23 Hz, 8 %): ~140 periods, 11 half-overlapping 100 s segments
+#: the pendulum (0.23 Hz, 8 %): ~140 periods, 5 half-overlapping 200 s segments
 MIN_PENDULUM_RECORD_S = 600.0
 #: agreement between loggers or halves of a record
 AGREEMENT = 0.02
@@ -96,7 +98,9 @@ def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], 
 def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings, params: ModelParameters,
                  progress: Callable[[str], None]) -> CabinResult:
     acq = dump.manifest.acquisition
-    lines = dict(cable_speed_m_s=acq.cable_speed_m_s, cabin_spacing_m=acq.cabin_spacing_m,
+    # the cabin rides the cable: it feels its grip on the rollers (V / 2 d_A) and the wire pitch, not the other
+    # cabins' spacing (whose 5th harmonic, 0.245 Hz, would take the 0.23 Hz pendulum for a line)
+    lines = dict(cable_speed_m_s=acq.cable_speed_m_s,
                  roller_spacing_m=2 * params.d_A * dump.manifest.scales.length_m,
                  wire_pitch_m=params.L_per * dump.manifest.scales.length_m) if acq.cable_speed_m_s else {}
     per_logger: list[ModeSet] = []
@@ -119,13 +123,14 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
         # shapes over one logger's own channels do not compare across loggers: the consensus keeps none
         found += [replace(m, shape=np.zeros(0), label="suspension band") for m in bounce]
         if duration >= MIN_PENDULUM_RECORD_S:
-            rate = dump.channels("gyro", "lateral", sensors=[sid], align=False)
-            data = np.vstack([np.asarray(rate.data, float), np.asarray(acc.data[1:2], float)])
-            valid = np.vstack([np.asarray(rate.valid), np.asarray(acc.valid[1:2])])
-            pend = _evidenced(data, fs, valid, rate.names + acc.names[1:2], PENDULUM_BAND_HZ,
-                              decimate=int(max(1, fs // 5)), segment_s=100.0, settings=settings, lines=lines,
-                              halves=single, rejected=rejected, logger=name)
+            # the sway (along acceleration) alone: the angular rate lags it by a quarter period, so the two make
+            # no normal-mode shape (MPC 0.00-0.71 measured), and one channel needs none
+            pend = _evidenced(np.asarray(acc.data[1:2], float), fs, np.asarray(acc.valid[1:2]), acc.names[1:2],
+                              PENDULUM_BAND_HZ, decimate=int(max(1, fs // 5)), segment_s=200.0, settings=settings,
+                              lines=lines, halves=single, rejected=rejected, logger=name)
             found += [replace(m, shape=np.zeros(0), label="pendulum band") for m in pend]
+            if not pend:
+                notes.append(f"{name}: no pendulum in its sway over {duration:.0f} s")
         else:
             notes.append(f"{name}: {duration:.0f} s of data; the pendulum needs {MIN_PENDULUM_RECORD_S:.0f} s in "
                          f"operation (or a free-oscillation test)")

@@ -609,8 +609,11 @@ def _cabin_motion(s, rng, cabin_ids, dyn, gyro, pend_hz, susp_hz, n_sig, t_sig) 
         theta = np.where(t_sig >= 2.0, 0.05 * np.exp(-CABIN_PENDULUM_DAMPING * w * t) * np.cos(wd * t), 0.0)
         sway = 0.05 * sway + arm * np.gradient(np.gradient(theta, t_sig), t_sig)
     else:
-        # narrow-band sway: the pendulum angle is -a / (arm w^2)
-        theta = -sway / (arm * w * w)
+        # the pendulum angle is -a / (arm w^2) near its resonance; the SDOF acceleration's flat content above it
+        # is no angle (differentiated, it gave the angular rate 6.5 rad/s RMS of noise): low-passed at 1 Hz first
+        from scipy.signal import butter, sosfiltfilt
+
+        theta = -sosfiltfilt(butter(4, 1.0, fs=fs, output="sos"), sway) / (arm * w * w)
     rate = np.gradient(theta, t_sig)
     for p in cabin_ids:
         gain = {"HANGER_TOP": 0.3, "HANGER_BOTTOM": 0.7}.get(p.at[0], 1.0)

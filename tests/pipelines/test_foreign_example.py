@@ -126,3 +126,13 @@ def test_records_unlike_the_model(tmp_path, seed):
         assert p.mac >= 0.95
     assert out.battery.transit_search.expected >= 29  # the train found on the cabin period
     assert any(abs(fl.frequency_hz - 51.28) < 0.2 for fl in out.battery.forcing)
+
+
+def test_with_the_transits_kept_the_roller_comb_is_forcing():
+    """Issue #9: when the transits stay in the record, the grips' roller-passage comb is listed as forcing."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kept = analyse_dump(DUMP, IdentifySettings(report_formats=(), diagnose=False, exclude_transits=False))
+    comb = sorted(fl.order for fl in kept.battery.forcing if fl.source == "roller_spacing")
+    assert comb[:5] == [1, 2, 3, 4, 5]
+    assert kept.battery.transits == () and kept.battery.transit_search.found == 6

@@ -324,6 +324,36 @@ def _check_files_join(files, truth):
     assert out.is_file() and "[again]" in out.read_text()
 
 
+def test_the_operational_pendulum_from_700_s(tmp_path):
+    """Issue #9: the operational pendulum on records of 600 s or more, from each cabin logger's sway.
+
+    Measured: 0.2382 Hz and 6.9 % (3 of 3 loggers) against 0.2326 Hz (damped) and 8.19 %: +2.4 % and -16 %,
+    within the statistical limit of the damping on 700 s (1/sqrt(pi zeta f T) = 16 %).
+    """
+    import warnings
+
+    from model import ModelParameters
+    from pipelines.cabin import identify_cabin
+    from sensors import paper_layout, read_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
+
+    placements = tuple(p for p in paper_layout() if p.body == "cabin")
+    truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
+        duration_s=700.0, placements=placements, faults=False, transits=False, ppm_max=0.3, seed=6))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cabin = identify_cabin(read_dump(truth.path), IdentifySettings(report_formats=()), ModelParameters(),
+                               lambda msg: None)
+    pend = [m for m in truth.cabin_modes if m.label == "pendulum"][0]
+    f_damped = pend.frequency_hz * np.sqrt(1 - pend.damping_ratio**2)
+    (mode,) = [m for m in cabin.modes if m.frequency_hz < 1.0]
+    assert mode.frequency_hz == pytest.approx(f_damped, rel=0.04)
+    assert mode.damping_ratio == pytest.approx(pend.damping_ratio, rel=0.25)
+    assert mode.label == "3 of 3 logger(s)"
+    # nothing else below the suspension: the cable's lines and the other cabins' spacing are no cabin modes
+    assert len([m for m in cabin.modes if m.frequency_hz < 3.0]) == 1
+
+
 def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
     """Cabin loggers cannot be clock-aligned (no common motion with the battery): each is analysed alone.
 
