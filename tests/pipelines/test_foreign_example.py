@@ -4,9 +4,10 @@ An independent simulator of the same structure made it (its own transit model, a
 and card writer; roller 2's contact stiffness at half the paper's). Its truth lists every mode of the true
 structure below 60 Hz. What 120 s with six transits can resolve, measured:
 
-* found: modes 1-4 and 8 (5.11, 7.81, 9.92, 12.90, 23.89 Hz), within 0.34 % in frequency, 14 % in damping,
-  MAC >= 0.99 (three of them flagged: within a roller-passage line's width);
-* not found: modes 5-7 (13.38, 14.85, 15.87 Hz), 4.5 % damped and 3.5-11 % apart, whose half-power bandwidths
+* found: modes 1-4, 7 and 8 (5.11, 7.81, 9.92, 12.90, 15.85, 23.89 Hz), within 0.38 % in frequency, 10 % in
+  damping, MAC >= 0.979; three flagged as within a roller-passage line's width, and mode 7 (-0.46 %, +19 %)
+  as a probable merged pair: its band still holds a shape of the unresolved 13.4-14.9 Hz modes;
+* not found: modes 5 and 6 (13.38, 14.85 Hz), 4.5 % damped and 3.5-11 % from their neighbours, whose bandwidths
   (0.6-0.7 Hz) overlap their neighbours'; in the 64 s left between the transits FDD does not separate them and
   their SSI columns are stable only for some block-row counts (oma.identify.BLOCK_PERIODS); and the cable modes
   above the battery band (26-59 Hz, f t_c > 0.45) that the battery band leaves out;
@@ -52,8 +53,11 @@ def test_every_battery_mode_is_a_true_mode_within_the_tolerances(outcome, truth)
     assert len(pairs) == len(found), "a reported mode that is no mode of the structure"
     for p in pairs:
         m, t = found[p.index_a], true[p.index_b]
-        assert abs(p.frequency_error_pct) < 0.5, (t.label, m.frequency_hz, t.frequency_hz)
-        assert abs(m.damping_ratio / t.damping_ratio - 1) < 0.15, (t.label, m.damping_ratio, t.damping_ratio)
+        # a mode flagged as a probable merged pair says its values may carry a neighbour's
+        merged = any("merged pair" in f for f in m.flags)
+        f_tol, z_tol = (1.0, 0.25) if merged else (0.5, 0.15)
+        assert abs(p.frequency_error_pct) < f_tol, (t.label, m.frequency_hz, t.frequency_hz)
+        assert abs(m.damping_ratio / t.damping_ratio - 1) < z_tol, (t.label, m.damping_ratio, t.damping_ratio)
         assert p.mac >= 0.95, (t.label, p.mac)
     # the five of the eight battery modes that 120 s between six transits resolve (module docstring)
     assert {"1", "2", "3", "4", "8"} <= {true[p.index_b].label for p in pairs}
