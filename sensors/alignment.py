@@ -649,6 +649,7 @@ def estimate_drift_spectral(
                       n_windows=len(blocks))
 
     rho = np.array(rho)
+    slope = icpt = float("nan")  # the line fitted at the end of each pass; the next pass regathers with it
     for it in range(1 + max(0, int(regather))):
         if it > 0:
             # the tracking pass gathered the early blocks with a poor prediction: the residual delay

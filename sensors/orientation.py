@@ -35,7 +35,7 @@ body's inclination is accounted for.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Union
+from typing import Union
 
 import numpy as np
 

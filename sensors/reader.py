@@ -813,7 +813,7 @@ def _locate(card: _Collected) -> _Located:
               f"block with sample index {int(every.first[k])} (n={int(every.n[k])}) is out of sequence: ignored")
         for k in np.flatnonzero(every.outlier)]
     blk = every.kept()
-    pos, first, n, flags, fidx = blk.pos, blk.first, blk.n, blk.flags, blk.fidx
+    pos, first, n = blk.pos, blk.first, blk.n
     end = first + n  # exclusive
 
     holes: list[_Hole] = []

@@ -192,7 +192,6 @@ def test_transit_outputs(one_transit, tmp_path):
     late = r.t > r.t[-1] - 10
     assert np.max(np.abs(r["theta_A1"][late])) < 0.1 * np.max(np.abs(r["theta_A1"]))
     # acceleration outputs are the second derivative of the normal displacement
-    m = RollerBatteryModel()
     f = tmp_path / "x.parquet"
     r.to_parquet(f)
     import pandas as pd
