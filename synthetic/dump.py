@@ -273,26 +273,6 @@ class SyntheticDumpTruth:
         Mounting tilt of each logger from its nominal axes (degrees).
     faults : tuple of (int, str)
         Injected faults (sensor id, description).
-    roller_comb : {"sine", "pulses", "none"}
-        The roller-passage line ``V / (2 d_A)``: a steady sinusoid of
-        ``roller_spacing_amplitude_m_s2`` (``"sine"``), or what a grip does,
-        a short load on each roller as the grip passes under it, during every
-        transit only (``"pulses"``: the model's response to a 10 ms half-sine
-        load of ``roller_pulse_nd`` on each roller in turn).
-    roller_pulse_nd : float
-        Peak of each roller pulse (nondimensional force, EI / L_b^2 units;
-        the default gives half the RMS of the model's crossing at S01-S10).
-        Scaled by ``transit_gain`` with the rest of the transit.
-    mode_source : {"model", "table3"}
-        The battery's ambient modes: the perturbed model's (``"model"``), or
-        the paper's measured ones (Table 3 frequencies, damping and shapes at
-        S1..S10: shapes that are not the model's; needs the paper's ten
-        battery sensors).
-    mounting_errors : tuple of (int, str)
-        Loggers mounted otherwise than the manifest says: ``(sensor id,
-        "upside-down")`` (turned 180 degrees about its along axis: normal and
-        lateral reversed) or ``"rotated-180"`` (about its normal axis: along
-        and lateral reversed). The manifest keeps the nominal mounting.
     opposite_coupling : float
         Coupling of the other battery's transits (0 = none).
     opposite_delay_s : float
