@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -221,13 +221,17 @@ class TransitSearch:
 
 
 def _energy(data, fs: float, window_s: float, channels: list[int] | None,
-            band_hz: tuple[float, float] | None = None) -> np.ndarray:
+            band_hz: tuple[float, float] | None = None, ignore=()) -> np.ndarray:
     """Mean over the channels of each window's energy over the channel's median window energy.
 
     Window standard deviations: the static mean (gravity) does not count.
+    Windows overlapping an ``ignore`` interval (samples) are NaN.
     """
     x = data if channels is None else np.asarray(data)[channels]
     lev = window_levels(x, fs, window_s, band_hz)
+    w = max(1, int(round(window_s * fs)))
+    for a, b in ignore:
+        lev[:, max(0, int(a) // w): -(-int(b) // w)] = np.nan
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-missing windows and channels
         e = lev**2
@@ -252,6 +256,8 @@ def find_transits(
     post_s: float = 2.0,
     level_options: dict | None = None,
     band_hz: tuple[float, float] | None = None,
+    ignore: Sequence[tuple[int, int]] = (),
+    by_level: bool = True,
 ) -> TransitSearch:
     """The cabin transits of a record, using the cabin period and crossing time when known.
 
@@ -291,6 +297,11 @@ def find_transits(
     band_hz : (float, float), optional
         Both detectors look at the record band-passed there (Hz), e.g. the
         battery's modes: a strong steady line outside it cannot hide a transit.
+    ignore : sequence of (int, int)
+        Sample intervals the periodic detector does not look at (e.g. another
+        train's transits); the record itself is not copied.
+    by_level : bool
+        Run the level detector too (its events join ``intervals``).
 
     Returns
     -------
@@ -301,12 +312,12 @@ def find_transits(
         raise ValueError(f"sample_rate_hz must be > 0, got {sample_rate_hz}")
     n = int(np.shape(data)[-1])
     opts = {"window_s": 0.5, "margin_s": 0.5, "post_margin_s": 2.0, "band_hz": band_hz, **(level_options or {})}
-    level = detect_transits(data, fs, channels=channels, **opts)
+    level = detect_transits(data, fs, channels=channels, **opts) if by_level else []
     if not (period_s and crossing_s) or not (period_s > 0 and crossing_s > 0):
         return TransitSearch(tuple(level), level_events=len(level),
                              note=f"{len(level)} transit(s) found by level (no cabin period given)")
     expected_all = n / fs / period_s
-    E = _energy(data, fs, window_s, channels, band_hz)
+    E = _energy(data, fs, window_s, channels, band_hz, ignore)
     L = max(1, int(round(crossing_s / window_s)))
     if E.size < L + 2 or expected_all < 2:
         return TransitSearch(tuple(level), expected=int(np.floor(expected_all)), level_events=len(level),
@@ -415,9 +426,9 @@ def find_second_train(data: np.ndarray, sample_rate_hz: float, first: TransitSea
     """
     fs = float(sample_rate_hz)
     # only the first train's own crossings: the level detector's intervals may hold the second train's events
-    x = mask_crossings(data, fs, first.entries, crossing_s, post_s=post_s)
-    return find_transits(x, fs, period_s=period_s, crossing_s=crossing_s, level_options={"threshold": 1e9,
-                                                                                           "release": 1.0}, **kw)
+    pre, post = int(0.5 * fs), int((crossing_s + post_s) * fs)
+    own = [(max(0, int(e) - pre), int(e) + post) for e in first.entries]
+    return find_transits(data, fs, period_s=period_s, crossing_s=crossing_s, ignore=own, by_level=False, **kw)
 
 
 def _is_tail(first: TransitSearch, second: TransitSearch, fs: float, crossing_s: float, post_s: float) -> bool:
