@@ -16,15 +16,15 @@ modes      Mode, ModeSet, MAC, pairing of two mode sets
 oma never imports sensors/: it works on numpy arrays and a sample rate.
 """
 
-from .efdd import EfddResult  # the function stays oma.efdd.efdd (the name would shadow the module)
-from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
-from .forcing import ForcingLine, compare_speeds
-from .identify import IdentificationResult, identify_modes
-from .logdec import LogDecrementResult, log_decrement
-from .modes import Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity, normalise_shape
-from .spectral import SpectralMatrix, spectral_matrix
-from .ssi import CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from .transits import detect_transits
+from oma.efdd import EfddResult  # the function stays oma.efdd.efdd (the name would shadow the module)
+from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
+from oma.forcing import ForcingLine, compare_speeds
+from oma.identify import IdentificationResult, identify_modes
+from oma.logdec import LogDecrementResult, log_decrement
+from oma.modes import Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity, normalise_shape
+from oma.spectral import SpectralMatrix, spectral_matrix
+from oma.ssi import CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
+from oma.transits import detect_transits
 
 __all__ = [
     "EfddResult", "Peak", "SingularSpectra", "manual_peaks", "pick_peaks", "singular_spectra",

@@ -33,7 +33,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import optimize, signal
 
-from .fdd import Peak, SingularSpectra, sdof_bell
+from oma.fdd import Peak, SingularSpectra, sdof_bell
 
 __all__ = ["EfddResult", "efdd", "lag_window", "modal_filters"]
 

@@ -31,13 +31,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .efdd import EfddResult, efdd, modal_filters
-from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
-from .forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
-from .modes import Estimate, Method, Mode, ModeSet, modal_phase_collinearity, normalise_shape
-from .spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
-from .ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from .transits import TransitSearch, find_cabin_transits
+from oma.efdd import EfddResult, efdd, modal_filters
+from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
+from oma.forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
+from oma.modes import Estimate, Method, Mode, ModeSet, modal_phase_collinearity, normalise_shape
+from oma.spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
+from oma.ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
+from oma.transits import TransitSearch, find_cabin_transits
 
 __all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS"]
 

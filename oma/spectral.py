@@ -39,7 +39,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import signal
 
-from ._blas import single_thread_blas
+from oma._blas import single_thread_blas
 
 __all__ = ["SpectralMatrix", "spectral_matrix", "DEFAULT_SEGMENT_LENGTH"]
 

@@ -42,7 +42,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .spectral import _as_chunks, _bad_samples, _Decimator
+from oma.spectral import _as_chunks, _bad_samples, _Decimator
 
 __all__ = [
     "CorrelationMatrices",

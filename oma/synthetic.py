@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 from scipy import signal
 
-from .modes import Method, Mode, ModeSet, normalise_shape
+from oma.modes import Method, Mode, ModeSet, normalise_shape
 
 __all__ = ["SyntheticRecord", "HarmonicLine", "modal_response", "free_decay", "ROLLER_BATTERY_FREQUENCIES_HZ",
            "ROLLER_BATTERY_DAMPING", "ROLLER_BATTERY_SHAPES"]
