@@ -23,7 +23,7 @@ precision, no decimation, all lines kept. For modes below ~2 Hz, decimate
 
 Speed: blocks of segments are transformed in parallel threads and the
 per-line products ``X^H X`` are split over the cores by frequency line, with
-OpenBLAS set to one thread for the duration of the call (process-wide,
+BLAS set to one thread for the duration of the call (process-wide,
 restored afterwards; see :mod:`oma._blas`): threaded BLAS on thousands of tiny
 products was measured 2x slower and erratic on the 2-core machine.
 """
