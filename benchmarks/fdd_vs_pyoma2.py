@@ -195,7 +195,7 @@ def bound_estimate(n_ch: int, minutes: int) -> dict:
 
     import scipy.fft as sfft
 
-    from oma._blas import single_thread_blas
+    from oma.blas import single_thread_blas
 
     n = int(minutes * 60 * FS)
     n_seg = (n - NSEG) // (NSEG // 2) + 1

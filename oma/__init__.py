@@ -12,6 +12,7 @@ forcing    speed-explained lines, harmonic statistics, multi-speed comparison
 transits   cabin-transit detection
 synthetic  exact synthetic records with known truth
 modes      Mode, ModeSet, MAC, pairing of two mode sets
+blas       one BLAS thread for a block (threadpoolctl)
 
 oma never imports sensors/: it works on numpy arrays and a sample rate.
 """

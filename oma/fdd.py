@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import find_peaks
 
-from oma._blas import single_thread_blas
+from oma.blas import single_thread_blas
 from oma.spectral import SpectralMatrix
 
 __all__ = ["SingularSpectra", "Peak", "singular_spectra", "pick_peaks", "branch_power", "manual_peaks", "vector_mac", "sdof_bell"]

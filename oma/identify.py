@@ -31,6 +31,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from oma.blas import single_thread_blas
 from oma.efdd import EfddResult, efdd, modal_filters
 from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from oma.forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
@@ -190,6 +191,11 @@ def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.n
     return np.concatenate(outs, axis=1)
 
 
+# One BLAS thread for the whole identification: measured on the 120 s sample dump (14 sensors, 2 cores shared
+# with other work), the SSI's 62 SVDs took 5.5 s with OpenBLAS's two threads and 0.1 s with one (the threads
+# spin-wait for a core; a 1200 x 1200 SVD alone: 2.4-8 s with two, 1.1 s with one). The spectra and FDD split
+# their work over the cores themselves.
+@single_thread_blas()
 def identify_modes(
     data: np.ndarray,
     sample_rate_hz: float,

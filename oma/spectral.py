@@ -24,7 +24,7 @@ precision, no decimation, all lines kept. For modes below ~2 Hz, decimate
 Speed: blocks of segments are transformed in parallel threads and the
 per-line products ``X^H X`` are split over the cores by frequency line, with
 BLAS set to one thread for the duration of the call (process-wide,
-restored afterwards; see :mod:`oma._blas`): threaded BLAS on thousands of tiny
+restored afterwards; see :mod:`oma.blas`): threaded BLAS on thousands of tiny
 products was measured 2x slower and erratic on the 2-core machine.
 """
 
@@ -39,7 +39,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import signal
 
-from oma._blas import single_thread_blas
+from oma.blas import single_thread_blas
 
 __all__ = ["SpectralMatrix", "spectral_matrix", "DEFAULT_SEGMENT_LENGTH"]
 

@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters, compute_modes, load_parameters
+from oma.blas import single_thread_blas
 from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
 from oma.transits import find_cabin_transits
 from oma.modes import Body, Mode, ModeSet
@@ -150,6 +151,10 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     return result, locations, above, mc
 
 
+# one BLAS thread for the whole analysis (the identification, the diagnosis's simulations), as every process of
+# `oma batch` runs: the same dump gives the same numbers either way, and threaded BLAS on a busy machine was
+# measured 2x slower end to end (oma.identify.identify_modes says where)
+@single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
