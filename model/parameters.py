@@ -68,9 +68,21 @@ _DIMENSIONS: dict[str, tuple[int, int, int]] = {
 }
 
 
+#: the one NaN object of an unknown ``Scales.mass_kg``: two Scales that differ only by which NaN they hold compare
+#: (and hash) equal, so that a Scales is a usable cache key (:mod:`model.sensor_response`)
+_UNKNOWN = float("nan")
+
+
 @dataclass(frozen=True)
 class Scales:
-    """The campaign's units: ``L_b`` (m), ``t_c`` (s) and optionally the mass unit.
+    """The campaign's units, ``L_b`` (m) and ``t_c`` (s), and what else turns the model into an acquisition's units.
+
+    The one scale record of the model: the unit conversions (SI values of
+    nondimensional quantities, :meth:`factor`, :meth:`frequency_hz`) need
+    ``length_m`` and ``time_s`` (and ``mass_kg`` for masses, forces and
+    stiffnesses); the model's responses at the sensors
+    (:mod:`model.sensor_response`) also need the cable speed and the logger
+    rate (:attr:`speed_nd`, :attr:`rate_nd`).
 
     Attributes
     ----------
@@ -81,19 +93,58 @@ class Scales:
     mass_kg : float
         ``rhoA_eq L_b`` (kg); only needed to convert masses, forces and
         stiffnesses (NaN = unknown).
+    cable_speed_m_s : float or None
+        Cable speed of the acquisition (m/s), for :attr:`speed_nd`.
+    sample_rate_hz : float or None
+        Logger rate (Hz), for :attr:`rate_nd`.
     """
 
     length_m: float
     time_s: float
-    mass_kg: float = float("nan")
+    mass_kg: float = _UNKNOWN
+    cable_speed_m_s: float | None = None
+    sample_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("length_m", "time_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"Scales.{name} must be finite and > 0, got {v}")
-        if not (np.isnan(self.mass_kg) or self.mass_kg > 0):
+        if np.isnan(self.mass_kg):
+            object.__setattr__(self, "mass_kg", _UNKNOWN)
+        elif not self.mass_kg > 0:
             raise ValueError(f"Scales.mass_kg must be > 0 or NaN, got {self.mass_kg}")
+        for name in ("cable_speed_m_s", "sample_rate_hz"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"Scales.{name} must be finite and > 0 (or None), got {v}")
+
+    @classmethod
+    def of(cls, units: Any, *, mass_kg: float = _UNKNOWN, cable_speed_m_s: float | None = None,
+           sample_rate_hz: float | None = None) -> "Scales":
+        """The Scales of any record with ``length_m`` and ``time_s`` (e.g. a manifest's ``[scales]``).
+
+        Duck-typed, so that the model needs no import of the package the
+        record comes from (:class:`sensors.manifest.Scales` is one: sensors/
+        and model/ do not import each other).
+
+        Parameters
+        ----------
+        units : object
+            Has ``length_m`` (m) and ``time_s`` (s).
+        mass_kg, cable_speed_m_s, sample_rate_hz : float, optional
+            As the attributes.
+
+        Raises
+        ------
+        TypeError
+            ``units`` lacks ``length_m`` or ``time_s``.
+        """
+        try:
+            length_m, time_s = float(units.length_m), float(units.time_s)
+        except AttributeError:
+            raise TypeError(f"Scales.of needs an object with length_m and time_s, got {type(units).__name__}") from None
+        return cls(length_m, time_s, mass_kg, cable_speed_m_s, sample_rate_hz)
 
     def factor(self, length: int, time: int, mass: int) -> float:
         """SI value of one nondimensional unit of dimension ``L^length T^time M^mass``."""
@@ -105,6 +156,25 @@ class Scales:
     def frequency_hz(self, f_nd: np.ndarray | float) -> np.ndarray | float:
         """Hz from the nondimensional frequency ``f = omega t_c / (2 pi)``."""
         return np.asarray(f_nd) / self.time_s if np.ndim(f_nd) else float(f_nd) / self.time_s
+
+    @property
+    def acceleration_unit_m_s2(self) -> float:
+        """m/s^2 per nondimensional acceleration unit, ``L_b / t_c^2``."""
+        return self.length_m / self.time_s**2
+
+    @property
+    def speed_nd(self) -> float:
+        """The cable speed in model units, ``V t_c / L_b`` (needs ``cable_speed_m_s``)."""
+        if self.cable_speed_m_s is None:
+            raise ValueError("Scales.speed_nd needs cable_speed_m_s")
+        return self.cable_speed_m_s * self.time_s / self.length_m
+
+    @property
+    def rate_nd(self) -> float:
+        """Logger samples per nondimensional time unit, ``f_s t_c`` (needs ``sample_rate_hz``)."""
+        if self.sample_rate_hz is None:
+            raise ValueError("Scales.rate_nd needs sample_rate_hz")
+        return self.sample_rate_hz * self.time_s
 
 
 @dataclass(frozen=True)

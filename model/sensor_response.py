@@ -18,58 +18,19 @@ Two responses, both from rest and sampled at the logger rate:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
 
-from model import ModelParameters
+from model.parameters import ModelParameters, Scales
 from model.ambient import forced_response, tip_stiffness
 from model.transit import simulate_transits
 
-__all__ = ["TransitScales", "transit_at_sensors", "opposite_transit_at_sensors"]
+__all__ = ["transit_at_sensors", "opposite_transit_at_sensors"]
 
 #: free oscillation kept after the grip leaves the span (s): > 3 time constants of a 5 Hz, 5 % mode
 TAIL_S = 4.0
-
-
-@dataclass(frozen=True)
-class TransitScales:
-    """What turns the nondimensional model into the acquisition's units.
-
-    Attributes
-    ----------
-    cable_speed_m_s : float
-    length_m, time_s : float
-        The manifest's scales L_b (m) and t_c (s).
-    sample_rate_hz : float
-        Logger rate (Hz).
-    """
-
-    cable_speed_m_s: float
-    length_m: float
-    time_s: float
-    sample_rate_hz: float
-
-    def __post_init__(self) -> None:
-        if not all(v > 0 for v in (self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)):
-            raise ValueError(f"speed, scales and sample rate must be > 0, got {self}")
-
-    @property
-    def speed_nd(self) -> float:
-        """``V t_c / L_b``."""
-        return self.cable_speed_m_s * self.time_s / self.length_m
-
-    @property
-    def acc_scale(self) -> float:
-        """m/s^2 per nondimensional acceleration unit, ``L_b / t_c^2``."""
-        return self.length_m / self.time_s**2
-
-    @property
-    def rate_nd(self) -> float:
-        """Samples per nondimensional time unit."""
-        return self.sample_rate_hz * self.time_s
 
 
 def _weights(at: Sequence[str], fraction: float) -> tuple[float, ...]:
@@ -89,7 +50,7 @@ def _rigid_body_dof(names: Sequence[str]) -> str | None:
 
 
 def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
-                       scales: TransitScales, *, tail_s: float = TAIL_S) -> tuple[np.ndarray, np.ndarray, float]:
+                       scales: Scales, *, tail_s: float = TAIL_S) -> tuple[np.ndarray, np.ndarray, float]:
     """One cabin crossing this battery, at the sensors.
 
     Parameters
@@ -98,7 +59,9 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, S
         ``phi_R`` signed for the acquisition direction.
     locations : sequence of (name, model points, fraction)
         Where each sensor sits (e.g. ``("S01", ("P1", "A1"), 0.5)``).
-    scales : TransitScales
+    scales : Scales
+        With the cable speed and the logger rate (``cable_speed_m_s``,
+        ``sample_rate_hz``).
     tail_s : float
         Ring-down kept after the grip leaves (s).
 
@@ -129,7 +92,7 @@ def _frozen(*arrays: np.ndarray) -> None:
 
 
 @lru_cache(maxsize=8)
-def _transit(params: ModelParameters, locations: tuple, scales: TransitScales,
+def _transit(params: ModelParameters, locations: tuple, scales: Scales,
              tail_s: float) -> tuple[np.ndarray, np.ndarray, float]:
     sim = simulate_transits(params, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)
@@ -137,7 +100,8 @@ def _transit(params: ModelParameters, locations: tuple, scales: TransitScales,
     rate = np.zeros_like(acc)
     for k, (_, at, fraction) in enumerate(locations):
         names = tuple(at)
-        acc[k] = sum(w * sim[f"acc_{n}"] for w, n in zip(_weights(names, fraction), names)) * scales.acc_scale
+        acc[k] = sum(w * sim[f"acc_{n}"] for w, n in zip(_weights(names, fraction), names))
+        acc[k] *= scales.acceleration_unit_m_s2
         body = _rigid_body_dof(names)
         if body is not None:
             rate[k] = np.gradient(sim[body], sim.t) / scales.time_s
@@ -147,7 +111,7 @@ def _transit(params: ModelParameters, locations: tuple, scales: TransitScales,
 
 
 def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
-                                scales: TransitScales, *, tail_s: float = TAIL_S) -> np.ndarray:
+                                scales: Scales, *, tail_s: float = TAIL_S) -> np.ndarray:
     """A cabin crossing the tower's other battery, felt at this battery's sensors through the frame (alpha = 1).
 
     Parameters
@@ -168,12 +132,12 @@ def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tup
 
 
 @lru_cache(maxsize=8)
-def _opposite(params: ModelParameters, locations: tuple, scales: TransitScales, tail_s: float) -> np.ndarray:
+def _opposite(params: ModelParameters, locations: tuple, scales: Scales, tail_s: float) -> np.ndarray:
     other = params.with_overrides(phi_R=-params.phi_R)
     sim = simulate_transits(other, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)
     load = tip_stiffness(other) * sim["v_tip"]
     resp = forced_response(params, list(locations), load[None, :], sample_rate=scales.rate_nd, inputs=("v_tip",))
-    acc = resp.accelerations * scales.acc_scale
+    acc = resp.accelerations * scales.acceleration_unit_m_s2
     _frozen(acc)
     return acc

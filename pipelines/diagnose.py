@@ -357,7 +357,8 @@ def modal_findings(outcome: IdentifyOutcome, causes: Sequence[str]) -> tuple[lis
 def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None]) -> tuple[list[Finding],
                                                                                           list[Rejection]]:
     """The other battery's cabins: a second train at the cabin period, aligned on its own onsets, held out."""
-    from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+    from model import Scales
+    from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
     from pipelines.discrepancy import input_signatures
 
     dump, bat = outcome.dump, outcome.battery
@@ -374,8 +375,7 @@ def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None])
     x = np.asarray(mc.data, dtype=float)
     x = x - np.nanmedian(x, axis=1, keepdims=True)
     period = acq.cabin_spacing_m / acq.cable_speed_m_s
-    sc = dump.manifest.scales
-    scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, fs)
+    scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s, sample_rate_hz=fs)
     locs = list(outcome.battery_locations)
     own, _, crossing_s = transit_at_sensors(outcome.parameters, locs, scales)
     other = np.asarray(opposite_transit_at_sensors(outcome.parameters, locs, scales))

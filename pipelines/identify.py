@@ -35,7 +35,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from model import ModelParameters, compute_modes, load_parameters
+from model import ModelParameters, Scales, compute_modes, load_parameters
 from oma.blas import single_thread_blas
 from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
 from oma.transits import find_cabin_transits
@@ -46,7 +46,7 @@ from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
-from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
 __all__ = [
@@ -99,7 +99,8 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     fs = mc.sample_rate_hz
     band = settings.band_hz or (2.0, 0.4 * fs)
     acq = dump.manifest.acquisition
-    L = dump.manifest.scales.length_m
+    scales = Scales.of(dump.manifest.scales)
+    L = scales.length_m
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
     crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
     progress("finding the cabin transits")
@@ -133,7 +134,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         min_mpc=settings.min_mpc,
         method=settings.method,
         # SSI over the battery's mode band (the paper's modes lie below f t_c = 0.45)
-        ssi_band=settings.band_hz or (band[0], settings.max_mode_frequency_nd / dump.manifest.scales.time_s),
+        ssi_band=settings.band_hz or (band[0], scales.frequency_hz(settings.max_mode_frequency_nd)),
     )
     # the decimated low-frequency pass needs long segments between transits: only on long records
     if mc.n_samples < 16 * 4 * seg:
@@ -143,7 +144,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     except ValueError as exc:
         raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
     above: tuple[Mode, ...] = ()
-    f_max = settings.max_mode_frequency_nd / dump.manifest.scales.time_s if settings.band_hz is None else np.inf
+    f_max = scales.frequency_hz(settings.max_mode_frequency_nd) if settings.band_hz is None else np.inf
     keep = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz <= f_max)
     above = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz > f_max)
     result = replace(result, modes=ModeSet(keep, result.modes.points, result.modes.source))
@@ -236,8 +237,8 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
     if len(guesses) < 4:
         return None, f"no transit diagnosis: {len(guesses)} transit(s) detected, at least 4 are needed"
     progress("transit diagnosis: the model's crossing against the cabin-synchronous average")
-    sc = dump.manifest.scales
-    scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, channels.sample_rate_hz)
+    scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s,
+                       sample_rate_hz=channels.sample_rate_hz)
     crossing, _, crossing_s = transit_at_sensors(params, locations, scales)
     signatures = input_signatures(params, locations, scales.rate_nd)
     try:

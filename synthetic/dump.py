@@ -38,10 +38,10 @@ from typing import Sequence
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from model import ModelParameters, compute_modes
+from model import ModelParameters, Scales, compute_modes
 from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 from oma.synthetic import modal_response
-from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
@@ -222,9 +222,10 @@ class SyntheticDumpSettings:
                 raise ValueError(f"mounting error of S{sid:02d} must be one of {MOUNTING_ERRORS}, got {kind!r}")
 
     @property
-    def transit_scales(self) -> TransitScales:
-        """Speed, scales and rate for the model's transits (nondimensional speed, m/s^2 per unit)."""
-        return TransitScales(self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)
+    def scales(self) -> Scales:
+        """The model's units with this dump's cable speed and rate (nondimensional speed, m/s^2 per unit)."""
+        return Scales(self.length_m, self.time_s, cable_speed_m_s=self.cable_speed_m_s,
+                      sample_rate_hz=self.sample_rate_hz)
 
     @property
     def cabin_period_s(self) -> float:
@@ -391,12 +392,12 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     if s.transits and s.kind == "operational" and battery:
         period = s.cabin_period_s
         locs = sensor_locations(battery)
-        tr_acc, tr_rate, crossing_s = transit_at_sensors(params, locs, s.transit_scales)
+        tr_acc, tr_rate, crossing_s = transit_at_sensors(params, locs, s.scales)
         # the other battery's cabins: same period, a fixed delay (the cabins are evenly spaced on the loop)
         opp = None
         if s.opposite_coupling > 0:
             delay_s = 0.4 * period if s.opposite_delay_s is None else float(s.opposite_delay_s) % period
-            opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.transit_scales)
+            opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.scales)
         if s.roller_comb == "pulses":
             tr_acc = tr_acc + _roller_pulses(params, locs, s, tr_acc.shape[1])
         tr_acc, tr_rate = s.transit_gain * tr_acc, s.transit_gain * tr_rate
@@ -486,7 +487,7 @@ def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings,
     from model.ambient import forced_response
     from model.kinematics import POINT_NAMES, reference_positions
 
-    sc = s.transit_scales
+    sc = s.scales
     rate_nd = sc.rate_nd
     ref = reference_positions(params)
     x_c = {name: float(ref[i][0]) for i, name in enumerate(POINT_NAMES)}
@@ -502,7 +503,7 @@ def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings,
             continue
         u[0, k0:k0 + width] = s.roller_pulse_nd * pulse
         out += forced_response(params, list(locations), u, sample_rate=rate_nd, inputs=(f"P{i}",)).accelerations
-    return out * sc.acc_scale
+    return out * sc.acceleration_unit_m_s2
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -121,3 +121,22 @@ def test_cabin_hanger_direction_is_eq5():
         cols = sim._cabin_e2_columns(q)        # e2 components of d r_G / d(theta, b)
         assert cols[1] == pytest.approx(d_eq5[1])
         assert np.dot(d_eq5, vertical_in_local(p.phi_R)) == pytest.approx(-math.cos(th))
+
+
+def test_scales_of_a_manifest_record_and_the_transit_units():
+    from types import SimpleNamespace
+
+    # any record with length_m and time_s, as the manifest's [scales]; model/ does not import sensors/
+    s = Scales.of(SimpleNamespace(length_m=4.13, time_s=0.01157), cable_speed_m_s=5.0, sample_rate_hz=1000.0)
+    assert s.speed_nd == pytest.approx(5.0 * 0.01157 / 4.13)
+    assert s.rate_nd == pytest.approx(11.57)
+    assert s.acceleration_unit_m_s2 == pytest.approx(4.13 / 0.01157**2)
+    # a cache key: an unknown mass is one NaN, whichever NaN was given
+    t = Scales(4.13, 0.01157, float("nan"), 5.0, 1000.0)
+    assert s == t and hash(s) == hash(t)
+    with pytest.raises(ValueError, match="speed_nd needs cable_speed_m_s"):
+        _ = Scales(4.13, 0.01157).speed_nd
+    with pytest.raises(ValueError, match="sample_rate_hz"):
+        Scales(4.13, 0.01157, sample_rate_hz=0.0)
+    with pytest.raises(TypeError, match="length_m and time_s"):
+        Scales.of((4.13, 0.01157))
