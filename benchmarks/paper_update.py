@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +41,12 @@ from model.updating import (PARAMETERS, fit_parameters, model_mode_set, pair_mod
                             shape_subspace_share, update_parameters)
 from oma.modes import Mode, ModeSet, mac_matrix  # noqa: E402
 from pipelines.commands.model import read_mode_tables  # noqa: E402
+from pipelines.placement import sensor_locations  # noqa: E402
 from sensors.manifest import paper_layout  # noqa: E402
 
 TABLE3 = _root / "docs" / "data" / "paper_table3.csv"
 P0 = ModelParameters()
-LOCS = [(p.name, tuple(p.at), float(p.fraction)) for p in paper_layout() if p.body == "battery"]
+LOCS = list(sensor_locations(paper_layout()))
 
 
 def fmt(d: dict) -> str:
@@ -189,7 +191,6 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
           f"random shapes {zshare.mean():.3f}")
     # the paper speaks of "vertical" accelerations: the same share with vertical instead of normal components
     from model.kinematics import POINT_NAMES
-    from model.modal import _parse_location
     from model.system import RollerBatteryModel
     bm = RollerBatteryModel(P0)
     J = bm.point_jacobian(bm.layout)
@@ -197,7 +198,7 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
     comp = v[0] * J[:, 0, :] + v[1] * J[:, 1, :]
     rows = []
     for loc in LOCS:
-        _, at, fr = _parse_location(loc)
+        at, fr = loc.at, loc.fraction
         r = comp[POINT_NAMES.index(at[0])] * (1 - fr)
         rows.append(r + fr * comp[POINT_NAMES.index(at[1])] if len(at) == 2 else r)
     U, sv, _ = np.linalg.svd(np.array(rows), full_matrices=False)
@@ -215,9 +216,9 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
         "mirrored S1-S6 only": [(f"S{i:02d}", (f"P{9 - i}", f"A{(10 - i) // 2}"), 0.5) for i in range(1, 7)] + LOCS[6:],
         "roller sides swapped in each pair": [(f"S{i:02d}", (f"P{i + 1 if i % 2 else i - 1}", f"A{(i + 1) // 2}"), 0.5)
                                               for i in range(1, 7)] + LOCS[6:],
-        "fraction 0.25 (near P)": [(n, at, 0.25) for n, at, _ in LOCS[:6]] + LOCS[6:],
-        "fraction 0.75 (near A)": [(n, at, 0.75) for n, at, _ in LOCS[:6]] + LOCS[6:],
-        "at the rollers (fraction 0)": [(n, at, 0.0) for n, at, _ in LOCS[:6]] + LOCS[6:],
+        "fraction 0.25 (near P)": [replace(loc, fraction=0.25) for loc in LOCS[:6]] + LOCS[6:],
+        "fraction 0.75 (near A)": [replace(loc, fraction=0.75) for loc in LOCS[:6]] + LOCS[6:],
+        "at the rollers (fraction 0)": [replace(loc, fraction=0.0) for loc in LOCS[:6]] + LOCS[6:],
     }
     print("| layout | rank | rigid share (mean) | mean MAC, nominal | mean MAC, best update | update chosen |")
     print("|---|---|---|---|---|---|")

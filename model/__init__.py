@@ -6,7 +6,8 @@ Public API
   :func:`model.parameters.load_parameters`: the nondimensional parameter set.
 - :class:`model.system.RollerBatteryModel`: DOFs, linear M, K, C.
 - :func:`model.modal.compute_modes` -> :class:`model.modal.ModelModes`
-  (``to_modeset(locations, time_scale_s)``).
+  (``to_modeset(locations, time_scale_s)``); :class:`model.modal.Location`:
+  where a sensor sits on the model.
 - :func:`model.transit.simulate_transits` -> :class:`model.transit.TransitResult`.
 - :func:`model.ambient.simulate_ambient`: response to broadband forcing.
 - :func:`model.updating.update_parameters` -> :class:`model.updating.UpdateResult`:
@@ -14,7 +15,7 @@ Public API
 """
 
 from model.ambient import AmbientResponse, simulate_ambient
-from model.modal import ModelModes, compute_modes, format_modes_table
+from model.modal import Location, ModelModes, compute_modes, format_modes_table
 from model.parameters import ModelParameters, Scales, load_parameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
 from model.transit import TransitResult, paper_comparison, pendulum_period, simulate_transits
@@ -28,6 +29,7 @@ __all__ = [
     "RollerBatteryModel",
     "DofLayout",
     "DOF_GROUPS",
+    "Location",
     "ModelModes",
     "compute_modes",
     "format_modes_table",

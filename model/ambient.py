@@ -24,7 +24,7 @@ import scipy.linalg as sla
 from scipy.signal import lfilter
 
 from model.kinematics import POINT_NAMES
-from model.modal import location_rows
+from model.modal import LocationLike, location_rows
 from model.parameters import ModelParameters, Scales
 from model.system import RollerBatteryModel
 
@@ -91,7 +91,7 @@ def _input_matrix(model: RollerBatteryModel, inputs: Sequence[str]) -> np.ndarra
 class _DiscreteSystem:
     """``M q'' + C q' + K q = F u`` discretised exactly for a zero-order-hold input, in modal form."""
 
-    def __init__(self, model: RollerBatteryModel, locations: Iterable[Sequence], inputs: Sequence[str],
+    def __init__(self, model: RollerBatteryModel, locations: Iterable[LocationLike], inputs: Sequence[str],
                  sample_rate: float) -> None:
         self.names, Rloc = location_rows(model, model.layout, locations)
         F = _input_matrix(model, inputs)
@@ -133,7 +133,7 @@ def _check_rate(n_samples: int, sample_rate: float) -> None:
 
 
 def simulate_ambient(params: ModelParameters | RollerBatteryModel | None,
-                     locations: Iterable[Sequence], *, n_samples: int, sample_rate: float,
+                     locations: Iterable[LocationLike], *, n_samples: int, sample_rate: float,
                      inputs: Sequence[str] = ROLLER_INPUTS, force_std: float | Sequence[float] = 1e-5,
                      seed: int | np.random.Generator | None = 0, block: int = 65536,
                      return_forces: bool = False) -> AmbientResponse:
@@ -143,8 +143,8 @@ def simulate_ambient(params: ModelParameters | RollerBatteryModel | None,
     ----------
     params : ModelParameters or RollerBatteryModel or None
         The model (None = the paper's parameters).
-    locations : iterable of tuples
-        ``(name, at)`` / ``(name, at, fraction)`` as in :mod:`model.modal`.
+    locations : iterable of Location
+        Or tuples ``(name, at)`` / ``(name, at, fraction)`` (:class:`model.modal.Location`).
     n_samples : int
         Record length.
     sample_rate : float
@@ -185,14 +185,14 @@ def simulate_ambient(params: ModelParameters | RollerBatteryModel | None,
 
 
 def forced_response(params: ModelParameters | RollerBatteryModel | None,
-                    locations: Iterable[Sequence], forces: np.ndarray, *, sample_rate: float,
+                    locations: Iterable[LocationLike], forces: np.ndarray, *, sample_rate: float,
                     inputs: Sequence[str] = ("v_tip",), block: int = 65536) -> AmbientResponse:
     """Accelerations at sensor locations under given force histories, from rest.
 
     Parameters
     ----------
     params : ModelParameters or RollerBatteryModel or None
-    locations : iterable of tuples
+    locations : iterable of Location
         As in :func:`simulate_ambient`.
     forces : ndarray, shape (n_inputs, n_samples)
         Nondimensional forces, held constant over each sample (zero-order hold).

@@ -7,9 +7,10 @@ all DOFs, kinetic-energy shares per DOF group, the dominant group, and the
 shapes at sensor locations as an :class:`oma.modes.ModeSet` so identified and
 predicted modes are compared by :func:`oma.modes.compare_modes`.
 
-Sensor locations are plain tuples ``(name, at, fraction)``: ``at`` is one model
-point (``"A1"``) or two (``("P1", "A1")``) with ``fraction`` 0 at the first and
-1 at the second. The shape component is the displacement along the battery
+Sensor locations are :class:`Location` records ``(name, at, fraction)`` (plain
+tuples of the same order are accepted wherever a location is): ``at`` is one
+model point (``"A1"``) or two (``("P1", "A1")``) with ``fraction`` 0 at the
+first and 1 at the second. The shape component is the displacement along the battery
 normal e2 (the acceleration shape is the same), linearised about the
 reference; between two points the displacement is interpolated linearly,
 which is exact when both points are on the same rigid body (e.g. P1 and A1 on
@@ -19,7 +20,7 @@ roller pair 1).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence, Union
+from typing import Any, Iterable, Sequence, Union
 
 import numpy as np
 
@@ -28,49 +29,102 @@ from model.parameters import ModelParameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
 from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 
-__all__ = ["ModelModes", "compute_modes", "format_modes_table", "location_rows", "Location", "NONDIMENSIONAL_SOURCE"]
+__all__ = [
+    "ModelModes", "compute_modes", "format_modes_table", "location_rows", "Location", "LocationLike",
+    "NONDIMENSIONAL_SOURCE",
+]
 
 #: the ModeSet ``source`` used when frequencies are nondimensional (no time scale)
 NONDIMENSIONAL_SOURCE = "model:nondimensional (frequency_hz holds f = omega t_c / 2 pi)"
 
-Location = Union[tuple[str, str], tuple[str, Sequence[str]], tuple[str, Sequence[str], "float | None"]]
+@dataclass(frozen=True)
+class Location:
+    """Where a sensor sits on the model: at one model point, or between two at a fraction.
+
+    Attributes
+    ----------
+    name : str
+        The sensor's name (e.g. ``"S01"``), the point name of its shape component.
+    at : tuple of str
+        One model point (``("A1",)``) or two (``("P1", "A1")``), among
+        :data:`model.kinematics.POINT_NAMES`; a single name is taken as one point.
+    fraction : float
+        0 at the first point, 1 at the second (needed with two points; 0 with one).
+
+    Raises
+    ------
+    ValueError
+        No point or more than two, a fraction outside [0, 1], two points without
+        a fraction or one point with a non-zero fraction.
+    KeyError
+        An unknown model point.
+    """
+
+    name: str
+    at: tuple[str, ...]
+    fraction: float | None = None
+
+    def __post_init__(self) -> None:
+        name = str(self.name)
+        at = (self.at,) if isinstance(self.at, str) else tuple(str(a) for a in self.at)
+        frac = self.fraction
+        if len(at) == 1:
+            if frac not in (None, 0, 0.0):
+                raise ValueError(f"location {name!r}: a fraction needs two points, got at={at}")
+            frac = 0.0
+        elif len(at) == 2:
+            if frac is None:
+                raise ValueError(f"location {name!r}: between {at} needs a fraction in [0, 1]")
+            frac = float(frac)
+            if not 0.0 <= frac <= 1.0:
+                raise ValueError(f"location {name!r}: fraction must be in [0, 1], got {frac}")
+        else:
+            raise ValueError(f"location {name!r}: 'at' must name one or two points, got {at}")
+        for a in at:
+            if a not in POINT_NAMES:
+                raise KeyError(f"location {name!r}: unknown model point {a!r}; known: {POINT_NAMES}")
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "at", at)
+        object.__setattr__(self, "fraction", float(frac))
+
+    @classmethod
+    def of(cls, loc: "LocationLike") -> "Location":
+        """A Location from a Location, a tuple ``(name, at)`` / ``(name, at, fraction)``, or a placement.
+
+        A placement is any object with ``name``, ``at`` and ``fraction``
+        (duck-typed: :class:`sensors.SensorPlacement`, whose package model/
+        does not import; a fraction of 0 between two points is taken as given).
+        """
+        if isinstance(loc, Location):
+            return loc
+        if isinstance(loc, (tuple, list)):
+            if len(loc) not in (2, 3):
+                raise ValueError(f"a location is (name, at) or (name, at, fraction), got {loc!r}")
+            return cls(loc[0], loc[1], loc[2] if len(loc) == 3 else None)
+        if all(hasattr(loc, k) for k in ("name", "at", "fraction")):
+            return cls(loc.name, loc.at, float(loc.fraction or 0.0))
+        raise ValueError(f"a location is a Location, (name, at[, fraction]) or a placement, got {loc!r}")
+
+    def to_list(self) -> list:
+        """``[name, [points], fraction]`` (JSON)."""
+        return [self.name, list(self.at), self.fraction]
 
 
-def _parse_location(loc: Sequence) -> tuple[str, tuple[str, ...], float]:
-    if not isinstance(loc, (tuple, list)) or len(loc) not in (2, 3):
-        raise ValueError(f"a location is (name, at) or (name, at, fraction), got {loc!r}")
-    name = str(loc[0])
-    at = loc[1]
-    at = (at,) if isinstance(at, str) else tuple(str(a) for a in at)
-    frac = loc[2] if len(loc) == 3 else None
-    if len(at) == 1:
-        if frac not in (None, 0, 0.0):
-            raise ValueError(f"location {name!r}: a fraction needs two points, got at={at}")
-        frac = 0.0
-    elif len(at) == 2:
-        if frac is None:
-            raise ValueError(f"location {name!r}: between {at} needs a fraction in [0, 1]")
-        frac = float(frac)
-        if not 0.0 <= frac <= 1.0:
-            raise ValueError(f"location {name!r}: fraction must be in [0, 1], got {frac}")
-    else:
-        raise ValueError(f"location {name!r}: 'at' must name one or two points, got {at}")
-    for a in at:
-        if a not in POINT_NAMES:
-            raise KeyError(f"location {name!r}: unknown model point {a!r}; known: {POINT_NAMES}")
-    return name, at, frac
+#: what the functions taking sensor locations accept: a :class:`Location`, a tuple ``(name, at)`` or
+#: ``(name, at, fraction)``, or a placement (anything with ``name``, ``at`` and ``fraction``)
+LocationLike = Union[Location, tuple, Any]
 
 
 def location_rows(model: RollerBatteryModel, layout: DofLayout,
-                  locations: Iterable[Sequence]) -> tuple[tuple[str, ...], np.ndarray]:
+                  locations: Iterable[LocationLike]) -> tuple[tuple[str, ...], np.ndarray]:
     """Rows mapping the DOFs to the normal (e2) displacement at each location.
 
     Parameters
     ----------
     model : RollerBatteryModel
     layout : DofLayout
-    locations : iterable of tuples
-        ``(name, at)`` or ``(name, at, fraction)``, see the module docstring.
+    locations : iterable of Location
+        Or tuples ``(name, at)`` / ``(name, at, fraction)`` (:class:`Location`).
 
     Returns
     -------
@@ -79,8 +133,8 @@ def location_rows(model: RollerBatteryModel, layout: DofLayout,
     """
     R = model.normal_rows(layout)
     names, rows = [], []
-    for loc in locations:
-        name, at, frac = _parse_location(loc)
+    for loc in map(Location.of, locations):
+        name, at, frac = loc.name, loc.at, loc.fraction
         r = R[POINT_NAMES.index(at[0])] * (1.0 - frac)
         if len(at) == 2:
             r = r + frac * R[POINT_NAMES.index(at[1])]
@@ -139,19 +193,19 @@ class ModelModes:
             raise ValueError(f"time scale must be > 0 s, got {time_scale_s}")
         return self.frequencies / time_scale_s
 
-    def location_shapes(self, locations: Iterable[Sequence]) -> tuple[tuple[str, ...], np.ndarray]:
+    def location_shapes(self, locations: Iterable[LocationLike]) -> tuple[tuple[str, ...], np.ndarray]:
         """Normal displacement shapes at sensor locations, shape (n_modes, n_locations)."""
         names, rows = location_rows(self.model, self.model.layout, locations)
         return names, self.shapes @ rows.T
 
-    def to_modeset(self, locations: Iterable[Sequence] | None = None, time_scale_s: float | None = None,
+    def to_modeset(self, locations: Iterable[LocationLike] | None = None, time_scale_s: float | None = None,
                    n_modes: int | None = 8) -> ModeSet:
         """The modes as an :class:`oma.modes.ModeSet`.
 
         Parameters
         ----------
-        locations : iterable of tuples, optional
-            Sensor locations (module docstring); ``None`` gives shapes over all DOFs
+        locations : iterable of Location, optional
+            Sensor locations (:class:`Location`, or tuples); ``None`` gives shapes over all DOFs
             (points = DOF names).
         time_scale_s : float, optional
             ``t_c`` in s. With it ``frequency_hz`` is in Hz and ``source`` is

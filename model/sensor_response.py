@@ -23,6 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
+from model.modal import Location, LocationLike
 from model.parameters import ModelParameters, Scales
 from model.ambient import forced_response, tip_stiffness
 from model.transit import simulate_transits
@@ -49,7 +50,7 @@ def _rigid_body_dof(names: Sequence[str]) -> str | None:
     return None
 
 
-def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+def transit_at_sensors(params: ModelParameters, locations: Sequence[LocationLike],
                        scales: Scales, *, tail_s: float = TAIL_S) -> tuple[np.ndarray, np.ndarray, float]:
     """One cabin crossing this battery, at the sensors.
 
@@ -57,8 +58,8 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, S
     ----------
     params : ModelParameters
         ``phi_R`` signed for the acquisition direction.
-    locations : sequence of (name, model points, fraction)
-        Where each sensor sits (e.g. ``("S01", ("P1", "A1"), 0.5)``).
+    locations : sequence of Location
+        Where each sensor sits (e.g. ``Location("S01", ("P1", "A1"), 0.5)``; tuples are taken too).
     scales : Scales
         With the cable speed and the logger rate (``cable_speed_m_s``,
         ``sample_rate_hz``).
@@ -82,8 +83,8 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, S
     return _transit(params, _key(locations), scales, float(tail_s))
 
 
-def _key(locations: Sequence[tuple[str, Sequence[str], float]]) -> tuple:
-    return tuple((str(n), tuple(at), float(f or 0.0)) for n, at, f in locations)
+def _key(locations: Sequence[LocationLike]) -> tuple[Location, ...]:
+    return tuple(map(Location.of, locations))
 
 
 def _frozen(*arrays: np.ndarray) -> None:
@@ -92,15 +93,15 @@ def _frozen(*arrays: np.ndarray) -> None:
 
 
 @lru_cache(maxsize=8)
-def _transit(params: ModelParameters, locations: tuple, scales: Scales,
+def _transit(params: ModelParameters, locations: tuple[Location, ...], scales: Scales,
              tail_s: float) -> tuple[np.ndarray, np.ndarray, float]:
     sim = simulate_transits(params, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)
     acc = np.zeros((len(locations), sim.t.size))
     rate = np.zeros_like(acc)
-    for k, (_, at, fraction) in enumerate(locations):
-        names = tuple(at)
-        acc[k] = sum(w * sim[f"acc_{n}"] for w, n in zip(_weights(names, fraction), names))
+    for k, loc in enumerate(locations):
+        names = loc.at
+        acc[k] = sum(w * sim[f"acc_{n}"] for w, n in zip(_weights(names, loc.fraction), names))
         acc[k] *= scales.acceleration_unit_m_s2
         body = _rigid_body_dof(names)
         if body is not None:
@@ -110,7 +111,7 @@ def _transit(params: ModelParameters, locations: tuple, scales: Scales,
     return acc, rate, float(crossing)
 
 
-def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[LocationLike],
                                 scales: Scales, *, tail_s: float = TAIL_S) -> np.ndarray:
     """A cabin crossing the tower's other battery, felt at this battery's sensors through the frame (alpha = 1).
 
@@ -132,7 +133,7 @@ def opposite_transit_at_sensors(params: ModelParameters, locations: Sequence[tup
 
 
 @lru_cache(maxsize=8)
-def _opposite(params: ModelParameters, locations: tuple, scales: Scales, tail_s: float) -> np.ndarray:
+def _opposite(params: ModelParameters, locations: tuple[Location, ...], scales: Scales, tail_s: float) -> np.ndarray:
     other = params.with_overrides(phi_R=-params.phi_R)
     sim = simulate_transits(other, n_cabins=1, speed=scales.speed_nd, tail=tail_s / scales.time_s,
                             sample_rate=scales.rate_nd, wire_force=0.0)

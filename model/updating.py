@@ -66,7 +66,7 @@ import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment, lsq_linear
 from scipy.stats import t as student_t
 
-from model.modal import compute_modes, location_rows
+from model.modal import Location, LocationLike, compute_modes, location_rows
 from model.parameters import _DIMENSIONS, ModelParameters
 from model.system import RollerBatteryModel
 from oma.modes import Mode, ModeSet
@@ -306,7 +306,8 @@ class _Evaluator:
     block directly; frequencies are in the nominal units).
     """
 
-    def __init__(self, params: ModelParameters, locations: Sequence | None, names: Sequence[str]) -> None:
+    def __init__(self, params: ModelParameters, locations: Sequence[LocationLike] | None,
+                 names: Sequence[str]) -> None:
         self.params = params.with_overrides(beam_tip_mass=params.tip_mass_for_basis)
         self.names = tuple(names)
         model = RollerBatteryModel(self.params)
@@ -363,7 +364,7 @@ class _Evaluator:
 
 
 def model_mode_set(params: ModelParameters, factors: Mapping[str, float] | None = None,
-                   locations: Sequence | None = None, *, time_scale_s: float | None = None,
+                   locations: Sequence[LocationLike] | None = None, *, time_scale_s: float | None = None,
                    n_modes: int | None = 8) -> ModeSet:
     """The model's modes with factors applied, as a :class:`oma.modes.ModeSet`.
 
@@ -372,8 +373,8 @@ def model_mode_set(params: ModelParameters, factors: Mapping[str, float] | None 
     params : ModelParameters
     factors : mapping, optional
         Factors per name of :data:`PARAMETERS`.
-    locations : sequence of tuples, optional
-        Sensor locations ``(name, at, fraction)`` (see :mod:`model.modal`).
+    locations : sequence of Location, optional
+        Sensor locations (:class:`model.modal.Location`, or tuples ``(name, at, fraction)``).
     time_scale_s : float, optional
         The *nominal* ``t_c`` in s: frequencies in Hz. Without it they are
         nondimensional in the nominal time unit.
@@ -385,7 +386,7 @@ def model_mode_set(params: ModelParameters, factors: Mapping[str, float] | None 
     return compute_modes(p).to_modeset(locations, time_scale_s=t, n_modes=n_modes)
 
 
-def shape_subspace_share(shapes: np.ndarray, params: ModelParameters | None, locations: Sequence,
+def shape_subspace_share(shapes: np.ndarray, params: ModelParameters | None, locations: Sequence[LocationLike],
                          ) -> tuple[np.ndarray, int]:
     """How much of each measured shape any state of the model can produce at these sensors.
 
@@ -404,8 +405,8 @@ def shape_subspace_share(shapes: np.ndarray, params: ModelParameters | None, loc
         Measured shapes, one per row, in the order of ``locations``.
     params : ModelParameters or None
         Geometry of the model (default: the paper's); K, N0 and masses do not enter.
-    locations : sequence of ``(name, at, fraction)``
-        One per sensor (column of ``shapes``).
+    locations : sequence of Location
+        One per sensor (column of ``shapes``; :class:`model.modal.Location`, or tuples).
 
     Returns
     -------
@@ -839,9 +840,9 @@ def _as_mode_set(measured: ModeSet) -> ModeSet:
     return measured
 
 
-def fit_parameters(measured: ModeSet, params: ModelParameters | None, locations: Sequence | None,
-                   names: Sequence[str], *, time_scale_s: float | None = None, mac_weight: float = 0.5,
-                   max_frequency_error: float = 0.3, min_mac: float = 0.0) -> FitResult:
+def fit_parameters(measured: ModeSet, params: ModelParameters | None,
+                   locations: Sequence[LocationLike] | None, names: Sequence[str], *,
+                   time_scale_s: float | None = None, mac_weight: float = 0.5, max_frequency_error: float = 0.3, min_mac: float = 0.0) -> FitResult:
     """Fit one parameter set to all measured modes (no selection, no leave-one-out).
 
     Parameters
@@ -852,8 +853,8 @@ def fit_parameters(measured: ModeSet, params: ModelParameters | None, locations:
         ``locations``.
     params : ModelParameters or None
         Nominal parameters (None = the paper's).
-    locations : sequence of ``(name, at, fraction)`` or None
-        Sensor locations on the model (see :mod:`model.modal`).
+    locations : sequence of Location or None
+        Sensor locations on the model (:class:`model.modal.Location`, or tuples).
     names : sequence of str
         Names of :data:`PARAMETERS` to fit.
     time_scale_s : float, optional
@@ -897,7 +898,7 @@ def _loo(prob: _Problem, names: tuple[str, ...], full: FitResult) -> tuple[np.nd
 def update_parameters(
     measured: ModeSet,
     params: ModelParameters | None = None,
-    locations: Sequence | None = None,
+    locations: Sequence[LocationLike] | None = None,
     *,
     candidates: Sequence[Sequence[str]] | None = None,
     time_scale_s: float | None = None,
@@ -920,9 +921,9 @@ def update_parameters(
         ``locations``.
     params : ModelParameters, optional
         Nominal model (default: the paper's).
-    locations : sequence of tuples, optional
-        ``(sensor, model points, fraction)`` per sensor, as in
-        :meth:`model.modal.ModelModes.to_modeset`; needed for shapes.
+    locations : sequence of Location, optional
+        Where each sensor sits (:class:`model.modal.Location`, or tuples
+        ``(sensor, model points, fraction)``); needed for shapes.
     candidates : sequence of sequences of str, optional
         Parameter sets to compare (names of :data:`PARAMETERS`); default
         :func:`default_candidates`. The empty set (no change) is always added.
@@ -1047,7 +1048,7 @@ def update_parameters(
                 "max_frequency_error": max_frequency_error, "min_mac": min_mac,
                 "selection_margin": selection_margin, "false_alarm": false_alarm, "min_z": min_z,
                 "min_change": min_change, "n_candidates": len(scores),
-                "locations": None if locations is None else [list(map(_jsonable, loc)) for loc in locations]}
+                "locations": None if locations is None else [Location.of(loc).to_list() for loc in locations]}
     return UpdateResult(
         parameters=tuple(ests), modes=tuple(mode_rows), rms_before_pct=before.rms_pct, rms_after_pct=full.rms_pct,
         loo_rms_pct=chosen.loo_rms_pct, rms_by_order_pct=float(np.sqrt(np.mean(order_err ** 2))),
@@ -1063,12 +1064,6 @@ def _jackknife_log(loo_factors: Sequence[Mapping[str, float]], name: str) -> flo
         return float("nan")
     v = np.array([math.log(d[name]) for d in loo_factors])
     return float(math.sqrt((n - 1) / n * np.sum((v - v.mean()) ** 2)))
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, (tuple, list)):
-        return [_jsonable(x) for x in v]
-    return v
 
 
 def _sub_evaluator(ev: _Evaluator, names: tuple[str, ...]) -> _Evaluator:

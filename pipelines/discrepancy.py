@@ -42,6 +42,7 @@ import numpy as np
 
 from model import ModelParameters
 from model.ambient import forced_response
+from model.modal import LocationLike
 from oma.averaging import (
     align_on_template,
     covariance_similarity,
@@ -199,14 +200,15 @@ class DiscrepancyResult:
         }
 
 
-def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+def input_signatures(params: ModelParameters, locations: Sequence[LocationLike],
                      rate_nd: float, inputs: Sequence[str] = CANDIDATE_INPUTS, duration_nd: float = 50.0) -> dict:
     """Spatial covariance (unit trace, over the sensors) of the response to an impulsive load at each input.
 
     Parameters
     ----------
     params : ModelParameters
-    locations : sequence of (name, model points, fraction)
+    locations : sequence of Location
+        Where each sensor sits (:class:`model.modal.Location`, or tuples).
     rate_nd : float
         Samples per nondimensional time unit.
     inputs : sequence of str
@@ -224,8 +226,7 @@ def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Seq
     for name in inputs:
         u = np.zeros((1, n))
         u[0, 0] = 1.0
-        acc = forced_response(params, [(a, tuple(b), f) for a, b, f in locations], u, sample_rate=rate_nd,
-                              inputs=(name,)).accelerations
+        acc = forced_response(params, locations, u, sample_rate=rate_nd, inputs=(name,)).accelerations
         out[name] = normalised_covariance(acc)
     return out
 

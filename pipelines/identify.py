@@ -44,6 +44,7 @@ from pipelines import __version__
 from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
+from pipelines.placement import sensor_locations
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
 from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
@@ -148,7 +149,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     keep = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz <= f_max)
     above = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz > f_max)
     result = replace(result, modes=ModeSet(keep, result.modes.points, result.modes.source))
-    locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
+    locations = sensor_locations(mc.channels)
     return result, locations, above, mc
 
 
@@ -188,7 +189,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
-    names = tuple(loc[0] for loc in locations)
+    names = tuple(loc.name for loc in locations)
     if battery is None:
         if not has_cabin:
             raise AnalysisError(f"{dump.path}: no battery or cabin sensor with data: nothing to identify")
@@ -246,7 +247,7 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
             channels.data, channels.sample_rate_hz, guesses,
             period_s=acq.cabin_spacing_m / acq.cable_speed_m_s, crossing=crossing, crossing_s=crossing_s,
             opposite=lambda: opposite_transit_at_sensors(params, locations, scales), signatures=signatures,
-            channel_names=[loc[0] for loc in locations])
+            channel_names=[loc.name for loc in locations])
     except ValueError as exc:
         return None, f"no transit diagnosis: {exc}"
     return res, ""

@@ -58,10 +58,10 @@ def sensor_positions(outcome: IdentifyOutcome) -> tuple[dict, dict]:
     ref = reference_positions(outcome.parameters)
     geometry = {n: tuple(ref[i]) for i, n in enumerate(POINT_NAMES)}
     sensors = {}
-    for name, at, fraction in outcome.battery_locations:
-        pts = [np.asarray(geometry[p]) for p in at]
-        xy = pts[0] if len(pts) == 1 else (1 - fraction) * pts[0] + fraction * pts[1]
-        sensors[name] = tuple(xy)
+    for loc in outcome.battery_locations:
+        pts = [np.asarray(geometry[p]) for p in loc.at]
+        xy = pts[0] if len(pts) == 1 else (1 - loc.fraction) * pts[0] + loc.fraction * pts[1]
+        sensors[loc.name] = tuple(xy)
     return geometry, sensors
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters
+from model.modal import Location
 from oma.identify import METHODS, IdentificationResult
 from oma.logdec import LogDecrementResult
 from oma.modes import Mode, ModeSet
@@ -158,7 +159,7 @@ class IdentifyOutcome:
     warnings : tuple of str
     above_band : tuple of Mode
         Peaks identified above the battery mode band (not in ``battery.modes``).
-    battery_locations : tuple of (sensor, model points, fraction)
+    battery_locations : tuple of Location
         Where each battery channel sits on the model, in the order of ``battery_channels``.
     discrepancy : DiscrepancyResult or None
         The transit diagnosis (:mod:`pipelines.discrepancy`).
@@ -179,7 +180,7 @@ class IdentifyOutcome:
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     above_band: tuple[Mode, ...] = ()
-    battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
+    battery_locations: tuple[Location, ...] = ()
     discrepancy: DiscrepancyResult | None = None
     discrepancy_note: str = ""
 

@@ -39,9 +39,11 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from model import ModelParameters, Scales, compute_modes
+from model.modal import Location
 from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 from oma.synthetic import modal_response
 from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
+from pipelines.placement import sensor_locations as _locations
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
@@ -306,9 +308,9 @@ class SyntheticDumpTruth:
     opposite_starts_s: tuple[float, ...] = ()
 
 
-def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
-    """Model locations ``(name, at, fraction)`` of the battery sensors of a placement list."""
-    return [(p.name, tuple(p.at), float(p.fraction or 0.0)) for p in placements if p.body == "battery"]
+def sensor_locations(placements: Sequence[SensorPlacement]) -> list[Location]:
+    """Model locations of the battery sensors of a placement list (:func:`pipelines.placement.sensor_locations`)."""
+    return list(_locations(placements))
 
 
 def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
@@ -533,7 +535,7 @@ def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
 def _c_response(params: ModelParameters, s: SyntheticDumpSettings, battery: Sequence[SensorPlacement],
                 amb: np.ndarray) -> np.ndarray:
     """Hinge C's normal acceleration, from the battery channels by least squares on the mode shapes."""
-    mc = compute_modes(params).to_modeset([("C", ("C",), 0.0)] + sensor_locations(battery),
+    mc = compute_modes(params).to_modeset([Location("C", ("C",))] + sensor_locations(battery),
                                           time_scale_s=s.time_s, n_modes=s.n_modes)
     shapes = mc.shapes  # (n_modes, 1 + n_battery)
     q, *_ = np.linalg.lstsq(shapes[:, 1:].T, amb, rcond=None)

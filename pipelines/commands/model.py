@@ -301,7 +301,9 @@ def _battery_locations(manifest: Optional[Path]) -> tuple[list, object | None, s
         except Exception as exc:  # ManifestError names key and line
             raise typer.BadParameter(str(exc), param_hint="--manifest")
         placements, scales, direction = camp.sensors, camp.scales, camp.acquisition.direction
-    locs = [(p.name, tuple(p.at), float(p.fraction or 0.0)) for p in placements if p.body == "battery"]
+    from pipelines.placement import sensor_locations
+
+    locs = list(sensor_locations(placements))
     return locs, scales, direction
 
 

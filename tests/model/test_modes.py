@@ -171,6 +171,21 @@ def test_location_errors_name_the_sensor():
         modes.location_shapes([("S01", ("P1", "A1"), 1.5)])
 
 
+def test_locations_from_tuples_records_and_placements_agree():
+    from model.modal import Location
+    from pipelines.placement import sensor_locations
+    from sensors.manifest import paper_layout
+
+    modes = compute_modes()
+    placed = sensor_locations(paper_layout())  # the manifest's placements of the battery sensors
+    assert placed[0] == Location("S01", ("P1", "A1"), 0.5) and placed[6] == Location("S07", "A1")
+    names, from_tuples = modes.location_shapes(PAPER_LAYOUT)
+    assert modes.location_shapes(placed)[0] == names
+    assert np.array_equal(modes.location_shapes(placed)[1], from_tuples)
+    with pytest.raises(ValueError, match="S07.*two points"):
+        Location("S07", ("A1",), 0.5)
+
+
 def test_to_modeset_nondimensional_and_hz():
     modes = compute_modes()
     nd = modes.to_modeset(PAPER_LAYOUT)
