@@ -40,7 +40,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["ModelParameters", "Scales", "load_parameters", "RIGID_PENDULUM_PERIOD"]
+__all__ = ["ModelParameters", "Scales", "load_parameters", "RIGID_PENDULUM_PERIOD", "DIRECTIONS"]
+
+#: acquisition directions: the cabins climb (phi_R < 0) or descend (phi_R > 0) through the battery
+DIRECTIONS = ("uphill", "downhill")
 
 #: the paper's nondimensional period of the rigid cabin pendulum (Section 5.2)
 RIGID_PENDULUM_PERIOD = 384.6
@@ -325,6 +328,23 @@ class ModelParameters:
         return self.V_c / self.L_per
 
     # -- overrides and I/O ----------------------------------------------------
+    def for_direction(self, direction: str) -> "ModelParameters":
+        """A copy with ``phi_R`` signed for the acquisition direction: ``-|phi_R|`` uphill, ``+|phi_R|`` downhill.
+
+        The one place of the sign rule (the battery frame is turned by phi_R
+        < 0 when the cabins climb through it, > 0 when they descend); the
+        manifest's ``direction`` gives it, the parameter files only the size.
+
+        Raises
+        ------
+        ValueError
+            ``direction`` is neither ``"uphill"`` nor ``"downhill"``.
+        """
+        if direction not in DIRECTIONS:
+            raise ValueError(f"acquisition direction must be 'uphill' or 'downhill', got {direction!r}")
+        phi = abs(self.phi_R)
+        return replace(self, phi_R=-phi if direction == "uphill" else phi)
+
     def with_overrides(self, **overrides: Any) -> "ModelParameters":
         """A copy with some values replaced (unknown names raise ``KeyError``).
 

@@ -111,11 +111,8 @@ class UffExport:
 
 
 def battery_phi(direction: str, params: ModelParameters | None = None) -> float:
-    """The battery inclination phi_R (rad) of an acquisition: ``-|phi_R|`` uphill, ``+|phi_R|`` downhill."""
-    if direction not in ("uphill", "downhill"):
-        raise ValueError(f"acquisition direction must be 'uphill' or 'downhill', got {direction!r}")
-    phi = abs((params or ModelParameters()).phi_R)
-    return -phi if direction == "uphill" else phi
+    """The battery inclination phi_R (rad) of an acquisition (:meth:`ModelParameters.for_direction`)."""
+    return (params or ModelParameters()).for_direction(direction).phi_R
 
 
 def battery_frame(phi_R: float) -> np.ndarray:

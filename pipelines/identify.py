@@ -64,9 +64,8 @@ __all__ = [
 ]
 
 def battery_inclination_deg(params: ModelParameters, direction: str) -> float:
-    """The battery's inclination (degrees) for the acquisition direction: phi_R < 0 uphill, > 0 downhill."""
-    phi = abs(params.phi_R)
-    return math.degrees(-phi if direction == "uphill" else phi)
+    """The battery's inclination (degrees) for the acquisition direction (:meth:`ModelParameters.for_direction`)."""
+    return math.degrees(params.for_direction(direction).phi_R)
 
 
 def auto_segment_length(n_samples: int, sample_rate_hz: float, *, transit_period_s: float | None = None) -> int:
@@ -87,8 +86,7 @@ def auto_segment_length(n_samples: int, sample_rate_hz: float, *, transit_period
 
 def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParameters:
     params = load_parameters(settings.params_file) if settings.params_file else ModelParameters()
-    phi = abs(params.phi_R)
-    return params.with_overrides(phi_R=-phi if direction == "uphill" else phi)
+    return params.for_direction(direction)
 
 
 def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySettings,

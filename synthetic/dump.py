@@ -315,13 +315,12 @@ def sensor_locations(placements: Sequence[SensorPlacement]) -> list[Location]:
 
 def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
     base = ModelParameters()
-    phi = -abs(base.phi_R) if settings.direction == "uphill" else abs(base.phi_R)
     other = {}
     for name, factor in settings.parameter_factors:
         value = getattr(base, name)
         other[name] = tuple(v * factor for v in value) if isinstance(value, tuple) else value * factor
-    return base.with_overrides(
-        phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors)), **other
+    return base.for_direction(settings.direction).with_overrides(
+        K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors)), **other
     )
 
 

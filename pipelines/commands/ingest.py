@@ -15,11 +15,10 @@ from pipelines.commands._common import EXIT_BAD_INPUT, EXIT_STATUS_EPILOG, fail,
 def _model_inclination_deg(dump: Path) -> float:
     """The model's phi_R (deg), signed by the acquisition direction of the dump's manifest."""
     from model import ModelParameters
-    from pipelines.identify import battery_inclination_deg
     from sensors import load_manifest
 
     direction = load_manifest(Path(dump) / "campaign.toml").acquisition.direction
-    return battery_inclination_deg(ModelParameters(), direction)
+    return math.degrees(ModelParameters().for_direction(direction).phi_R)
 
 
 def _inclination(value: Optional[float]) -> Optional[float]:

@@ -342,8 +342,7 @@ def update(
         raise typer.BadParameter(str(exc), param_hint="--modes/--shapes")
     p = _load(params)
     if direction is not None:
-        phi = abs(p.phi_R)
-        p = p.with_overrides(phi_R=-phi if direction == "uphill" else phi)
+        p = p.for_direction(direction)
     try:
         cands = parse_candidates(candidates)
         result = update_parameters(measured, p, locs if measured.points else None, candidates=cands,

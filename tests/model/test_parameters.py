@@ -140,3 +140,11 @@ def test_scales_of_a_manifest_record_and_the_transit_units():
         Scales(4.13, 0.01157, sample_rate_hz=0.0)
     with pytest.raises(TypeError, match="length_m and time_s"):
         Scales.of((4.13, 0.01157))
+
+
+def test_phi_r_is_signed_by_the_direction_only():
+    p = ModelParameters().with_overrides(phi_R=0.3)
+    assert p.for_direction("uphill").phi_R == -0.3 and p.for_direction("downhill").phi_R == 0.3
+    assert p.for_direction("uphill").for_direction("uphill") == p.for_direction("uphill")
+    with pytest.raises(ValueError, match="'uphill' or 'downhill'.*'sideways'"):
+        p.for_direction("sideways")
