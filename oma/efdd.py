@@ -33,6 +33,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import optimize, signal
 
+from oma._extrema import half_cycle_extrema, zero_crossings
 from oma.fdd import Peak, SingularSpectra, sdof_bell
 
 __all__ = ["EfddResult", "efdd", "lag_window", "modal_filters"]
@@ -205,28 +206,9 @@ def _efdd_once(
     shape = shape / np.linalg.norm(shape)
 
     # Zero crossings (linear interpolation) and the extremum of |R| between crossings.
-    s = np.sign(corr)
-    zc = np.nonzero(s[:-1] * s[1:] < 0)[0]
+    zc = zero_crossings(corr)
     tz = (zc + corr[zc] / (corr[zc] - corr[zc + 1])) / fs
-    ext_t, ext_a = [], []
-    for a, b in zip(zc[:-1], zc[1:]):
-        seg = np.abs(corr[a + 1 : b + 1])
-        if seg.size == 0:
-            continue
-        j = int(np.argmax(seg))
-        k = a + 1 + j
-        # Parabolic refinement of the extremum.
-        if 0 < k < corr.size - 1:
-            y0, y1, y2 = abs(corr[k - 1]), abs(corr[k]), abs(corr[k + 1])
-            den = y0 - 2 * y1 + y2
-            d = 0.5 * (y0 - y2) / den if den != 0 else 0.0
-            ext_t.append((k + d) / fs)
-            ext_a.append(y1 - 0.25 * (y0 - y2) * d)
-        else:
-            ext_t.append(k / fs)
-            ext_a.append(abs(corr[k]))
-    ext_t = np.asarray(ext_t)
-    ext_a = np.asarray(ext_a)
+    ext_t, ext_a = half_cycle_extrema(corr, fs, zc)
     empty = np.zeros(0)
     if ext_a.size:
         # Contiguous run from the first extremum under `upper` to the first under `lower`.

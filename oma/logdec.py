@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from oma._extrema import half_cycle_extrema
+
 __all__ = ["LogDecrementResult", "log_decrement"]
 
 
@@ -119,20 +121,7 @@ def log_decrement(
         raise ValueError(f"band {band} Hz must satisfy 0 < low < high < Nyquist = {nyq} Hz")
     sos = signal.butter(2, [lo, hi], btype="bandpass", fs=fs, output="sos")
     y = signal.sosfiltfilt(sos, x)
-    # Extrema between zero crossings.
-    s = np.sign(y)
-    zc = np.nonzero(s[:-1] * s[1:] < 0)[0]
-    tt, aa = [], []
-    for a, b in zip(zc[:-1], zc[1:]):
-        k = a + 1 + int(np.argmax(np.abs(y[a + 1 : b + 1])))
-        if 0 < k < y.size - 1:
-            y0, y1, y2 = abs(y[k - 1]), abs(y[k]), abs(y[k + 1])
-            den = y0 - 2 * y1 + y2
-            d = 0.5 * (y0 - y2) / den if den != 0 else 0.0
-            tt.append((k + d) / fs)
-            aa.append(y1 - 0.25 * (y0 - y2) * d)
-    tt = np.asarray(tt)
-    aa = np.asarray(aa)
+    tt, aa = half_cycle_extrema(y, fs)
     if aa.size < 4:
         raise ValueError(f"log_decrement: only {aa.size} half-cycles found in band {band} Hz")
     i0 = int(np.argmax(aa)) + skip_first
