@@ -13,6 +13,7 @@ transits   cabin-transit detection
 synthetic  exact synthetic records with known truth
 modes      Mode, ModeSet, MAC, pairing of two mode sets
 blas       one BLAS thread for a block (threadpoolctl)
+masks      runs of True in a boolean mask
 
 oma never imports sensors/: it works on numpy arrays and a sample rate.
 """

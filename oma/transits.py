@@ -29,6 +29,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from oma.masks import runs
+
 __all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
            "mask_crossings", "merge_intervals", "TransitSearch"]
 
@@ -123,13 +125,9 @@ def detect_transits(
     if not hot.any():
         return []
     warm = ratio > release
-    # Grow each hot run over the adjacent warm windows.
+    # Grow each hot run over the adjacent warm windows: the warm runs that hold a hot window.
     ev = hot.copy()
-    idx = np.nonzero(warm)[0]
-    # Label warm runs and keep the ones containing a hot window.
-    breaks = np.nonzero(np.diff(idx) > 1)[0]
-    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
-    stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    starts, stops = runs(warm)
     w = int(round(window_s * sample_rate_hz))
     m = int(round(margin_s * sample_rate_hz))
     m_post = m if post_margin_s is None else int(round(post_margin_s * sample_rate_hz))

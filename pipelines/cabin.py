@@ -38,6 +38,7 @@ import numpy as np
 from model import ModelParameters
 from oma.identify import identify_modes
 from oma.logdec import log_decrement
+from oma.masks import longest_run
 from oma.modes import Body, Method, Mode, ModeSet, consensus_modes
 from pipelines.outcome import CabinResult, IdentifySettings
 from sensors import Dump
@@ -80,7 +81,7 @@ def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], 
     if ok.sum() < 10 * mc.sample_rate_hz:
         return CabinResult("none", ModeSet((), (), "cabin"), note=f"S{sid:02d}: fewer than 10 s of data")
     # the longest contiguous valid run: the decrement needs an unbroken decay
-    start, stop = _longest_run(ok)
+    start, stop = longest_run(ok)
     x = x[start:stop] - np.mean(x[start:stop])
     try:
         res = log_decrement(x, mc.sample_rate_hz)
@@ -193,11 +194,3 @@ def _implausible(mode: Mode, min_mpc: float) -> str:
     if any("roller-passage" in f for f in mode.flags):
         return "on a roller-passage line of the grips"
     return ""
-
-
-def _longest_run(mask: np.ndarray) -> tuple[int, int]:
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(m))
-    starts, stops = edges[::2], edges[1::2]
-    k = int(np.argmax(stops - starts))
-    return int(starts[k]), int(stops[k])

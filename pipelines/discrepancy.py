@@ -43,6 +43,7 @@ import numpy as np
 from model import ModelParameters
 from model.ambient import forced_response
 from model.modal import LocationLike
+from oma.masks import runs
 from oma.averaging import (
     align_on_template,
     covariance_similarity,
@@ -235,20 +236,12 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
             signatures: dict, *, threshold: float = EVENT_THRESHOLD) -> tuple[TransitEvent, ...]:
     env = residual_envelope(residual, floor, fs)
     hot = env > threshold
-    # merge what is closer than 0.3 s
-    idx = np.flatnonzero(hot)
-    if idx.size == 0:
+    # one event where fewer than 0.3 s separate two excursions
+    starts, stops = runs(hot, bridge=int(0.3 * fs) - 1)
+    if starts.size == 0:
         return ()
-    gap = int(0.3 * fs)
-    groups, start, prev = [], idx[0], idx[0]
-    for i in idx[1:]:
-        if i - prev > gap:
-            groups.append((start, prev + 1))
-            start = i
-        prev = i
-    groups.append((start, prev + 1))
     out = []
-    for a, b in groups:
+    for a, b in zip(starts, stops):
         if b - a < max(2, int(0.02 * fs)):
             continue
         seg = residual[:, a:b]
