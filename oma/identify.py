@@ -9,9 +9,11 @@ Pipeline of :func:`identify_modes`:
    also per block of the record for uncertainties;
 3. FDD: singular spectra at every line (:func:`oma.fdd.singular_spectra`);
 4. peaks: automatic (:func:`oma.fdd.pick_peaks`) or at given frequencies;
-5. forcing lines are separated from modes: lines explained by the cable speed
-   (``k V / L`` for the cabin spacing, roller spacing, wire pitch) and lines
-   with sinusoidal statistics (spectral kurtosis, :mod:`oma.forcing`);
+5. forcing lines are separated from modes (:func:`classify_peak`, its five
+   rules in one place): lines explained by the cable speed (``k V / L`` for the
+   cabin spacing, roller spacing, wire pitch), lines with sinusoidal
+   statistics (spectral kurtosis, :mod:`oma.forcing`) and lines narrower than
+   the resolution;
 6. EFDD (:func:`oma.efdd.efdd`) gives frequency, damping and the complex shape
    (MPC) of each mode; the same on each block gives standard deviations.
 
@@ -40,7 +42,8 @@ from oma.spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _ba
 from oma.ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
 from oma.transits import TransitSearch, find_cabin_transits
 
-__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS"]
+__all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS", "PeakEvidence",
+           "PeakVerdict", "classify_peak"]
 
 #: ``method`` of :func:`identify_modes`.
 METHODS = ("efdd", "ssi-cov")
@@ -189,6 +192,218 @@ def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.n
         y[:, bad] = np.nan
         outs.append(y)
     return np.concatenate(outs, axis=1)
+
+
+#: a speed-explained line (``k V / L``) is forcing unless its spectral kurtosis is above this (random statistics)
+SPEED_LINE_MAX_KURTOSIS = -0.25
+
+#: a peak without an SDOF decay is a line narrower than the resolution when its spectral kurtosis is below this
+NO_DECAY_MAX_KURTOSIS = -0.3
+
+#: EFDD damping below this fraction of one line (``LINE_DAMPING_FLOOR * df / f``) is a sinusoid's: the
+#: correlation of a line only decays by the (corrected) lag window, far below what one line can resolve
+LINE_DAMPING_FLOOR = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class _Pass:
+    """One spectral pass: its spectra and the band of peaks it serves ``[low, high)`` (Hz)."""
+
+    matrix: SpectralMatrix
+    spectra: SingularSpectra
+    band: tuple[float, float]
+    label: str  # "" for the full-rate pass, "low-pass k" for the k-th decimated one
+
+    def reaching_down_to(self, low_hz: float) -> "_Pass":
+        """The same pass serving the peaks down to ``low_hz`` (when no finer pass can)."""
+        return replace(self, band=(low_hz, self.band[1]))
+
+
+@dataclass(frozen=True)
+class PeakEvidence:
+    """What is known of a picked peak when :func:`classify_peak` decides whether it is forcing.
+
+    Attributes
+    ----------
+    frequency_hz : float
+        The peak (Hz).
+    resolution_hz : float
+        Line spacing of the pass it was picked on (Hz).
+    kurtosis : float
+        Spectral kurtosis at the peak (main pass; 0 random, -1 a stationary sinusoid; NaN unknown).
+    speed_line : (float, str, float) or None
+        The cable-speed line it matches, ``(frequency_hz, source, order)``
+        (:func:`oma.forcing.match_speed_line`).
+    harmonic_threshold : float
+        Spectral kurtosis below which a line is sinusoidal (:func:`oma.forcing.harmonic_threshold`).
+    transits_kept : bool
+        Cabin transits are in the record (not left out): their roller-passage comb is in the spectra.
+    manual : bool
+        Picked at a requested frequency: reported whatever its statistics.
+    """
+
+    frequency_hz: float
+    resolution_hz: float
+    kurtosis: float
+    speed_line: tuple[float, str, float] | None
+    harmonic_threshold: float
+    transits_kept: bool = False
+    manual: bool = False
+
+
+@dataclass(frozen=True)
+class PeakVerdict:
+    """:func:`classify_peak`'s decision.
+
+    Attributes
+    ----------
+    verdict : {"forcing", "mode"}
+        ``"mode"``: no rule makes it forcing (it may still be dropped as noise:
+        no SDOF decay, a complex shape).
+    reason : str
+        Why it is forcing (the evidence of its :class:`~oma.forcing.ForcingLine`); empty for a mode.
+    source : str
+        ``ForcingLine.source``: ``"harmonic"`` or the cable-speed line's source.
+    order : float
+        ``ForcingLine.order`` (k of ``k V / L``; 0 for a harmonic).
+    """
+
+    verdict: str
+    reason: str = ""
+    source: str = "harmonic"
+    order: float = 0.0
+
+    @property
+    def forcing(self) -> bool:
+        return self.verdict == "forcing"
+
+    def forcing_line(self, evidence: PeakEvidence) -> ForcingLine:
+        """The forcing line of a ``"forcing"`` verdict."""
+        return ForcingLine(evidence.frequency_hz, self.source, self.order, self.reason, evidence.kurtosis)
+
+
+def classify_peak(ev: PeakEvidence, efdd_result: EfddResult | None = None) -> PeakVerdict:
+    """Forcing, or a mode: the rules that set a picked peak apart as a forcing line.
+
+    Before EFDD (``efdd_result`` None), on the statistics and the cable speed:
+
+    1. with the transits kept, a roller-spacing line is the grips' passage
+       under the rollers (intermittent, so not sinusoidal in its statistics);
+    2. a cable-speed line (``k V / L``) whose spectral kurtosis is not above
+       :data:`SPEED_LINE_MAX_KURTOSIS` is that line;
+    3. a spectral kurtosis below the harmonic threshold is a sinusoid.
+
+    With the EFDD result, also:
+
+    4. a damping below :data:`LINE_DAMPING_FLOOR` of one line is a line
+       narrower than the resolution (a structural mode that narrow could not
+       be measured at this resolution anyway);
+    5. no SDOF decay and a spectral kurtosis below :data:`NO_DECAY_MAX_KURTOSIS`.
+
+    A peak picked at a requested frequency (``ev.manual``) is always a mode.
+
+    Parameters
+    ----------
+    ev : PeakEvidence
+    efdd_result : EfddResult, optional
+
+    Returns
+    -------
+    PeakVerdict
+    """
+    if ev.manual:
+        return PeakVerdict("mode")
+    sk, m = ev.kurtosis, ev.speed_line
+    if m is not None and m[1] == "roller_spacing" and ev.transits_kept:
+        return PeakVerdict("forcing", f"{m[2]:g} x V/(2 d_A) = {m[0]:.4f} Hz, the roller-passage comb of the "
+                                      f"transits kept in the record", m[1], m[2])
+    if m is not None and not (np.isfinite(sk) and sk > SPEED_LINE_MAX_KURTOSIS):
+        return PeakVerdict("forcing", f"{m[2]:g} x V/L = {m[0]:.4f} Hz; spectral kurtosis {sk:.2f}", m[1], m[2])
+    if np.isfinite(sk) and sk < ev.harmonic_threshold:
+        return PeakVerdict("forcing", f"spectral kurtosis {sk:.2f} < {ev.harmonic_threshold:.2f} (sinusoidal)")
+    if efdd_result is None:
+        return PeakVerdict("mode")
+    r = efdd_result
+    z_floor = LINE_DAMPING_FLOOR * ev.resolution_hz / ev.frequency_hz
+    if r.ok and r.damping_ratio < z_floor:
+        src, order = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
+        return PeakVerdict("forcing", f"EFDD damping {100 * r.damping_ratio:.3f} % below {100 * z_floor:.3f} % (a "
+                                      f"line narrower than the resolution); spectral kurtosis {sk:.2f}", src, order)
+    if not r.ok and np.isfinite(sk) and sk < NO_DECAY_MAX_KURTOSIS:
+        return PeakVerdict("forcing", f"line narrower than the resolution (no SDOF decay) and spectral kurtosis "
+                                      f"{sk:.2f}")
+    return PeakVerdict("mode")
+
+
+@dataclass(frozen=True, eq=False)
+class _Candidate:
+    """A peak no rule before EFDD set apart as forcing: where it was picked and what is known of it."""
+
+    spectral_pass: _Pass
+    peak: Peak
+    evidence: PeakEvidence
+
+
+def _spectral_passes(data: np.ndarray, fs: float, valid: np.ndarray | None, S_a: SpectralMatrix,
+                     sp_a: SingularSpectra, *, q: int, n: int, lo_b: float, hi_b: float, segment_length: int,
+                     low_frequency_decimate: int | None, nb: int, excl: list[tuple[int, int]], overlap: float,
+                     detrend: str, precision: str, placement: str,
+                     warnings: list[str]) -> tuple[list[_Pass], list[SingularSpectra]]:
+    """The full-rate pass and the cascade of decimated passes for the low frequencies.
+
+    Each decimated pass serves the peaks between SPLIT_LINES of its own lines
+    and SPLIT_LINES of the previous pass's lines; the last pass that could be
+    made serves everything below.
+    """
+    df_a = fs / q / segment_length
+    upper = hi_b
+    lower_edge = max(lo_b, SPLIT_LINES * df_a) if low_frequency_decimate else lo_b
+    passes = [_Pass(S_a, sp_a, (lower_edge, upper), "")]
+    low_list: list[SingularSpectra] = []
+    f_split = lower_edge
+    level = 0
+    D = int(low_frequency_decimate) if low_frequency_decimate else 0
+    nseg_b = max(64, segment_length // 2)
+    low_data: tuple[np.ndarray, int] | None = None
+    while D > 1 and lo_b < f_split and level < 3:
+        level += 1
+        qb = q * D**level
+        n_seg_b = (n // qb - nseg_b) // max(1, nseg_b // 2) + 1
+        if n_seg_b < 8:
+            warnings.append(
+                f"record too short for low-frequency pass {level} ({max(n_seg_b, 0)} segments); "
+                f"peaks below {f_split:.3g} Hz use coarser lines"
+            )
+            passes[-1] = passes[-1].reaching_down_to(lo_b)
+            break
+        nbb = nb if (nb and n_seg_b >= 2 * nb) else 0
+        try:
+            # Each level decimates the previous level's output (kept in float32,
+            # missing samples as NaN): the full-rate record is filtered once.
+            src, src_q = (data, 1) if low_data is None else low_data
+            step_q = qb // src_q
+            low_data = (_decimate_record(src, valid if src_q == 1 else None, step_q), qb)
+            excl_b = [(a // qb, -(-b // qb)) for a, b in excl]
+            S_b = spectral_matrix(
+                low_data[0], fs / qb, segment_length=nseg_b, overlap=overlap, detrend=detrend,
+                band=(0.0, min(f_split * 1.2, 0.4 * fs / qb)), exclude=excl_b or None, n_blocks=nbb,
+                precision=precision, placement=placement,
+            )
+        except ValueError as exc:  # e.g. every long segment touches a gap or a transit
+            warnings.append(f"low-frequency pass {level} not possible ({exc}); peaks below {f_split:.3g} Hz use "
+                            f"coarser lines")
+            passes[-1] = passes[-1].reaching_down_to(lo_b)
+            break
+        sp_b = singular_spectra(S_b)
+        low_list.append(sp_b)
+        new_split = max(lo_b, SPLIT_LINES * sp_b.resolution_hz, 3 * sp_b.resolution_hz)
+        if level == 3:
+            new_split = max(lo_b, 3 * sp_b.resolution_hz)
+        passes.append(_Pass(S_b, sp_b, (new_split, f_split), f"low-pass {level}"))
+        f_split = new_split
+    if D > 1 and passes[-1].band[0] > lo_b and level == 0:
+        passes[-1] = passes[-1].reaching_down_to(lo_b)
+    return passes, low_list
 
 
 # One BLAS thread for the whole identification: measured on the 120 s sample dump (14 sensors, 2 cores shared
@@ -383,59 +598,10 @@ def identify_modes(
     S_a = run_pass(q, segment_length, line_band_a, nb)
     sp_a = singular_spectra(S_a)
 
-    passes: list[tuple[SpectralMatrix, SingularSpectra, tuple[float, float], str]] = []
-    # Cascade of decimated passes for the low frequencies: each serves the
-    # peaks between SPLIT_LINES of its own lines and SPLIT_LINES of the
-    # previous pass's lines.
-    upper = hi_b
-    lower_edge = max(lo_b, SPLIT_LINES * df_a) if low_frequency_decimate else lo_b
-    passes.append((S_a, sp_a, (lower_edge, upper), ""))
-    low_list: list[SingularSpectra] = []
-    f_split = lower_edge
-    level = 0
-    D = int(low_frequency_decimate) if low_frequency_decimate else 0
-    nseg_b = max(64, segment_length // 2)
-    low_data: tuple[np.ndarray, int] | None = None
-    while D > 1 and lo_b < f_split and level < 3:
-        level += 1
-        qb = q * D**level
-        n_seg_b = (n // qb - nseg_b) // max(1, nseg_b // 2) + 1
-        if n_seg_b < 8:
-            warnings.append(
-                f"record too short for low-frequency pass {level} ({max(n_seg_b, 0)} segments); "
-                f"peaks below {f_split:.3g} Hz use coarser lines"
-            )
-            S_last, sp_last, (l0, h0), lab = passes[-1]
-            passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
-            break
-        nbb = nb if (nb and n_seg_b >= 2 * nb) else 0
-        try:
-            # Each level decimates the previous level's output (kept in float32,
-            # missing samples as NaN): the full-rate record is filtered once.
-            src, src_q = (data, 1) if low_data is None else low_data
-            step_q = qb // src_q
-            low_data = (_decimate_record(src, valid if src_q == 1 else None, step_q), qb)
-            excl_b = [(a // qb, -(-b // qb)) for a, b in excl]
-            S_b = spectral_matrix(
-                low_data[0], fs / qb, segment_length=nseg_b, overlap=overlap, detrend=detrend,
-                band=(0.0, min(f_split * 1.2, 0.4 * fs / qb)), exclude=excl_b or None, n_blocks=nbb,
-                precision=precision, placement=segment_placement,
-            )
-        except ValueError as exc:  # e.g. every long segment touches a gap or a transit
-            warnings.append(f"low-frequency pass {level} not possible ({exc}); peaks below {f_split:.3g} Hz use coarser lines")
-            S_last, sp_last, (l0, h0), lab = passes[-1]
-            passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
-            break
-        sp_b = singular_spectra(S_b)
-        low_list.append(sp_b)
-        new_split = max(lo_b, SPLIT_LINES * sp_b.resolution_hz, 3 * sp_b.resolution_hz)
-        if level == 3:
-            new_split = max(lo_b, 3 * sp_b.resolution_hz)
-        passes.append((S_b, sp_b, (new_split, f_split), f"low-pass {level}"))
-        f_split = new_split
-    if D > 1 and passes[-1][2][0] > lo_b and level == 0:
-        S_last, sp_last, (l0, h0), lab = passes[-1]
-        passes[-1] = (S_last, sp_last, (lo_b, h0), lab)
+    passes, low_list = _spectral_passes(
+        data, fs, valid, S_a, sp_a, q=q, n=n, lo_b=lo_b, hi_b=hi_b, segment_length=segment_length,
+        low_frequency_decimate=low_frequency_decimate, nb=nb, excl=excl, overlap=overlap, detrend=detrend,
+        precision=precision, placement=segment_placement, warnings=warnings)
     sp_b = low_list[0] if low_list else None
 
     expected = []
@@ -453,73 +619,65 @@ def identify_modes(
     all_peaks: list[Peak] = []
     forcing: list[ForcingLine] = []
     found: list[tuple[Mode, EfddResult, Peak]] = []
-    pending: list[tuple[SpectralMatrix, SingularSpectra, str, Peak, float, Any]] = []
-    for S, sp, (plo, phi), label in passes:
+    pending: list[_Candidate] = []
+    for ps in passes:
+        plo, phi = ps.band
         if plo >= phi:
             continue
         if frequencies is not None:
-            req = [fr for fr in frequencies if plo <= fr < phi or (label == "" and fr == phi)]
-            peaks = manual_peaks(sp, req) if req else []
+            req = [fr for fr in frequencies if plo <= fr < phi or (ps.label == "" and fr == phi)]
+            peaks = manual_peaks(ps.spectra, req) if req else []
         else:
-            peaks = pick_peaks(sp, band=(plo, phi), prominence_db=prominence_db)
+            peaks = pick_peaks(ps.spectra, band=(plo, phi), prominence_db=prominence_db)
         thr = harmonic_threshold(S_a.n_segments_used)
         for p in peaks:
             all_peaks.append(p)
             # Spectral kurtosis from the main pass (most segments) at the same frequency.
             ia = int(np.argmin(np.abs(sp_a.frequencies_hz - p.frequency_hz)))
             sk = _peak_sk(S_a, replace(p, line=ia, vector=sp_a.vectors[ia, :, 0]))
-            m = match_speed_line(p.frequency_hz, expected, tolerance=speed_tolerance, resolution_hz=sp.resolution_hz) if expected else None
-            if m is not None and m[1] == "roller_spacing" and transits_kept and frequencies is None:
-                # the grip's passage under the rollers, every crossing: intermittent, so not sinusoidal in its
-                # statistics, but a forcing line all the same when the transits stay in the record
-                forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/(2 d_A) = {m[0]:.4f} Hz, the "
-                                           f"roller-passage comb of the transits kept in the record", sk))
-                continue
-            if m is not None and not (np.isfinite(sk) and sk > -0.25) and frequencies is None:
-                forcing.append(ForcingLine(p.frequency_hz, m[1], m[2], f"{m[2]:g} x V/L = {m[0]:.4f} Hz; spectral kurtosis {sk:.2f}", sk))
+            m = (match_speed_line(p.frequency_hz, expected, tolerance=speed_tolerance,
+                                  resolution_hz=ps.spectra.resolution_hz) if expected else None)
+            ev = PeakEvidence(p.frequency_hz, ps.spectra.resolution_hz, sk, m, thr, transits_kept,
+                              manual=frequencies is not None)
+            verdict = classify_peak(ev)
+            if verdict.forcing:
+                forcing.append(verdict.forcing_line(ev))
                 continue
             if m is not None:
-                warnings.append(f"mode at {p.frequency_hz:.4f} Hz coincides with {m[1]} line k={m[2]:g} ({m[0]:.4f} Hz) but has random statistics (SK {sk:.2f})")
-            if frequencies is None and np.isfinite(sk) and sk < thr:
-                forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"spectral kurtosis {sk:.2f} < {thr:.2f} (sinusoidal)", sk))
-                continue
-            pending.append((S, sp, label, p, sk, m))
+                warnings.append(f"mode at {p.frequency_hz:.4f} Hz coincides with {m[1]} line k={m[2]:g} ({m[0]:.4f} "
+                                f"Hz) but has random statistics (SK {sk:.2f})")
+            pending.append(_Candidate(ps, p, ev))
     # Modal filters over every picked peak (modes and forcing lines, all
     # passes: a shape is a shape at any resolution), so each mode's EFDD bell
     # is decoupled from its overlapping neighbours.
     filters: list = [None] * len(pending)
     if decouple and pending:
-        vecs = np.array([q[3].vector for q in pending] + [q.vector for q in all_peaks if not any(q is t[3] for t in pending)])
-        frs = np.array([q[3].frequency_hz for q in pending] + [q.frequency_hz for q in all_peaks if not any(q is t[3] for t in pending)])
+        others = [pk for pk in all_peaks if not any(pk is c.peak for c in pending)]
+        vecs = np.array([c.peak.vector for c in pending] + [pk.vector for pk in others])
+        frs = np.array([c.peak.frequency_hz for c in pending] + [pk.frequency_hz for pk in others])
         filters = modal_filters(vecs, frs)
         # One refinement: G(f_j) w_j = sum_i phi_i g_i (phi_i^H w_j) ~ phi_j g_j,
         # the shape of mode j free of its neighbours (the singular vector at a
         # peak is a mixture when the neighbours' shapes are not orthogonal).
-        for j, (S, sp, label, p, sk, _m) in enumerate(pending):
+        for j, c in enumerate(pending):
             if filters[j] is None:
                 continue
+            sp, p = c.spectral_pass.spectra, c.peak
             ln = np.arange(max(0, p.line - 1), min(sp.values.shape[0], p.line + 2))
             g = np.einsum("fck,fk,fdk,d->c", sp.vectors[ln], sp.values[ln], np.conj(sp.vectors[ln]), filters[j])
             if np.linalg.norm(g) > 0:
                 vecs[j] = g / np.linalg.norm(g)
         filters = modal_filters(vecs, frs)[: len(pending)]
-    for (S, sp, label, p, sk, m), w_f in zip(pending, filters):
+    for c, w_f in zip(pending, filters):
+        S, sp, label, p = c.spectral_pass.matrix, c.spectral_pass.spectra, c.spectral_pass.label, c.peak
         r = efdd(sp, p, filter_vector=w_f, **efdd_kw)
         if not r.ok and w_f is not None:
             # e.g. a bell of a few coarse lines: the MAC-selected FDD bell.
             w_f = None
             r = efdd(sp, p, **efdd_kw)
-        # A sinusoid's correlation only decays by the (corrected) lag window:
-        # its "damping" is far below what one line can resolve. A structural
-        # mode that narrow could not be measured at this resolution anyway.
-        z_floor = 0.05 * sp.resolution_hz / p.frequency_hz
-        if frequencies is None and r.ok and r.damping_ratio < z_floor:
-            src, order = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
-            forcing.append(ForcingLine(p.frequency_hz, src, order, f"EFDD damping {100 * r.damping_ratio:.3f} % below "
-                                       f"{100 * z_floor:.3f} % (a line narrower than the resolution); spectral kurtosis {sk:.2f}", sk))
-            continue
-        if frequencies is None and not r.ok and np.isfinite(sk) and sk < -0.3:
-            forcing.append(ForcingLine(p.frequency_hz, "harmonic", 0.0, f"line narrower than the resolution (no SDOF decay) and spectral kurtosis {sk:.2f}", sk))
+        verdict = classify_peak(c.evidence, r)
+        if verdict.forcing:
+            forcing.append(verdict.forcing_line(c.evidence))
             continue
         if not r.ok and frequencies is None:
             # A resonance has a decaying correlation; a peak without one is a
@@ -556,7 +714,7 @@ def identify_modes(
         )
         found.append((mode, r, p))
     if frequencies is not None:
-        lo_all = min(pp[2][0] for pp in passes)
+        lo_all = min(ps.band[0] for ps in passes)
         missing = [fr for fr in frequencies if not (lo_all <= fr <= hi_b)]
         if missing:
             warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: {missing}")
@@ -581,7 +739,7 @@ def identify_modes(
     modes = ModeSet(tuple(t[0] for t in found), names, "identified")
     settings = dict(
         sample_rate_hz=fs, segment_length=segment_length, overlap=overlap, window="hann", detrend=detrend,
-        decimate=q, low_frequency_decimate=low_frequency_decimate, split_frequency_hz=[pp[2][0] for pp in passes],
+        decimate=q, low_frequency_decimate=low_frequency_decimate, split_frequency_hz=[ps.band[0] for ps in passes],
         band=(lo_b, hi_b), manual_frequencies=None if frequencies is None else list(frequencies),
         exclude_transits=exclude_transits, n_blocks=nb, mac_threshold=mac_threshold, prominence_db=prominence_db,
         cable_speed_m_s=cable_speed_m_s, cabin_spacing_m=cabin_spacing_m, roller_spacing_m=roller_spacing_m,
