@@ -116,7 +116,7 @@ def worker(method: str, path: Path) -> dict:
         from oma.identify import identify_modes
 
         data = np.load(path, mmap_mode="r")
-        r = identify_modes(data, FS, segment_length=NSEG)
+        r = identify_modes(data, FS, segment_length=NSEG, method="efdd", min_mpc=0.8)
         ms = r.modes
         # Pair each true mode with the nearest identified one (within 2 %).
         fn, xi, shapes = [], [], []

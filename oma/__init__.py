@@ -15,24 +15,60 @@ modes      Mode, ModeSet, MAC, pairing of two mode sets
 blas       one BLAS thread for a block (threadpoolctl)
 masks      runs of True in a boolean mask
 
+defaults   the identification's defaults (shared with the pipeline and the CLI)
+
 oma never imports sensors/: it works on numpy arrays and a sample rate.
+
+The names below are loaded on first use, so that ``import oma.defaults``
+(the command line's ``--help``) loads no numpy.
 """
 
-from oma.efdd import EfddResult  # the function stays oma.efdd.efdd (the name would shadow the module)
-from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
-from oma.forcing import ForcingLine, compare_speeds
-from oma.identify import IdentificationResult, identify_modes
-from oma.logdec import LogDecrementResult, log_decrement
-from oma.modes import Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity, normalise_shape
-from oma.spectral import SpectralMatrix, spectral_matrix
-from oma.ssi import CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from oma.transits import detect_transits
 
-__all__ = [
-    "EfddResult", "Peak", "SingularSpectra", "manual_peaks", "pick_peaks", "singular_spectra",
-    "ForcingLine", "compare_speeds", "IdentificationResult", "identify_modes", "LogDecrementResult",
-    "log_decrement", "Mode", "ModePair", "ModeSet", "compare_modes", "mac", "mac_matrix",
-    "modal_phase_collinearity", "normalise_shape", "SpectralMatrix", "spectral_matrix", "detect_transits",
-    "CorrelationMatrices", "SsiEstimate", "SsiPoles", "correlation_matrices", "match_poles", "pole_clusters",
-    "ssi_cov",
-]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: each public name and the module that defines it
+_HOME = {
+    "EfddResult": "efdd",  # the function stays oma.efdd.efdd (the name would shadow the module)
+    "Peak": "fdd", "SingularSpectra": "fdd", "manual_peaks": "fdd", "pick_peaks": "fdd", "singular_spectra": "fdd",
+    "ForcingLine": "forcing", "compare_speeds": "forcing",
+    "IdentificationResult": "identify", "identify_modes": "identify",
+    "LogDecrementResult": "logdec", "log_decrement": "logdec",
+    "Mode": "modes", "ModePair": "modes", "ModeSet": "modes", "compare_modes": "modes", "mac": "modes",
+    "mac_matrix": "modes", "modal_phase_collinearity": "modes", "normalise_shape": "modes",
+    "SpectralMatrix": "spectral", "spectral_matrix": "spectral",
+    "CorrelationMatrices": "ssi", "SsiEstimate": "ssi", "SsiPoles": "ssi", "correlation_matrices": "ssi",
+    "match_poles": "ssi", "pole_clusters": "ssi", "ssi_cov": "ssi",
+    "detect_transits": "transits",
+}
+
+__all__ = list(_HOME)
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module 'oma' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"oma.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:
+    from oma.efdd import EfddResult
+    from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
+    from oma.forcing import ForcingLine, compare_speeds
+    from oma.identify import IdentificationResult, identify_modes
+    from oma.logdec import LogDecrementResult, log_decrement
+    from oma.modes import (Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity,
+                           normalise_shape)
+    from oma.spectral import SpectralMatrix, spectral_matrix
+    from oma.ssi import (CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles,
+                         pole_clusters, ssi_cov)
+    from oma.transits import detect_transits

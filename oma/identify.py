@@ -34,6 +34,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from oma.blas import single_thread_blas
+from oma.defaults import METHOD, METHODS, MIN_MPC
 from oma.efdd import EfddResult, efdd, modal_filters
 from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from oma.forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
@@ -45,8 +46,6 @@ from oma.transits import TransitSearch, find_cabin_transits
 __all__ = ["IdentificationResult", "identify_modes", "SPLIT_LINES", "TRANSIT_DEFAULTS", "METHODS", "PeakEvidence",
            "PeakVerdict", "classify_peak"]
 
-#: ``method`` of :func:`identify_modes`.
-METHODS = ("efdd", "ssi-cov")
 
 #: Peaks below this many full-rate lines are analysed on the decimated pass.
 SPLIT_LINES = 40
@@ -441,8 +440,8 @@ def identify_modes(
     precision: str = "single",
     segment_placement: str = "grid",
     decouple: bool = True,
-    min_mpc: float = 0.8,
-    method: str = "efdd",
+    min_mpc: float = MIN_MPC,
+    method: str = METHOD,
     ssi_band: tuple[float, float] | None = None,
     ssi_options: dict[str, Any] | None = None,
     confirm_by_ssi: bool = True,
@@ -501,18 +500,21 @@ def identify_modes(
         (:func:`oma.efdd.modal_filters`; default True).
     min_mpc : float
         Automatic picks whose shape has a modal phase collinearity below this
-        are not reported (noise-floor bumps have random complex vectors).
+        are not reported (noise-floor bumps have random complex vectors;
+        default :data:`oma.defaults.MIN_MPC`, 0.9).
         Automatic picks whose EFDD finds no decay are not reported either, and
         those whose damping is below 5 % of one line (``0.05 df / f``) are
         forcing lines.
-    method : {"efdd", "ssi-cov"}
+    method : {"ssi-cov", "efdd"}
+        Default :data:`oma.defaults.METHOD`, ``"ssi-cov"``.
         ``"efdd"``: frequency, damping and shape by EFDD (the paper's
         procedure). ``"ssi-cov"``: FDD still picks the peaks and separates the
         forcing lines, then each mode in ``ssi_band`` takes the frequency,
         damping and shape of the stable covariance-driven SSI poles that match
         it (:mod:`oma.ssi`), from all the valid sample pairs of the record
         (transits and gaps excluded pair by pair); a mode without a matched
-        stable pole keeps its EFDD values. The EFDD results stay in ``efdd``.
+        stable pole keeps its EFDD values. The EFDD values stay in each
+        mode's ``estimates``.
     ssi_band : (float, float), optional
         Modes (Hz) refined by SSI. Default: from the lowest mode up to 10-30
         times its frequency (fewer channels, wider band). The decimation puts the

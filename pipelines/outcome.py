@@ -15,7 +15,8 @@ import pandas as pd
 
 from model import ModelParameters
 from model.modal import Location
-from oma.identify import METHODS, IdentificationResult
+from oma.defaults import METHOD, METHODS, MIN_MPC
+from oma.identify import IdentificationResult
 from oma.logdec import LogDecrementResult
 from oma.modes import Mode, ModeSet
 from pipelines.discrepancy import DiscrepancyResult
@@ -59,11 +60,13 @@ class IdentifySettings:
         forcing lines are flagged).
     min_mpc : float
         Smallest modal phase collinearity of a reported mode: a proportionally
-        damped structure has nearly real shapes, a transit artefact does not.
+        damped structure has nearly real shapes, a transit artefact does not
+        (default :data:`oma.defaults.MIN_MPC`).
     method : {"ssi-cov", "efdd"}
         How frequency, damping and shape of each battery mode are estimated
         once FDD has picked the peaks and set the forcing lines apart
-        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default) from
+        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default,
+        :data:`oma.defaults.METHOD`) from
         the stable poles of covariance-driven SSI over the mode band, with
         EFDD where no stable pole matches; ``"efdd"`` the paper's procedure
         alone. The EFDD values are written to ``modes.csv`` either way.
@@ -82,8 +85,8 @@ class IdentifySettings:
     report_formats: tuple[str, ...] = REPORT_FORMATS
     n_model_modes: int = 12
     max_mode_frequency_nd: float = 0.45
-    min_mpc: float = 0.9
-    method: str = "ssi-cov"
+    min_mpc: float = MIN_MPC
+    method: str = METHOD
     diagnose: bool = True
 
     def __post_init__(self) -> None:

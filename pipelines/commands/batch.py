@@ -17,6 +17,7 @@ from pipelines.commands._common import (
     require_folder,
     writable_folder,
 )
+from oma.defaults import METHOD as DEFAULT_METHOD  # imports nothing: no numpy for --help
 from pipelines.commands.identify import MethodChoice, ReportChoice
 
 __all__ = ["batch", "register"]
@@ -50,7 +51,7 @@ def batch(
     campaign_report: ReportChoice = typer.Option(ReportChoice.both, "--campaign-report",
                                                  help="The campaign report (campaign_report.html/.pdf): both, "
                                                       "html, pdf or none."),
-    method: MethodChoice = typer.Option(MethodChoice.ssi_cov, "--method",
+    method: MethodChoice = typer.Option(MethodChoice(DEFAULT_METHOD), "--method",
                                         help="Mode estimates after FDD peak picking: ssi-cov or efdd."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis", help="Skip the transit diagnosis of every dump."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or progress messages."),

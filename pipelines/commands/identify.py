@@ -10,6 +10,7 @@ from typing import Optional, Tuple
 
 import typer
 
+from oma.defaults import METHOD as DEFAULT_METHOD  # imports nothing: no numpy for --help
 from pipelines.commands._common import (
     EXIT_ANALYSIS_FAILED,
     EXIT_BAD_INPUT,
@@ -85,7 +86,7 @@ def identify(
                                           help=f"Welch segment length in samples (>= {MIN_SEGMENT})."),
     keep_transits: bool = typer.Option(False, "--keep-transits", help="Do not leave the cabin transits out."),
     no_align: bool = typer.Option(False, "--no-align", help="Do not correct the loggers' clock walk."),
-    method: MethodChoice = typer.Option(MethodChoice.ssi_cov, "--method",
+    method: MethodChoice = typer.Option(MethodChoice(DEFAULT_METHOD), "--method",
                                         help="Mode estimates after FDD peak picking: ssi-cov (stable SSI poles, "
                                              "EFDD where none) or efdd (the paper's procedure alone)."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis",

@@ -33,4 +33,5 @@ def standard_record():
 
 @pytest.fixture(scope="session")
 def standard_result(standard_record):
-    return identify_modes(standard_record.data, FS, channel_names=standard_record.channel_names)
+    return identify_modes(standard_record.data, FS, channel_names=standard_record.channel_names, method="efdd",
+                          min_mpc=0.8)

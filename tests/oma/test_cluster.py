@@ -54,7 +54,8 @@ def battery_20min():
 @pytest.mark.parametrize("seg", [8192, 16384])
 def test_roller_battery_20_min(battery_20min, seg):
     """All 8 modes (the 13-16 Hz cluster included) at 20 minutes."""
-    res = identify_modes(battery_20min.data, FS, band=(2, 60), exclude_transits=False, segment_length=seg)
+    res = identify_modes(battery_20min.data, FS, band=(2, 60), exclude_transits=False, segment_length=seg,
+                         method="efdd", min_mpc=0.8)
     # Measured (seed 1): |df| <= 0.23 %, damping within 13 %, MAC >= 0.979.
     _check(battery_20min, res, min_found=8, f_tol_pct=0.5, z_tol=0.2, mac_min=0.97)
 
@@ -62,13 +63,14 @@ def test_roller_battery_20_min(battery_20min, seg):
 def test_roller_battery_5_min_short_segments():
     """5 minutes, 4096-sample segments: most of the modes, none spurious."""
     rec = modal_response(FREQS, ZETAS, _shapes(), duration_s=300, noise_ratio=0.05, seed=2)
-    res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=4096, n_blocks=0)
+    res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=4096, n_blocks=0,
+                         method="efdd", min_mpc=0.8)
     _check(rec, res, min_found=6, f_tol_pct=2.0, z_tol=0.5, mac_min=0.9)
 
 
 def test_decoupling_improves_the_cluster(battery_20min):
     """The modal-filter bell beats the MAC-selected FDD bell on the overlapping modes."""
-    kw = dict(band=(2, 60), exclude_transits=False, segment_length=16384, n_blocks=0)
+    kw = dict(band=(2, 60), exclude_transits=False, segment_length=16384, n_blocks=0, method="efdd", min_mpc=0.8)
     on = identify_modes(battery_20min.data, FS, **kw)
     off = identify_modes(battery_20min.data, FS, decouple=False, **kw)
 

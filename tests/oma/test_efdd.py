@@ -62,7 +62,7 @@ def test_window_lag_correction(separated):
 def test_damping_2_to_20_hz(separated):
     """identify_modes (with its decimated low-frequency pass) on 1-2 % modes at 2-20 Hz."""
     f, z, rec = separated
-    res = identify_modes(rec.data, FS, band=(1.0, 25.0))
+    res = identify_modes(rec.data, FS, band=(1.0, 25.0), method="efdd", min_mpc=0.8)
     pairs = compare_modes(rec.truth, res.modes, max_frequency_error=0.02)
     assert len(pairs) == len(f)
     for p in pairs:
@@ -78,7 +78,7 @@ def test_damping_half_hz_60_min():
     f = [0.5, 1.2, 6.0]
     z = [0.02, 0.015, 0.01]
     rec = modal_response(f, z, rng.standard_normal((3, 6)), duration_s=3600, seed=4)
-    res = identify_modes(rec.data, FS, band=(0.3, 10.0))
+    res = identify_modes(rec.data, FS, band=(0.3, 10.0), method="efdd", min_mpc=0.8)
     pairs = compare_modes(rec.truth, res.modes, max_frequency_error=0.02)
     assert len(pairs) == 3
     for p in pairs:

@@ -116,7 +116,7 @@ def test_nan_gaps_skipped(standard_record):
 
 def test_one_channel():
     rec = modal_response([4.2], [0.015], [[1.0]], duration_s=300, seed=1)
-    res = identify_modes(rec.data, FS, band=(2.5, 20), n_blocks=0)
+    res = identify_modes(rec.data, FS, band=(2.5, 20), n_blocks=0, method="efdd", min_mpc=0.8)
     assert len(res.modes) >= 1
     m = min(res.modes, key=lambda m: abs(m.frequency_hz - 4.2))
     # One channel: no MAC selection of the bell, 5-minute record: 1.5 % tolerance.
