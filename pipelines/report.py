@@ -71,12 +71,19 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 
-from pipelines.browser_check import find_chromium
-
-__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf"]
+__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium"]
 
 #: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
 PDF_ENGINES = ("auto", "chromium", "matplotlib")
+
+
+def find_chromium() -> str | None:
+    """Path of a Chromium (or Chrome) executable on PATH, or None: what prints the PDF reports."""
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
 
 _A4_MM = (210.0, 297.0)
 _A4 = (_A4_MM[0] / 25.4, _A4_MM[1] / 25.4)

@@ -149,12 +149,12 @@ def test_auto_segment_length():
     assert auto_segment_length(600, 1000.0) == 256
 
 
-def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path):
+def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path, check_html):
     import os
     import shutil
     import subprocess
 
-    from pipelines.browser_check import check_html_in_browser, find_chromium
+    from pipelines.report import find_chromium
     from pipelines.identify import write_outputs
     from dataclasses import replace
 
@@ -166,7 +166,7 @@ def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path):
         if require:
             pytest.fail("chromium is required in CI")
         pytest.skip("chromium not installed")
-    check = check_html_in_browser(files["report_html"])
+    check = check_html(files["report_html"])
     assert check.ok, check
     assert check.n_images >= 4  # spectra, errors, MAC, shapes
     if shutil.which("pdfinfo") is None:

@@ -7,8 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipelines.browser_check import check_html_in_browser, find_chromium
-from pipelines.report import Report
+from pipelines.report import Report, find_chromium
 
 # CI sets OMA_REQUIRE_BROWSER=1 so that a missing browser fails instead of skipping.
 _REQUIRE = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
@@ -114,19 +113,19 @@ def test_auto_falls_back_to_matplotlib_when_chromium_fails(tmp_path, monkeypatch
 
 
 @pytest.mark.browser
-def test_html_renders_in_chromium(tmp_path):
+def test_html_renders_in_chromium(tmp_path, check_html):
     if find_chromium() is None:
         if _REQUIRE:
             pytest.fail("chromium is required in CI")
         pytest.skip("chromium not installed")
     path = _report().save_html(tmp_path / "r.html")
-    check = check_html_in_browser(path)
+    check = check_html(path)
     assert check.n_images == 1
     assert check.ok, check
 
 
 @pytest.mark.browser
-def test_browser_check_detects_broken_image_and_console_error(tmp_path):
+def test_browser_check_detects_broken_image_and_console_error(tmp_path, check_html):
     if find_chromium() is None:
         pytest.skip("chromium not installed")
     page = tmp_path / "bad.html"
@@ -134,7 +133,7 @@ def test_browser_check_detects_broken_image_and_console_error(tmp_path):
         '<!DOCTYPE html><html><head></head><body><img src="data:image/png;base64,AAAA">'
         "<script>console.error('boom')</script></body></html>"
     )
-    check = check_html_in_browser(page)
+    check = check_html(page)
     assert check.n_images == 1 and check.n_broken == 1
     assert check.console_errors
     assert not check.ok

@@ -22,8 +22,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from pipelines.browser_check import find_chromium
-from pipelines.report import _MARGIN_MM, Report
+from pipelines.report import _MARGIN_MM, Report, find_chromium
 
 _REQUIRE = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
 #: the least fill of a page that is not a section's last page

@@ -1,7 +1,11 @@
-"""Load an HTML report in headless Chromium and check that it renders.
+"""Load an HTML report in headless Chromium and check that it renders (a test tool).
 
-Used by the test suite (and usable by hand) to prove that a report opens in a
-real browser with no console errors and that every image decodes.
+The report tests prove with it that a report opens in a real browser with no
+console errors and that every image decodes; they get
+:func:`check_html_in_browser` through the ``check_html`` fixture of
+``tests/pipelines/conftest.py``. By hand: ``python tests/browser.py REPORT.html``.
+The Chromium it runs is the one the reports print their PDF with
+(:func:`pipelines.report.find_chromium`).
 """
 
 from __future__ import annotations
@@ -9,13 +13,15 @@ from __future__ import annotations
 import html
 import json
 import re
-import shutil
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["BrowserCheck", "find_chromium", "check_html_in_browser"]
+from pipelines.report import find_chromium
+
+__all__ = ["BrowserCheck", "check_html_in_browser"]
 
 # Injected first in the page: records console.error calls, uncaught errors and
 # failed resource loads, then reports them with the image count after load.
@@ -64,15 +70,6 @@ class BrowserCheck:
         return self.n_broken == 0 and not self.console_errors
 
 
-def find_chromium() -> str | None:
-    """Path of a Chromium executable, or None."""
-    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
 def check_html_in_browser(html_path: str | Path, *, timeout_s: float = 60.0) -> BrowserCheck:
     """Open ``html_path`` in headless Chromium; count images that decode and console errors.
 
@@ -107,3 +104,9 @@ def check_html_in_browser(html_path: str | Path, *, timeout_s: float = 60.0) -> 
         raise RuntimeError(f"chromium produced no probe output (exit {proc.returncode}): {proc.stderr[-2000:]}")
     errors = tuple(str(e) for e in json.loads(html.unescape(m.group(3))))
     return BrowserCheck(int(m.group(1)), int(m.group(2)), errors)
+
+
+if __name__ == "__main__":
+    result = check_html_in_browser(sys.argv[1])
+    print(result)
+    sys.exit(0 if result.ok else 1)
