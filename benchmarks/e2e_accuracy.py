@@ -29,8 +29,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _here]
 
 from oma.modes import compare_modes  # noqa: E402
 from pipelines.identify import IdentifySettings, analyse_dump  # noqa: E402
-from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump  # noqa: E402
 from sensors import paper_layout  # noqa: E402
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump  # noqa: E402
 
 METHODS = ("ssi-cov", "efdd")
 

@@ -122,7 +122,9 @@ def worker(method: str, path: Path) -> dict:
         fn, xi, shapes = [], [], []
         for f in freqs:
             if len(ms) == 0:
-                fn.append(float("nan")); xi.append(float("nan")); shapes.append(None)
+                fn.append(float("nan"))
+                xi.append(float("nan"))
+                shapes.append(None)
                 continue
             j = int(np.argmin(np.abs(ms.frequencies_hz - f)))
             ok = abs(ms.frequencies_hz[j] / f - 1) < 0.02
@@ -156,9 +158,11 @@ def worker(method: str, path: Path) -> dict:
             macs.append(float("nan"))
             continue
         s = np.asarray(s)
-        macs.append(float(np.abs(np.vdot(s, tshapes[k])) ** 2 / (np.vdot(s, s).real * np.vdot(tshapes[k], tshapes[k]).real)))
+        macs.append(float(np.abs(np.vdot(s, tshapes[k])) ** 2
+                          / (np.vdot(s, s).real * np.vdot(tshapes[k], tshapes[k]).real)))
     ru_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
-    return {"method": method, "wall_s": wall, "rss_gb": _vm_hwm_gb(), "ru_maxrss_gb": ru_gb, "fn": fn, "xi": xi, "mac": macs, **extra}
+    return {"method": method, "wall_s": wall, "rss_gb": _vm_hwm_gb(), "ru_maxrss_gb": ru_gb, "fn": fn, "xi": xi,
+            "mac": macs, **extra}
 
 
 def _vm_hwm_gb() -> float:
@@ -252,16 +256,18 @@ def main() -> None:
     for n_ch, minutes in cases:
         t = time.perf_counter()
         # In a subprocess: the parent stays small, so forked workers start clean.
-        subprocess.run([sys.executable, __file__, "--generate", f"{n_ch}x{minutes}", "--out", str(args.out)], check=True)
+        subprocess.run([sys.executable, __file__, "--generate", f"{n_ch}x{minutes}", "--out", str(args.out)],
+                       check=True)
         path = _data_path(args.out, n_ch, minutes)
         print(f"\n== {n_ch} channels x {minutes} min (data {path.stat().st_size / 1e9:.2f} GB, generated in "
               f"{time.perf_counter() - t:.1f} s)", flush=True)
-        bp = subprocess.run([sys.executable, "-c", f"import json,sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+        here = str(Path(__file__).parent)
+        bp = subprocess.run([sys.executable, "-c", f"import json,sys; sys.path.insert(0, {here!r}); "
                              f"import fdd_vs_pyoma2 as b; print(json.dumps(b.bound_estimate({n_ch}, {minutes})))"],
                             capture_output=True, text=True, check=True)
         bnd = json.loads(bp.stdout.strip().splitlines()[-1])
-        print(f"   bound: FFT {bnd['fft_s']:.2f} s + X^H X {bnd['matmul_s']:.2f} s (BLAS {bnd['blas_gflops']:.1f} GFLOP/s)"
-              f" = {bnd['bound_s']:.2f} s", flush=True)
+        print(f"   bound: FFT {bnd['fft_s']:.2f} s + X^H X {bnd['matmul_s']:.2f} s "
+              f"(BLAS {bnd['blas_gflops']:.1f} GFLOP/s) = {bnd['bound_s']:.2f} s", flush=True)
         for method in methods:
             if method == "pyoma2":
                 pred = pyoma2_predicted_gb(n_ch, minutes)
@@ -280,12 +286,15 @@ def main() -> None:
             ze = 100 * (np.array(r["xi"]) / np.array(ZETAS) - 1)
             r.update(case=f"{n_ch}x{minutes}", f_err_pct=fe.tolist(), zeta_err_pct=ze.tolist(), bound_s=bnd["bound_s"])
             rows.append(r)
-            extra = (f" (best of {len(r['walls_s'])}: {', '.join(f'{w:.2f}' for w in r['walls_s'])}; spectral {r['t_spectral_s']:.2f} s;"
+            walls = ", ".join(f"{w:.2f}" for w in r.get("walls_s", ()))
+            extra = (f" (best of {len(r['walls_s'])}: {walls}; spectral {r['t_spectral_s']:.2f} s;"
                      f" {r['wall_s'] / bnd['bound_s']:.2f} x bound)") if "t_spectral_s" in r else ""
-            print(f"   {method:14s} wall {r['wall_s']:7.2f} s  peak RSS {r['rss_gb']:6.2f} GB (ru_maxrss {r['ru_maxrss_gb']:.2f}){extra}", flush=True)
+            print(f"   {method:14s} wall {r['wall_s']:7.2f} s  peak RSS {r['rss_gb']:6.2f} GB "
+                  f"(ru_maxrss {r['ru_maxrss_gb']:.2f}){extra}", flush=True)
             print(f"   {'':14s} |f err| mean {np.nanmean(np.abs(fe)):.3f} % max {np.nanmax(np.abs(fe)):.3f} %;"
                   f" |zeta err| mean {np.nanmean(np.abs(ze)):.1f} % max {np.nanmax(np.abs(ze)):.1f} %;"
-                  f" zeta % = {np.round(100 * np.array(r['xi']), 2).tolist()}; min MAC {np.nanmin(r['mac']):.3f}", flush=True)
+                  f" zeta % = {np.round(100 * np.array(r['xi']), 2).tolist()}; min MAC {np.nanmin(r['mac']):.3f}",
+                  flush=True)
         if not args.keep_data:
             path.unlink()
     (args.out / "fdd_vs_pyoma2.json").write_text(json.dumps(rows, indent=1))
@@ -297,8 +306,8 @@ def main() -> None:
         if o and p and not p.get("skipped") and not p.get("failed") and not o.get("failed"):
             zo = np.nanmean(np.abs(o["zeta_err_pct"]))
             zp = np.nanmean(np.abs(p["zeta_err_pct"]))
-            print(f"  {c:6s} speed-up {p['wall_s'] / o['wall_s']:6.1f} x, memory {o['rss_gb']:.2f} vs {p['rss_gb']:.2f} GB,"
-                  f" damping error {zo:.1f} % vs {zp:.1f} % (ratio {zo / zp:.2f})")
+            print(f"  {c:6s} speed-up {p['wall_s'] / o['wall_s']:6.1f} x, memory {o['rss_gb']:.2f} vs "
+                  f"{p['rss_gb']:.2f} GB, damping error {zo:.1f} % vs {zp:.1f} % (ratio {zo / zp:.2f})")
         elif o and not o.get("failed"):
             print(f"  {c:6s} ours-core {o['wall_s']:.2f} s, {o['rss_gb']:.2f} GB; pyOMA2 "
                   f"{'skipped (predicted %.1f GB)' % p['predicted_gb'] if p and p.get('skipped') else 'n/a'}")

@@ -94,7 +94,8 @@ def stage_cold(dump: Path, threads: int) -> dict:
     total = sum(f.stat().st_size for f in files)
     out = {"bytes": total}
     if not drop_caches():
-        return {"bytes": total, "error": "cannot drop the page cache (needs root and a writable /proc/sys/vm/drop_caches)"}
+        return {"bytes": total,
+                "error": "cannot drop the page cache (needs root and a writable /proc/sys/vm/drop_caches)"}
     buf = bytearray(max(f.stat().st_size for f in files))
     mv = memoryview(buf)
     t = time.perf_counter()
@@ -178,13 +179,14 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
         warnings.simplefilter("ignore")
         ingest_dump(dump, out_dir, float_dtype=float_dtype)
     dt = time.perf_counter() - t
-    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6, "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
+    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6,
+            "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
             "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}
 
 
 def _sub(stage: str, args, threads: int = 2, trace: bool = False) -> dict:
-    cmd = [sys.executable, str(HERE), "--stage", stage, "--data-dir", str(args.data_dir), "--size-gb", str(args.size_gb),
-           "--threads", str(threads)]
+    cmd = [sys.executable, str(HERE), "--stage", stage, "--data-dir", str(args.data_dir),
+           "--size-gb", str(args.size_gb), "--threads", str(threads)]
     if trace:
         cmd.append("--tracemalloc")
     res = subprocess.run(cmd, capture_output=True, text=True, check=True)
@@ -206,11 +208,13 @@ def main() -> None:
     dump = args.data_dir / f"dump-{args.size_gb:g}GB"
     if args.stage:
         fn = {"raw": lambda: stage_raw(dump), "crc": lambda: stage_crc(dump),
-              "read": lambda: stage_read(dump, args.tracemalloc, args.threads), "channels": lambda: stage_channels(dump),
+              "read": lambda: stage_read(dump, args.tracemalloc, args.threads),
+              "channels": lambda: stage_channels(dump),
               "cold": lambda: stage_cold(dump, args.threads),
               "generate": lambda: (generate(dump, args.size_gb), {"generated": str(dump)})[1],
               "parquet": lambda: stage_parquet(dump, args.data_dir / f"out-{args.size_gb:g}GB", "float64"),
-              "parquet32": lambda: stage_parquet(dump, args.data_dir / f"out-{args.size_gb:g}GB", "float32")}[args.stage]
+              "parquet32": lambda: stage_parquet(dump, args.data_dir / f"out-{args.size_gb:g}GB", "float32"),
+              }[args.stage]
         print(json.dumps(fn()))
         return
     if args.regen or not (dump / "campaign.toml").exists():
@@ -241,7 +245,8 @@ def main() -> None:
         last = reads[th][-1]
         print(f"read_dump threads={th}: median {np.median(mb):.0f} MB/s (range {min(mb):.0f}..{max(mb):.0f}), "
               f"{np.median(pct):.0f}% of raw read (range {min(pct):.0f}..{max(pct):.0f}%); ru_maxrss "
-              f"{max(r['ru_maxrss_MB'] for r in reads[th]):.0f} MB, retained block tables {last['retained_tables_MB']:.0f} MB"
+              f"{max(r['ru_maxrss_MB'] for r in reads[th]):.0f} MB, retained block tables "
+              f"{last['retained_tables_MB']:.0f} MB"
               )
     raw, rd = raws, reads
     tm = _sub("read", args, 2, trace=True)
@@ -258,12 +263,14 @@ def main() -> None:
             print(f"cold cache: {cold['error']}")
         else:
             print(f"cold cache (page cache dropped before each): raw read {cold['raw_cold_MB_s']:.0f} MB/s, "
-                  f"read_dump {cold['read_cold_MB_s']:.0f} MB/s ({100 * cold['read_cold_MB_s'] / cold['raw_cold_MB_s']:.0f}% of raw)")
+                  f"read_dump {cold['read_cold_MB_s']:.0f} MB/s "
+                  f"({100 * cold['read_cold_MB_s'] / cold['raw_cold_MB_s']:.0f}% of raw)")
         result["cold"] = cold
     if args.parquet:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
-            print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, {pq_['MB_s']:.0f} MB/s of card bytes, "
+            print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, "
+                  f"{pq_['MB_s']:.0f} MB/s of card bytes, "
                   f"output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
                   f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")
             result[st] = pq_

@@ -37,8 +37,14 @@ if str(_root) not in sys.path:
     sys.path.insert(0, str(_root))
 
 from model import ModelParameters, compute_modes  # noqa: E402
-from model.updating import (PARAMETERS, fit_parameters, model_mode_set, pair_modes,  # noqa: E402
-                            shape_subspace_share, update_parameters)
+from model.updating import (  # noqa: E402
+    PARAMETERS,
+    fit_parameters,
+    model_mode_set,
+    pair_modes,
+    shape_subspace_share,
+    update_parameters,
+)
 from oma.modes import Mode, ModeSet, mac_matrix  # noqa: E402
 from pipelines.commands.model import read_mode_tables  # noqa: E402
 from pipelines.placement import sensor_locations  # noqa: E402
@@ -154,7 +160,8 @@ def section_d(ms: ModeSet) -> dict:
         lo, hi = PARAMETERS[name].bounds
         g = d[2] - d[1]
         best = min(g * math.log(lo), g * math.log(hi))
-        print(f"| {name} | {d[0]:+.3f} | {d[1]:+.3f} | {d[2]:+.3f} | {g:+.3f} | {d[6]:+.3f} | {d[7]:+.3f} | {best:+.3f} |")
+        print(f"| {name} | {d[0]:+.3f} | {d[1]:+.3f} | {d[2]:+.3f} | {g:+.3f} | {d[6]:+.3f} | {d[7]:+.3f} "
+              f"| {best:+.3f} |")
     return {"sensitivities": sens, "theta_b_gap_change_needed": need,
             "twelve": {"rms": fit.rms_pct, "factors": fit.factor_dict, "pairs": fit.pairs},
             "corner_mode7": float(f[6]), "corner_mode1": float(f[0])}
@@ -264,8 +271,10 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
     return {"share_paper": share.tolist(), "rank": rank, "share_random_mean": float(zshare.mean()),
             "alternatives": rows, "n_layouts": len(space), "mac_paper_layout": float(scores[i_paper]),
             "best_layout": space[order[0]][0], "mac_best_layout": float(scores[order[0]]),
-            "null_paper_median": float(np.median(null_paper)), "null_paper_ge": float(np.mean(null_paper >= scores[i_paper])),
-            "null_best_median": float(np.median(null_max)), "null_best_ge": float(np.mean(null_max >= scores[order[0]]))}
+            "null_paper_median": float(np.median(null_paper)),
+            "null_paper_ge": float(np.mean(null_paper >= scores[i_paper])),
+            "null_best_median": float(np.median(null_max)),
+            "null_best_ge": float(np.mean(null_max >= scores[order[0]]))}
 
 
 def section_f(ms: ModeSet, n: int, seed: int = 1) -> dict:
@@ -335,7 +344,7 @@ def section_g0(n: int, synthetic) -> dict:
         for case, fac in (("K2", {"K_2": 0.5}), ("N0", {"N0": 1.05}), ("clean", {})):
             res0[case].append(update_parameters(synthetic(fac, 1000 + seed, sf), P0, LOCS, min_z=0.0).chosen)
     want = {"K2": ("K_2",), "N0": ("N0",), "clean": ()}
-    print(f"\nwithout the z floor (min_z=0), 0.5 %: " + "; ".join(
+    print("\nwithout the z floor (min_z=0), 0.5 %: " + "; ".join(
         f"{case}: right {sum(1 for c in v if c == want[case])}/{n}, named "
         f"{sorted({'+'.join(c) for c in v if c and c != want[case]}) or '-'}" for case, v in res0.items()))
     return {k: [list(c) for c in v] for k, v in res0.items()}

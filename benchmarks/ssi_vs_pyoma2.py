@@ -347,7 +347,8 @@ def summary(rows: list[dict], cases: list[tuple[int, int]], seeds: list[int]) ->
         c = f"{n_ch}x{minutes}"
         print(f"\n-- {c} (channels x minutes), {len(seeds)} seed(s)")
         for m in all_methods:
-            rs = [r for r in rows if r["case"] == c and r["method"] == m and not r.get("skipped") and not r.get("failed")]
+            rs = [r for r in rows
+                  if r["case"] == c and r["method"] == m and not r.get("skipped") and not r.get("failed")]
             skipped = [r for r in rows if r["case"] == c and r["method"] == m and r.get("skipped")]
             if skipped and not rs:
                 print(f"   {m:14s} skipped (predicted {skipped[0]['predicted_gb']:.1f} GB)")

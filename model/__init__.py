@@ -19,8 +19,15 @@ from model.modal import Location, ModelModes, compute_modes, format_modes_table
 from model.parameters import ModelParameters, Scales, load_parameters
 from model.system import DOF_GROUPS, DofLayout, RollerBatteryModel
 from model.transit import TransitResult, paper_comparison, pendulum_period, simulate_transits
-from model.updating import (PARAMETERS, UpdateParameter, UpdateResult, apply_factors, default_candidates,
-                            fit_parameters, update_parameters)
+from model.updating import (
+                            PARAMETERS,
+                            UpdateParameter,
+                            UpdateResult,
+                            apply_factors,
+                            default_candidates,
+                            fit_parameters,
+                            update_parameters,
+)
 
 __all__ = [
     "ModelParameters",

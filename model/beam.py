@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 __all__ = ["cantilever_eigenvalues", "BeamBasis", "beam_basis"]
 
 
-def _freq_eq(b: float, mu: float) -> float:
+def _freq_eq(b: np.ndarray | float, mu: float) -> np.ndarray | float:
     # divided by cosh(b) to keep it O(1) for large b
     return (1.0 / np.cosh(b) + np.cos(b) + mu * b * (np.cos(b) * np.tanh(b) - np.sin(b)))
 
@@ -43,7 +43,7 @@ def cantilever_eigenvalues(n: int, mu: float) -> np.ndarray:
     roots: list[float] = []
     # roots are about pi apart (b_k -> (k - 1/2) pi); a 0.01 grid brackets each one
     grid = np.arange(1e-6, np.pi * (n + 1) + 2.0, 0.01)
-    vals = _freq_eq(grid, mu)
+    vals = np.asarray(_freq_eq(grid, mu))
     for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
         roots.append(brentq(_freq_eq, grid[k], grid[k + 1], args=(mu,), xtol=1e-14))
         if len(roots) == n:

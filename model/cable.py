@@ -111,13 +111,13 @@ def cable_mesh(params: ModelParameters, lumped_mass: bool = False) -> CableMesh:
     breaks = np.concatenate([[xP[0] + p.L_S1], xP, [xP[-1] - p.L_S2]])
     seg = -np.diff(breaks)
     counts = segment_counts(seg, p.ne)
-    x = [breaks[0]]
+    nodes = [breaks[0]]
     roller_nodes = []
     for k, (L, n) in enumerate(zip(seg, counts)):
-        x.extend(breaks[k] - L * np.arange(1, n + 1) / n)
+        nodes.extend(breaks[k] - L * np.arange(1, n + 1) / n)
         if k < 8:
-            roller_nodes.append(len(x) - 1)
-    x = np.array(x)
+            roller_nodes.append(len(nodes) - 1)
+    x = np.array(nodes)
     x[-1] = breaks[-1]
     lengths = -np.diff(x)
     ne = len(lengths)

@@ -19,6 +19,7 @@ roller pair 1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence, Union
 
@@ -49,7 +50,8 @@ class Location:
         One model point (``("A1",)``) or two (``("P1", "A1")``), among
         :data:`model.kinematics.POINT_NAMES`; a single name is taken as one point.
     fraction : float
-        0 at the first point, 1 at the second (needed with two points; 0 with one).
+        0 at the first point, 1 at the second (needed with two points; 0 with
+        one). NaN or None: not given.
 
     Raises
     ------
@@ -62,18 +64,19 @@ class Location:
 
     name: str
     at: tuple[str, ...]
-    fraction: float | None = None
+    fraction: float = math.nan
 
     def __post_init__(self) -> None:
         name = str(self.name)
         at = (self.at,) if isinstance(self.at, str) else tuple(str(a) for a in self.at)
         frac = self.fraction
+        given = frac is not None and not (isinstance(frac, float) and math.isnan(frac))
         if len(at) == 1:
-            if frac not in (None, 0, 0.0):
+            if given and frac != 0:
                 raise ValueError(f"location {name!r}: a fraction needs two points, got at={at}")
             frac = 0.0
         elif len(at) == 2:
-            if frac is None:
+            if not given:
                 raise ValueError(f"location {name!r}: between {at} needs a fraction in [0, 1]")
             frac = float(frac)
             if not 0.0 <= frac <= 1.0:
@@ -100,7 +103,7 @@ class Location:
         if isinstance(loc, (tuple, list)):
             if len(loc) not in (2, 3):
                 raise ValueError(f"a location is (name, at) or (name, at, fraction), got {loc!r}")
-            return cls(loc[0], loc[1], loc[2] if len(loc) == 3 else None)
+            return cls(loc[0], loc[1], loc[2] if len(loc) == 3 else math.nan)
         if all(hasattr(loc, k) for k in ("name", "at", "fraction")):
             return cls(loc.name, loc.at, float(loc.fraction or 0.0))
         raise ValueError(f"a location is a Location, (name, at[, fraction]) or a placement, got {loc!r}")

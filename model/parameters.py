@@ -36,7 +36,7 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 
@@ -254,7 +254,7 @@ class ModelParameters:
         for name, n in (("m_P", 8), ("m_A", 4), ("m_B", 2), ("K_contact", 8)):
             v = getattr(self, name)
             if np.isscalar(v):
-                v = _tuple(n, v)  # a scalar override sets every entry
+                v = _tuple(n, float(cast(Any, v)))  # a scalar override sets every entry
             v = tuple(float(x) for x in v)
             if len(v) != n:
                 raise ValueError(f"parameter {name!r} needs {n} values, got {len(v)}")

@@ -23,9 +23,9 @@ from typing import Sequence
 
 import numpy as np
 
+from model.ambient import forced_response, tip_stiffness
 from model.modal import Location, LocationLike
 from model.parameters import ModelParameters, Scales
-from model.ambient import forced_response, tip_stiffness
 from model.transit import simulate_transits
 
 __all__ = ["transit_at_sensors", "opposite_transit_at_sensors"]

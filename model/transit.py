@@ -100,7 +100,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -304,7 +304,7 @@ class TransitSimulator:
         f = self.wire_force * 0.5 * (1.0 - np.cos(2 * np.pi * self.p.wire_frequency * np.asarray(t)))
         return np.multiply.outer(np.ones(8), f) if np.ndim(f) else np.full(8, float(f))
 
-    def grip_s(self, t: float, t_entry: float) -> float:
+    def grip_s(self, t: np.ndarray | float, t_entry: float) -> np.ndarray | float:
         """Coordinate of T along e1 at time ``t`` for a cabin that entered at ``t_entry``."""
         return self.s_entry - self.speed * (t - t_entry)
 
@@ -482,7 +482,7 @@ class TransitSimulator:
         st = self._setup[cab]
         # time grid: node crossings of the grip are grid points (the element switches there)
         breaks = [t0, t1]
-        if cab and self.speed > 0:
+        if t_entry is not None and self.speed > 0:
             tn = t_entry + (self.s_entry - self.model.mesh.x[1:-1]) / self.speed
             breaks = [t0, *tn[(tn > t0 + 1e-9) & (tn < t1 - 1e-9)], t1]
         grid, jumps = [t0], []
@@ -490,14 +490,16 @@ class TransitSimulator:
             m = max(1, int(math.ceil((tb - ta) / step - 1e-9)))
             grid.extend(ta + (tb - ta) * np.arange(1, m + 1) / m)
             jumps.append(len(grid) - 1)
-        jumps = set(jumps[:-1])                                 # indices that end at a node crossing
+        node_steps = set(jumps[:-1])                            # indices that end at a node crossing
         n_steps = len(grid) - 1
         n = len(q0)
-        ts = np.empty(n_steps + 1 + len(jumps))
+        ts = np.empty(n_steps + 1 + len(node_steps))
         Q = np.empty((len(ts), n))
         V = np.empty_like(Q)
         A = np.empty_like(Q)
-        s_of = (lambda tt: self.grip_s(tt, t_entry)) if cab else (lambda tt: None)
+        def s_of(tt: float) -> Any:
+            return None if t_entry is None else self.grip_s(tt, t_entry)
+
         M, f = self.evaluate(q0, qd0, t0, s_of(t0))
         ts[0], Q[0], V[0], A[0] = t0, q0, qd0, np.linalg.solve(M, f)
         h_old, Sconst = None, None
@@ -509,7 +511,7 @@ class TransitSimulator:
                 h_old = h
             qn, vn, an = Q[j], V[j], A[j]
             t = grid[k + 1]
-            at_node = (k + 1) in jumps
+            at_node = (k + 1) in node_steps
             s = s_of(t)
             if at_node:
                 s = s + 1e-12  # still in the element being left (s decreases)
@@ -517,7 +519,7 @@ class TransitSimulator:
             a = an + (an - A[j - 1]) * h / (ts[j] - ts[j - 1]) if j > 0 and ts[j] > ts[j - 1] else an.copy()
             qpred = qn + h * vn + 0.25 * h * h * an
             vpred = vn + 0.5 * h * an
-            for it in range(max_iter):
+            for _it in range(max_iter):
                 q = qpred + 0.25 * h * h * a
                 v = vpred + 0.5 * h * a
                 M, f = self.evaluate(q, v, t, s)
@@ -744,7 +746,7 @@ def simulate_transits(params: ModelParameters | RollerBatteryModel | None = None
     entries = [k * period for k in range(n_cabins)]
     t_end = entries[-1] + T_tr + tail
     t_out = np.arange(0.0, t_end + 1e-9, 1.0 / sample_rate)
-    lay, lay_c = sim.model.layout, sim.model.layout_cabin
+    lay_c = sim.model.layout_cabin
     free_idx = np.r_[lay_c.battery, lay_c.cable, lay_c.beam]   # cabin layout -> free layout
     dof_names = lay_c.names
     out_q = np.full((len(t_out), lay_c.size), np.nan)
@@ -754,7 +756,7 @@ def simulate_transits(params: ModelParameters | RollerBatteryModel | None = None
     # start in the periodic steady state of the wire forcing (no start-up transient)
     q_free, v_free, _ = (x[0] for x in sim.periodic_state(np.array([0.0])))
     t_now = 0.0
-    for k, t_in in enumerate(entries):
+    for t_in in entries:
         if t_in > t_now:  # free phase up to this entry
             q_free, v_free = _free_phase(sim, q_free, v_free, t_now, t_in, t_out, out_q, out_acc,
                                          free_idx, free_phase, step)

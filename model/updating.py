@@ -842,7 +842,8 @@ def _as_mode_set(measured: ModeSet) -> ModeSet:
 
 def fit_parameters(measured: ModeSet, params: ModelParameters | None,
                    locations: Sequence[LocationLike] | None, names: Sequence[str], *,
-                   time_scale_s: float | None = None, mac_weight: float = 0.5, max_frequency_error: float = 0.3, min_mac: float = 0.0) -> FitResult:
+                   time_scale_s: float | None = None, mac_weight: float = 0.5, max_frequency_error: float = 0.3,
+                   min_mac: float = 0.0) -> FitResult:
     """Fit one parameter set to all measured modes (no selection, no leave-one-out).
 
     Parameters
@@ -1091,7 +1092,9 @@ def _select(scores: Sequence[CandidateScore], margin: float) -> tuple[CandidateS
     (at first: no change) only if its leave-one-out RMS is below
     ``(1 - margin)`` times the current one.
     """
-    label = lambda s: "+".join(s.parameters) or "no change"
+    def label(s: CandidateScore) -> str:
+        return "+".join(s.parameters) or "no change"
+
     by_size: dict[int, CandidateScore] = {}
     for s in scores:
         k = len(s.parameters)

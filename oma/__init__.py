@@ -60,15 +60,30 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-if TYPE_CHECKING:
-    from oma.efdd import EfddResult
-    from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
-    from oma.forcing import ForcingLine, compare_speeds
-    from oma.identify import IdentificationResult, identify_modes
-    from oma.logdec import LogDecrementResult, log_decrement
-    from oma.modes import (Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity,
-                           normalise_shape)
-    from oma.spectral import SpectralMatrix, spectral_matrix
-    from oma.ssi import (CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles,
-                         pole_clusters, ssi_cov)
-    from oma.transits import detect_transits
+if TYPE_CHECKING:  # the same names for type checkers and editors (F401: they are what __getattr__ returns)
+    from oma.efdd import EfddResult  # noqa: F401
+    from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra  # noqa: F401
+    from oma.forcing import ForcingLine, compare_speeds  # noqa: F401
+    from oma.identify import IdentificationResult, identify_modes  # noqa: F401
+    from oma.logdec import LogDecrementResult, log_decrement  # noqa: F401
+    from oma.modes import (  # noqa: F401
+        Mode,
+        ModePair,
+        ModeSet,
+        compare_modes,
+        mac,
+        mac_matrix,
+        modal_phase_collinearity,
+        normalise_shape,
+    )
+    from oma.spectral import SpectralMatrix, spectral_matrix  # noqa: F401
+    from oma.ssi import (  # noqa: F401
+        CorrelationMatrices,
+        SsiEstimate,
+        SsiPoles,
+        correlation_matrices,
+        match_poles,
+        pole_clusters,
+        ssi_cov,
+    )
+    from oma.transits import detect_transits  # noqa: F401

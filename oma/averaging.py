@@ -81,8 +81,8 @@ def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, da
 
     By size first: when the peak absolute accelerations (within ``window_s`` of
     each start) fall in two groups more than a factor 2 apart, the larger (at
-    least 3 events and a quarter of them) are this battery's own crossings. This holds when the true cabin period differs
-    from the manifest's (a cable speed 1 % off moves the phase by 0.2 s per
+    least 3 events and a quarter of them) are this battery's own crossings. This
+    holds when the true cabin period differs from the manifest's (a cable speed 1 % off moves the phase by 0.2 s per
     cabin). Otherwise by phase in the cabin period: trains whose phases lie
     within ``tolerance_s`` of each other, the one with the largest median event
     being this battery's. The other trains are events that repeat with every
@@ -137,7 +137,7 @@ def place_periodic(template: np.ndarray, start: int, length: int) -> np.ndarray:
     is one cabin period, so a response running past its end belongs to the next period's start)."""
     out = np.zeros((template.shape[0], length))
     idx = (start + np.arange(template.shape[1])) % length
-    np.add.at(out, (slice(None), idx), template)
+    np.add.at(out, (slice(None), idx), template)  # type: ignore[arg-type]  # numpy's stubs lack a slice here
     return out
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import scipy.fft as sfft
@@ -224,7 +225,8 @@ def _efdd_once(
             fd = 1.0 / (2 * np.polyfit(np.arange(tz.size), tz, 1)[0])
         return EfddResult(float(fd), float("nan"), lines, which, lags, corr, empty, empty, float("nan"),
                           int(sel.size), shape, False,
-                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope", power_bell)
+                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope",
+                          power_bell)
     t_fit = ext_t[sel]
     la = np.log(ext_a[sel])
     slope, _ = np.polyfit(t_fit, la, 1)
@@ -308,7 +310,7 @@ def efdd(
     -------
     EfddResult
     """
-    kw = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
+    kw: dict[str, Any] = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
               correct_window=correct_window, sqrt=sqrt, filter_vector=filter_vector)
     r = _efdd_once(spectra, peak, bandwidth=bandwidth, **kw)
     if adaptive_bandwidth and r.ok and 10 * r.damping_ratio > bandwidth:

@@ -18,7 +18,8 @@ from scipy.signal import find_peaks
 from oma.blas import single_thread_blas
 from oma.spectral import SpectralMatrix
 
-__all__ = ["SingularSpectra", "Peak", "singular_spectra", "pick_peaks", "branch_power", "manual_peaks", "vector_mac", "sdof_bell"]
+__all__ = ["SingularSpectra", "Peak", "singular_spectra", "pick_peaks", "branch_power", "manual_peaks", "vector_mac",
+           "sdof_bell"]
 
 
 @dataclass(frozen=True)
@@ -355,7 +356,7 @@ def pick_peaks(
     cands.sort(reverse=True)
     peaks: list[Peak] = []
     branches: list[np.ndarray] = []
-    for value_db, i, k in cands:
+    for _value_db, i, k in cands:
         u = spectra.vectors[i, :, k]
         lines, which = sdof_bell(spectra, i, u, mac_threshold=mac_threshold, bandwidth=bandwidth, first_index=k,
                                  n_values=n_k)
@@ -423,7 +424,8 @@ def pick_peaks(
     return sorted(peaks, key=lambda p: p.frequency_hz)
 
 
-def manual_peaks(spectra: SingularSpectra, frequencies_hz: Sequence[float], *, search_fraction: float = 0.01) -> list[Peak]:
+def manual_peaks(spectra: SingularSpectra, frequencies_hz: Sequence[float], *,
+                 search_fraction: float = 0.01) -> list[Peak]:
     """Peaks at user-given frequencies (the local maximum within +-``search_fraction``).
 
     When two requested frequencies fall within two lines of each other on the

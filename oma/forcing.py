@@ -96,7 +96,8 @@ def speed_lines(
     if not (np.isfinite(cable_speed_m_s) and cable_speed_m_s > 0):
         raise ValueError(f"cable speed must be > 0 m/s, got {cable_speed_m_s}")
     out = []
-    for name, length in (("cabin_spacing", cabin_spacing_m), ("roller_spacing", roller_spacing_m), ("wire_pitch", wire_pitch_m)):
+    for name, length in (("cabin_spacing", cabin_spacing_m), ("roller_spacing", roller_spacing_m),
+                         ("wire_pitch", wire_pitch_m)):
         if length is None:
             continue
         if not (np.isfinite(length) and length > 0):
@@ -110,7 +111,8 @@ def speed_lines(
 
 
 def match_speed_line(
-    frequency_hz: float, lines: Sequence[tuple[float, str, float]], *, tolerance: float = 0.01, resolution_hz: float = 0.0
+    frequency_hz: float, lines: Sequence[tuple[float, str, float]], *, tolerance: float = 0.01,
+    resolution_hz: float = 0.0,
 ) -> tuple[float, str, float] | None:
     """The expected line closest to ``frequency_hz`` within ``max(tolerance f, 1.5 resolution)``, or None."""
     best = None

@@ -143,7 +143,8 @@ def _peak_sk(S: SpectralMatrix, peak: Peak) -> float:
 
 def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dict) -> tuple[float, float, int]:
     """Std of frequency and damping over blocks, divided by sqrt(n): the std of the full-record estimate."""
-    if S.block_matrices is None:
+    blocks, block_segments = S.block_matrices, S.block_segments
+    if blocks is None or block_segments is None:
         return float("nan"), float("nan"), 0
     f = sp.frequencies_hz
     # The decoupled bell may span up to +-30 % (adaptive EFDD range).
@@ -153,15 +154,15 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
     lo = max(0, min(lo, peak.line - 2))
     hi = min(f.size, max(hi, peak.line + 3))
     fr, zr = [], []
-    for b in range(S.block_matrices.shape[0]):
-        if S.block_segments[b] < 2:
+    for b in range(blocks.shape[0]):
+        if block_segments[b] < 2:
             continue
-        sub = S.block_matrices[b, lo:hi]
+        sub = blocks[b, lo:hi]
         if not np.all(np.isfinite(sub)):
             continue
         bs = singular_spectra(
             sub, frequencies_hz=f[lo:hi], sample_rate_hz=sp.sample_rate_hz,
-            segment_length=sp.segment_length, window=sp.window, n_segments=int(S.block_segments[b]),
+            segment_length=sp.segment_length, window=sp.window, n_segments=int(block_segments[b]),
         )
         i = peak.line - lo
         kmax = min(4, bs.values.shape[1])
@@ -576,7 +577,7 @@ def identify_modes(
         search = transit_search
     if exclude_transits:
         transits = list(search.intervals)
-    excl = list(transits) + [tuple(map(int, e)) for e in (exclude or [])]
+    excl: list[tuple[int, int]] = list(transits) + [(int(e[0]), int(e[1])) for e in (exclude or [])]
 
     def run_pass(qq: int, nseg: int, lines_band: tuple[float, float] | None, nb: int) -> SpectralMatrix:
         return spectral_matrix(
@@ -617,7 +618,7 @@ def identify_modes(
 
     # transits in the record and not left out: their roller-passage comb is in the spectra
     transits_kept = not exclude_transits and bool(search.intervals)
-    efdd_kw = dict(mac_threshold=mac_threshold)
+    efdd_kw: dict[str, Any] = dict(mac_threshold=mac_threshold)
     all_peaks: list[Peak] = []
     forcing: list[ForcingLine] = []
     found: list[tuple[Mode, EfddResult, Peak]] = []
@@ -662,11 +663,12 @@ def identify_modes(
         # the shape of mode j free of its neighbours (the singular vector at a
         # peak is a mixture when the neighbours' shapes are not orthogonal).
         for j, c in enumerate(pending):
-            if filters[j] is None:
+            w_j = filters[j]
+            if w_j is None:
                 continue
             sp, p = c.spectral_pass.spectra, c.peak
             ln = np.arange(max(0, p.line - 1), min(sp.values.shape[0], p.line + 2))
-            g = np.einsum("fck,fk,fdk,d->c", sp.vectors[ln], sp.values[ln], np.conj(sp.vectors[ln]), filters[j])
+            g = np.einsum("fck,fk,fdk,d->c", sp.vectors[ln], sp.values[ln], np.conj(sp.vectors[ln]), w_j)
             if np.linalg.norm(g) > 0:
                 vecs[j] = g / np.linalg.norm(g)
         filters = modal_filters(vecs, frs)[: len(pending)]
@@ -684,7 +686,8 @@ def identify_modes(
         if not r.ok and frequencies is None:
             # A resonance has a decaying correlation; a peak without one is a
             # statistical bump of the estimate (or a fault), not a mode.
-            warnings.append(f"peak at {p.frequency_hz:.4f} Hz not reported as a mode: EFDD found no SDOF decay ({r.message})")
+            warnings.append(f"peak at {p.frequency_hz:.4f} Hz not reported as a mode: EFDD found no SDOF decay "
+                            f"({r.message})")
             continue
         if not r.ok:
             warnings.append(f"EFDD failed at {p.frequency_hz:.4f} Hz: {r.message}")
@@ -719,7 +722,8 @@ def identify_modes(
         lo_all = min(ps.band[0] for ps in passes)
         missing = [fr for fr in frequencies if not (lo_all <= fr <= hi_b)]
         if missing:
-            warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: {missing}")
+            warnings.append(f"manual frequencies outside the analysed band [{lo_all:.4g}, {hi_b:.4g}] Hz ignored: "
+                            f"{missing}")
     found.sort(key=lambda t: t[0].frequency_hz)
     ssi_poles: SsiPoles | None = None
     if method == "ssi-cov" and found:
@@ -858,7 +862,7 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     orders = opts.get("orders")
     poles = ssi_cov(corr, block_rows=i, orders=orders)
     tol = float(opts.get("tolerance", 0.03))
-    match_kw = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
+    match_kw: dict[str, Any] = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
     vecs = np.array([found[j][1].shape for j in sel])
     est = list(match_poles(poles, freqs[sel], vecs, **match_kw))
     extra: list[SsiEstimate] = []
@@ -884,13 +888,15 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
         if hit is None:
             return None
         f_line, f_alias, src = hit
-        where = f"the {src} at {f_line:.3f} Hz" + (f", folded to {f_alias:.3f} Hz at {fs2:.4g} Hz" if f_alias != f_line else "")
-        return ForcingLine(e.frequency_hz, src if src in ("cabin_spacing", "roller_spacing", "wire_pitch") else "harmonic",
-                           0.0, f"SSI-cov pole with damping {100 * e.damping_ratio:.3f} % on {where}", float("nan"))
+        where = f"the {src} at {f_line:.3f} Hz" + (f", folded to {f_alias:.3f} Hz at {fs2:.4g} Hz"
+                                                   if f_alias != f_line else "")
+        source = src if src in ("cabin_spacing", "roller_spacing", "wire_pitch") else "harmonic"
+        return ForcingLine(e.frequency_hz, source, 0.0,
+                           f"SSI-cov pole with damping {100 * e.damping_ratio:.3f} % on {where}", float("nan"))
 
     forced: set[int] = set()
-    for k in range(len(est)):
-        if est[k] is not None and (fl := is_forcing(est[k])) is not None:
+    for k, e_k in enumerate(est):
+        if e_k is not None and (fl := is_forcing(e_k)) is not None:
             lines.append(fl)
             est[k] = None
             forced.add(k)
@@ -916,9 +922,9 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             if c.damping_ratio * c.frequency_hz < z_floor:
                 m = match_speed_line(c.frequency_hz, expected, tolerance=speed_tolerance,
                                      resolution_hz=sp_a.resolution_hz) if expected else None
-                src, k = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
-                lines.append(ForcingLine(c.frequency_hz, src, k,
-                                         (f"{k:g} x V/L = {m[0]:.4f} Hz; " if m is not None else "")
+                src, order = (m[1], m[2]) if m is not None else ("harmonic", 0.0)
+                lines.append(ForcingLine(c.frequency_hz, src, order,
+                                         (f"{order:g} x V/L = {m[0]:.4f} Hz; " if m is not None else "")
                                          + f"SSI-cov column of {c.n_orders} orders with damping "
                                            f"{100 * c.damping_ratio:.3f} % (a sinusoid)", float("nan")))
                 continue

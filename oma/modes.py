@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import Enum
-from typing import Sequence
+from typing import Sequence, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -138,12 +138,20 @@ def modal_phase_collinearity(shape: np.ndarray) -> float:
     return float((disc / tr) ** 2)
 
 
+E = TypeVar("E", bound=Enum)
+
+
 class Body(str, Enum):
     """The structure a mode belongs to (the manifest's body kinds)."""
 
     BATTERY = "battery"
     TOWER = "tower"
     CABIN = "cabin"
+
+
+def _enum(kind: type[E], text: str) -> E | None:
+    """``kind(text)``, None for an empty text (a column left blank)."""
+    return kind(text) if text else None
 
 
 class Method(str, Enum):
@@ -416,9 +424,9 @@ class ModeSet:
                     frequency_std_hz=float(row.get("frequency_std_hz", np.nan)),
                     damping_std=float(row.get("damping_std", np.nan)),
                     mpc=float(row.get("mpc", np.nan)),
-                    method=text(row, "method") or None,
-                    found_by=text(row, "found_by") or None,
-                    body=text(row, "body") or None,
+                    method=_enum(Method, text(row, "method")),
+                    found_by=_enum(Method, text(row, "found_by")),
+                    body=_enum(Body, text(row, "body")),
                     flags=tuple(f.strip() for f in text(row, "flags").split(";") if f.strip()),
                     label=text(row, "label"),
                 )

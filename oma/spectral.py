@@ -514,7 +514,7 @@ class _SegmentSpectra:
         cdtype, rdtype = welch.complex_dtype, welch.real_dtype
         self.welch = welch
         self.n_ch = n_ch
-        tc = np.arange(nseg) - (nseg - 1) / 2.0
+        tc: np.ndarray = np.arange(nseg) - (nseg - 1) / 2.0
         tt = float(tc @ tc)
         w0 = sfft.rfft(welch.window)
         w1 = sfft.rfft(welch.window * tc)
@@ -522,8 +522,8 @@ class _SegmentSpectra:
         self.k_det = int(np.nonzero(mag > 1e-10 * mag.max())[0][-1]) + 1
         self.w0 = w0[: self.k_det].astype(cdtype)
         self.w1 = w1[: self.k_det].astype(cdtype)
-        self.win = welch.window.astype(rdtype)
-        self.tc = (tc / tt).astype(rdtype)
+        self.win: np.ndarray = welch.window.astype(rdtype)
+        self.tc: np.ndarray = (tc / tt).astype(rdtype)
         # Per-thread work buffers, reused across blocks: fresh large arrays would be
         # mmap-ed and page-faulted again for every block, and concurrent page faults
         # of two threads serialise in the kernel (measured 3x slower).

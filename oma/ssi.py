@@ -37,7 +37,7 @@ identification for output-only modal analysis"):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Sequence, cast
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -105,7 +105,8 @@ class CorrelationMatrices:
             raise ValueError("no blocks: compute the correlations with n_blocks > 0")
         nb = self.block_pairs[block].astype(float)
         rest = np.maximum(self.n_pairs - nb, 1.0)
-        return (self.values * self.n_pairs[:, None, None] - self.block_values[block] * nb[:, None, None]) / rest[:, None, None]
+        return ((self.values * self.n_pairs[:, None, None] - self.block_values[block] * nb[:, None, None])
+                / rest[:, None, None])
 
 
 class _Accumulator:
@@ -141,7 +142,7 @@ def correlation_matrices(
     valid: np.ndarray | None = None,
     exclude: Sequence[tuple[int, int]] | None = None,
     decimate: int = 1,
-    references: Sequence[int] | None = None,
+    references: Sequence[int] | np.ndarray | None = None,
     n_blocks: int = 0,
     chunk: int = 1 << 18,
 ) -> CorrelationMatrices:
@@ -238,13 +239,14 @@ def correlation_matrices(
     total = sum(a.n_valid for a in accs)
     if total == 0:
         raise ValueError("no valid sample: everything missing or excluded")
-    mean = sum(a.sum for a in accs) / total
-    count = sum(a.count for a in accs)
+    # sums of arrays (the 0 start of sum() is added to the first, exactly)
+    mean = cast(np.ndarray, sum(a.sum for a in accs)) / total
+    count = cast(np.ndarray, sum(a.count for a in accs))
     if np.min(count) < 10 * K:
         raise ValueError(f"too few valid sample pairs ({int(np.min(count))}) for lags up to {K}: record too short "
                          f"or too much excluded")
-    values = _centred(sum(a.prod for a in accs), sum(a.lead for a in accs), sum(a.lag for a in accs), count,
-                      mean, refs)
+    values = _centred(cast(np.ndarray, sum(a.prod for a in accs)), cast(np.ndarray, sum(a.lead for a in accs)),
+                      cast(np.ndarray, sum(a.lag for a in accs)), count, mean, refs)
     blocks = block_pairs = None
     if nb:
         blocks = np.stack([a.centred(mean, refs) for a in accs])
@@ -429,7 +431,7 @@ def ssi_cov(
     stable = np.zeros(freq.size, dtype=bool)
     start = 0
     prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-    for n, fr, zz, ph in rows:
+    for _n, fr, zz, ph in rows:
         if prev is not None and fr.size and prev[0].size:
             pf, pz, pph = prev
             df = np.abs(fr[:, None] - pf[None, :]) / fr[:, None]

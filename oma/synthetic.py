@@ -111,8 +111,8 @@ def _sdof_acceleration_filter(frequency_hz: float, damping_ratio: float, dt: flo
 
 
 def modal_response(
-    frequencies_hz: Sequence[float],
-    damping_ratios: Sequence[float],
+    frequencies_hz: Sequence[float] | np.ndarray,
+    damping_ratios: Sequence[float] | np.ndarray,
     shapes: np.ndarray,
     *,
     sample_rate_hz: float = 1000.0,
@@ -217,7 +217,8 @@ def modal_response(
         names,
         "synthetic-truth",
     )
-    return SyntheticRecord(np.ascontiguousarray(data, dtype=dtype), float(sample_rate_hz), truth, tuple(lines), tuple(intervals), names)
+    return SyntheticRecord(np.ascontiguousarray(data, dtype=dtype), float(sample_rate_hz), truth, tuple(lines),
+                           tuple(intervals), names)
 
 
 def free_decay(

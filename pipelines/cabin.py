@@ -41,6 +41,7 @@ from oma.logdec import log_decrement
 from oma.masks import longest_run
 from oma.modes import Body, Method, Mode, ModeSet, consensus_modes
 from pipelines.outcome import CabinResult, IdentifySettings
+from pipelines.placement import placement_of
 from sensors import Dump
 
 __all__ = ["identify_cabin", "CABIN_DAMPING_RANGE", "BOUNCE_BAND_HZ", "PENDULUM_BAND_HZ", "MIN_BOUNCE_RECORD_S",
@@ -61,7 +62,7 @@ AGREEMENT = 0.02
 def identify_cabin(dump: Dump, settings: IdentifySettings, params: ModelParameters,
                    progress: Callable[[str], None]) -> CabinResult:
     """The cabin's modes of ``dump`` (free decay or operational), or none with the reason in ``note``."""
-    cabin_ids = [s for s in dump.sensor_ids if dump.recordings[s].placement.body == "cabin"
+    cabin_ids = [s for s in dump.sensor_ids if placement_of(dump, s).body == "cabin"
                  and dump.recordings[s].n_valid > 0]
     if not cabin_ids:
         return CabinResult("none", ModeSet((), (), "cabin"), note="no cabin sensor with data in this dump")
@@ -72,7 +73,7 @@ def identify_cabin(dump: Dump, settings: IdentifySettings, params: ModelParamete
 
 def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], None]) -> CabinResult:
     # the sensor at the centre of mass G if there is one, as in the paper (S14)
-    at_g = [s for s in cabin_ids if "G" in dump.recordings[s].placement.at]
+    at_g = [s for s in cabin_ids if "G" in placement_of(dump, s).at]
     sid = (at_g or list(cabin_ids))[0]
     progress(f"cabin free decay: log decrement on S{sid:02d}")
     mc = dump.channels("gyro", "lateral", sensors=[sid], align=False)
@@ -101,7 +102,9 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
                  roller_spacing_m=2 * params.d_A * dump.manifest.scales.length_m,
                  wire_pitch_m=params.L_per * dump.manifest.scales.length_m) if acq.cable_speed_m_s else {}
     per_logger: list[ModeSet] = []
-    used, notes, rejected = [], [], []
+    used: list[str] = []
+    notes: list[str] = []
+    rejected: list[str] = []
     single = len(cabin_ids) == 1
     for sid in cabin_ids:
         name = f"S{sid:02d}"

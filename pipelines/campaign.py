@@ -148,6 +148,13 @@ class DumpRun:
     def ok(self) -> bool:
         return not self.error_type
 
+    @property
+    def results_folder(self) -> "ResultsFolder":
+        """The results folder of a dump that was identified (``folder``, checked)."""
+        if self.folder is None:
+            raise ValueError(f"{self.dump}: no results folder ({self.error_type or 'not read back'})")
+        return self.folder
+
 
 @dataclass(frozen=True)
 class CampaignResult:
@@ -342,10 +349,11 @@ def _run_local(tasks: list[tuple], workers: int, progress: Progress) -> list[Dum
         for done, fut in enumerate(as_completed(futures), start=1):
             i = futures[fut]
             try:
-                runs[i] = fut.result()
+                run = fut.result()
             except Exception as exc:  # BrokenProcessPool: a process died (killed, out of memory)
-                runs[i] = _failed_task(tasks[i], exc)
-            progress(done, len(tasks), runs[i])
+                run = _failed_task(tasks[i], exc)
+            runs[i] = run
+            progress(done, len(tasks), run)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     return runs  # type: ignore[return-value]
@@ -430,7 +438,7 @@ def _groups(runs: Sequence[DumpRun], campaign_name: str) -> dict[str, list[DumpR
 
 def _reference(group: Sequence[DumpRun]) -> int:
     """Index of the acquisition a tower's modes are tracked to: the most battery modes, the earliest on a tie."""
-    counts = [int((r.folder.modes["body"].astype(str) == "battery").sum()) for r in group]
+    counts = [int((r.results_folder.modes["body"].astype(str) == "battery").sum()) for r in group]
     return counts.index(max(counts))
 
 
@@ -443,7 +451,7 @@ def _tracking(runs: Sequence[DumpRun], campaign_name: str) -> tuple[dict[tuple[s
     for tower, group in _groups(runs, campaign_name).items():
         ref = _reference(group)
         references[tower] = group[ref].dump
-        for r, pairs in zip(group, mode_pairs([g.folder for g in group], reference=ref)):
+        for r, pairs in zip(group, mode_pairs([g.results_folder for g in group], reference=ref)):
             for number, ref_number in pairs.items():
                 tracked[(r.dump, number)] = ref_number
     return tracked, references
@@ -476,12 +484,13 @@ def campaign_modes_frame(runs: Sequence[DumpRun], campaign_name: str = "") -> "p
     tracked, _ = _tracking(runs, campaign_name)
     frames = []
     for r in sorted((r for r in runs if r.ok and r.folder is not None), key=lambda r: r.dump):
-        modes = r.folder.modes.copy()
-        acq = r.folder.summary.get("acquisition", {})
+        folder = r.results_folder
+        modes = folder.modes.copy()
+        acq = folder.summary.get("acquisition", {})
         tower, source = _tower(r, campaign_name)
         speed = acq.get("cable_speed_m_s")
         head = {
-            "dump": r.dump, "results": r.results, "acquisition": r.folder.name, "tower": tower,
+            "dump": r.dump, "results": r.results, "acquisition": folder.name, "tower": tower,
             "tower_from": source, "kind": acq.get("kind") or "", "direction": acq.get("direction") or "",
             "cable_speed_m_s": float("nan") if speed is None else float(speed), "start_time": _start_time(r),
         }
@@ -585,7 +594,7 @@ def _named_by_results(runs: Sequence[DumpRun]) -> list["ResultsFolder"]:
     tables; acquisitions that share a name (``run-a``) and whose folders share
     a last part (``uphill``) stay apart by that path (:func:`pipelines.batch.folder_labels`).
     """
-    return [replace(r.folder, path=Path(r.results)) for r in runs]
+    return [replace(r.results_folder, path=Path(r.results)) for r in runs]
 
 
 def build_campaign_report(result: CampaignResult) -> "Report":

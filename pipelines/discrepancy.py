@@ -43,7 +43,6 @@ import numpy as np
 from model import ModelParameters
 from model.ambient import forced_response
 from model.modal import LocationLike
-from oma.masks import runs
 from oma.averaging import (
     align_on_template,
     covariance_similarity,
@@ -54,6 +53,7 @@ from oma.averaging import (
     residual_envelope,
     synchronous_average,
 )
+from oma.masks import runs
 
 __all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
            "EVENT_THRESHOLD"]
@@ -252,7 +252,7 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
         if own[0] <= mid <= own[1]:
             cause = "this transit"
         else:
-            best = max(sim, key=sim.get)
+            best = max(sim, key=lambda k: sim[k])
             cause = "frame" if best == "v_tip" else f"roller {best}"
         out.append(TransitEvent(float(t[a]), float(t[b - 1]), float(mid), float(np.max(np.abs(seg))),
                                 float(env[j]), principal_direction(seg), sim, cause))
@@ -392,11 +392,11 @@ def _excerpt(data: np.ndarray, entries: Sequence[int], start: int, length: int, 
 
     for e in entries:
         add(model, crossing, int(e) - start)
-        if ext is not None:
+        if ext is not None and opposite is not None:
             add(ext, crossing, int(e) - start)
             add(ext, opposite, int(e) - start + offset, coupling)
     # the cabin before the excerpt's first: its other-battery response may reach into it
-    if ext is not None and len(entries) >= 2:
+    if ext is not None and opposite is not None and len(entries) >= 2:
         period = int(np.median(np.diff(sorted(entries))))
         add(ext, opposite, int(min(entries)) - period - start + offset, coupling)
     model -= model.mean(axis=1, keepdims=True)

@@ -379,7 +379,8 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
     else:
         modes_path.write_text("", encoding="ascii")  # no battery mode: an empty file, not a stale one
 
-    th_path, channels, filled = None, (), None
+    th_path, filled = None, None
+    channels: tuple[tuple[int, int], ...] = ()
     if dump is not None:
         th_path = out / TIME_HISTORIES_FILE
         channels, filled = _write_time_histories(th_path, dump, nodes, phi, align=align, name=name)

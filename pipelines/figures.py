@@ -245,7 +245,8 @@ def plot_decay_fit(time_s: np.ndarray, signal: np.ndarray, peak_times_s: np.ndar
         t0 = pt[0]
         env = pv[0] * np.exp(-damping_ratio * 2 * np.pi * frequency_hz * (t - t0))
         sel = t >= t0
-        ax.plot(t[sel], env[sel], "k--", lw=1, label=f"envelope: f = {frequency_hz:.4g} Hz, ζ = {100 * damping_ratio:.2f} %")
+        ax.plot(t[sel], env[sel], "k--", lw=1,
+                label=f"envelope: f = {frequency_hz:.4g} Hz, ζ = {100 * damping_ratio:.2f} %")
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"signal [{unit}]")
     ax.grid(True, color="0.9")
@@ -361,7 +362,7 @@ def plot_transit_diagnosis(
     """
     fig, (ax, ax2) = _subplots(2, 1, figsize=(8, 5.2), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     for a in (ax, ax2):
-        for t0, t1, cause in events:
+        for t0, t1, _cause in events:
             a.axvspan(t0, t1, color="0.9", zorder=0)
     for t0, t1, cause in events:
         ax.text(0.5 * (t0 + t1), 1.0, cause, transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
@@ -398,7 +399,9 @@ def plot_transit_excerpt(time_s: np.ndarray, measured: np.ndarray, model: np.nda
     """
     rows = 2 if extended is not None else 1
     fig, axes = _subplots(rows, 1, figsize=(8, 2.4 * rows + 0.6), sharex=True, sharey=True, squeeze=False)
-    panels = [("model: this battery's crossing", model)] + ([("extended model", extended)] if extended is not None else [])
+    panels = [("model: this battery's crossing", model)]
+    if extended is not None:
+        panels.append(("extended model", extended))
     for ax, (label, pred) in zip(axes[:, 0], panels):
         ax.plot(time_s, measured, color="0.0", lw=0.6, label="measured")
         ax.plot(time_s, pred, color="0.6", lw=0.8, label=label)

@@ -30,24 +30,24 @@ import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
 
 from model import ModelParameters, Scales, compute_modes, load_parameters
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from oma.blas import single_thread_blas
 from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
-from oma.transits import find_cabin_transits
 from oma.modes import Body, Mode, ModeSet
+from oma.transits import find_cabin_transits
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
-from pipelines.placement import sensor_locations
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
+from pipelines.placement import placement_of, sensor_locations
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
-from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
 __all__ = [
@@ -116,7 +116,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         spacing_s = free_s / (1.5 * 0.45)
     seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=spacing_s)
     progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         valid=mc.valid,
         channel_names=names,
         band=band,
@@ -183,7 +183,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
-    has_cabin = any(dump.recordings[s].placement.body == "cabin" and dump.recordings[s].n_valid > 0
+    has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
@@ -270,7 +270,7 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
                         "cable_speed_m_s": acq.cable_speed_m_s, "cabin_spacing_m": acq.cabin_spacing_m},
         "scales": {"length_m": outcome.length_scale_m, "time_s": outcome.time_scale_s},
         "sensors": [
-            {"id": s, "name": f"S{s:02d}", "body": outcome.dump.recordings[s].placement.body,
+            {"id": s, "name": f"S{s:02d}", "body": placement_of(outcome.dump, s).body,
              "samples": int(outcome.dump.recordings[s].n_valid),
              "tilt_deg": outcome.dump.orientation(s).tilt_deg,
              "clock_ppm": (align.ppm.get(s) if align is not None and s not in align.failed else None)}

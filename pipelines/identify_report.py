@@ -17,7 +17,10 @@ import numpy as np
 import pandas as pd
 
 from model.kinematics import POINT_NAMES, reference_positions
+from oma.averaging import residual_envelope
+from oma.modes import Body, Method
 from pipelines.comparison import shared_mac_matrix
+from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
 from pipelines.figures import (
     plot_decay_fit,
     plot_frequency_errors,
@@ -28,10 +31,8 @@ from pipelines.figures import (
     plot_transit_diagnosis,
     plot_transit_excerpt,
 )
-from oma.averaging import residual_envelope
-from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
-from oma.modes import Body, Method
 from pipelines.outcome import IdentifyOutcome
+from pipelines.placement import placement_of
 from pipelines.report import Report
 
 __all__ = ["build_identify_report", "add_summary", "summary_items", "diagnosis_findings", "modes_summary_table",
@@ -245,12 +246,14 @@ def build_identify_report(outcome: IdentifyOutcome,
     for s in dump.sensor_ids:
         rec = dump.recordings[s]
         o = dump.orientation(s)
-        rows.append({"sensor": f"S{s:02d}", "body": rec.placement.body, "at": "-".join(rec.placement.at),
+        pl = placement_of(dump, s)
+        rows.append({"sensor": f"S{s:02d}", "body": pl.body, "at": "-".join(pl.at),
                      "valid samples": int(rec.n_valid), "tilt [deg]": o.tilt_deg,
                      "misalignment [deg]": o.misalignment_deg,
                      "clock [ppm]": _clock_ppm(align, s)})
     rep.add_table(pd.DataFrame(rows), caption="Loggers: valid samples, tilt of the normal axis from the measured "
-                                              "vertical, mounting misalignment, estimated clock error", float_format="{:.3g}")
+                                              "vertical, mounting misalignment, estimated clock error",
+                  float_format="{:.3g}")
 
     rep.add_heading("Card faults")
     if outcome.faults:
@@ -288,6 +291,7 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
     dump = outcome.dump
     tc = outcome.time_scale_s
     bat = outcome.battery
+    assert bat is not None, "the battery sections need a battery identification"
     numbered = [(i, m) for i, m in outcome.modes.numbered() if m.body is Body.BATTERY]
     # -- spectra -------------------------------------------------------------------------
     rep.add_heading("Spectral-density matrix: singular values")
@@ -297,7 +301,8 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
         f"Battery channels (normal component): {', '.join(outcome.battery_channels)}. Welch averaging with "
         f"{st.get('segment_length', '?')}-sample segments ({bat.n_segments_used} used, "
         f"{bat.n_segments_skipped} skipped for missing samples, {bat.n_segments_excluded} excluded as transits); "
-        f"{len(bat.transits)} interval(s) with cabin transits left out; {100 * bat.used_fraction:.0f} % of the record used."
+        f"{len(bat.transits)} interval(s) with cabin transits left out; {100 * bat.used_fraction:.0f} % of the "
+        f"record used."
         + (f" Transits: {bat.transit_search.note}." if bat.transit_search is not None else "")
     )
     fs = dump.sample_rate_hz
@@ -336,7 +341,8 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
             + ". The others keep their EFDD estimates.")
         hi = float(max(bat.modes.frequencies_hz.max() * 1.15, 1.0)) if len(bat.modes) else P.sample_rate_hz * 0.4
         lo = float(bat.modes.frequencies_hz.min() * 0.7) if len(bat.modes) else 0.0
-        fig = plot_stabilisation(P.order, P.damped_frequency_hz, P.stable, band_hz=(lo, min(hi, 0.4 * P.sample_rate_hz)),
+        fig = plot_stabilisation(P.order, P.damped_frequency_hz, P.stable,
+                                 band_hz=(lo, min(hi, 0.4 * P.sample_rate_hz)),
                                  mode_frequencies_hz=list(bat.modes.frequencies_hz),
                                  spectrum=(sp.frequencies_hz, sp.values[:, 0]))
         rep.add_figure(fig, caption="SSI-cov stabilisation diagram: poles by model order, stable ones black, "
@@ -392,7 +398,7 @@ def _cabin_section(rep: Report, outcome: IdentifyOutcome) -> None:
     # -- cabin ---------------------------------------------------------------------------
     rep.add_heading("Cabin")
     cab = outcome.cabin
-    if cab.method == "log-decrement" and cab.decay is not None:
+    if cab.method == "log-decrement" and cab.decay is not None and cab.decay_signal is not None:
         d = cab.decay
         rep.add_text(f"Free oscillation test, {cab.channel}: logarithmic decrement over {len(d.peak_times_s)} "
                      f"peaks: f = {d.frequency_hz:.4f} ± {d.frequency_std_hz:.4f} Hz "
@@ -430,7 +436,7 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
             "from [s]": e.start_s, "to [s]": e.stop_s, "peak at [s]": e.peak_s, "peak [m/s²]": e.peak_m_s2,
             "SNR [σ]": e.snr, "cause": e.cause,
             "similarity frame [-]": e.similarity.get("v_tip", np.nan),
-            "best roller": max((k for k in e.similarity if k != "v_tip"), key=e.similarity.get, default=""),
+            "best roller": max((k for k in e.similarity if k != "v_tip"), key=lambda k: e.similarity[k], default=""),
             "similarity roller [-]": max((v for k, v in e.similarity.items() if k != "v_tip"), default=np.nan),
         } for e in d.events]), caption="Where the measured cabin-synchronous response departs from the model "
                                        "(times after the grip entry); spatial similarity with a load through the "
@@ -449,7 +455,8 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
                 f"crossing the tower's other battery, as the paper concludes for its Fig. 21.")
         else:
             rep.add_text(f"The event {e.peak_s:.2f} s after each grip entry looks most like a load on "
-                         f"{INPUT_LABELS.get(e.cause.split()[-1], e.cause)}; no extension of the model is tried for it.",
+                         f"{INPUT_LABELS.get(e.cause.split()[-1], e.cause)}; no extension of the model is tried "
+                         f"for it.",
                          warning=True)
     if d.extended is not None:
         rep.add_text(
@@ -473,7 +480,7 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
                                           threshold=EVENT_THRESHOLD),
                    caption="Cabin-synchronous average against the model (top) and the residual over all battery "
                            "channels in noise-floor standard deviations (bottom); events shaded")
-    if d.excerpt_measured is not None:
+    if d.excerpt_measured is not None and d.excerpt_model is not None:
         t_ex = d.excerpt_start_s + np.arange(d.excerpt_measured.shape[1]) / d.sample_rate_hz
         rep.add_figure(plot_transit_excerpt(t_ex, d.excerpt_measured[k], d.excerpt_model[k],
                                             None if d.excerpt_extended is None else d.excerpt_extended[k],
@@ -483,7 +490,8 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
 
 
 CAUSE_TITLES = {"sensor_orientation": "Logger mounting", "clock_walk": "Clock walk",
-                "opposite_battery": "The other battery, through the frame", "contact_stiffness": "Roller contact stiffness",
+                "opposite_battery": "The other battery, through the frame",
+                "contact_stiffness": "Roller contact stiffness",
                 "parameter_mismatch": "Model parameters"}
 
 

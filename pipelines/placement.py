@@ -12,8 +12,9 @@ from __future__ import annotations
 from typing import Any, Iterable
 
 from model.modal import Location
+from sensors import Dump, SensorPlacement
 
-__all__ = ["sensor_locations"]
+__all__ = ["sensor_locations", "placement_of"]
 
 
 def sensor_locations(placements: Iterable[Any], body: str | None = "battery") -> tuple[Location, ...]:
@@ -32,3 +33,17 @@ def sensor_locations(placements: Iterable[Any], body: str | None = "battery") ->
     tuple of Location
     """
     return tuple(Location.of(p) for p in placements if body is None or p.body == body)
+
+
+def placement_of(dump: Dump, sensor_id: int) -> SensorPlacement:
+    """The manifest's placement of a sensor of ``dump`` (a card without one cannot be placed on any body).
+
+    Raises
+    ------
+    ValueError
+        The manifest has no ``[[sensor]]`` entry for it.
+    """
+    pl = dump.recordings[sensor_id].placement
+    if pl is None:
+        raise ValueError(f"{dump.path}: S{sensor_id:02d} has no [[sensor]] entry in campaign.toml")
+    return pl

@@ -59,7 +59,7 @@ import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import matplotlib
 import matplotlib.image
@@ -70,6 +70,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.table import Table
+from matplotlib.transforms import Bbox
 
 __all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium"]
 
@@ -172,6 +173,13 @@ class _Block:
     css_class: str = ""
     size_in: tuple[float, float] = (0.0, 0.0)
     items: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def frame(self) -> pd.DataFrame:
+        """The table of a ``"table"`` block."""
+        if self.table is None:
+            raise ValueError(f"a {self.kind!r} block has no table")
+        return self.table
 
 
 @dataclass
@@ -285,8 +293,9 @@ class Report:
                     parts.append(f"<p{cls}>{html.escape(para)}</p>")
             elif b.kind == "table":
                 n_tab += 1
-                parts.append(_html_table(b.table, f"Table {n_tab}. {b.title}" if b.title else "",
-                                         keep=len(b.table) <= _KEEP_TABLE_ROWS))
+                table = b.frame
+                parts.append(_html_table(table, f"Table {n_tab}. {b.title}" if b.title else "",
+                                         keep=len(table) <= _KEEP_TABLE_ROWS))
             elif b.kind == "figure":
                 n_fig += 1
                 data = base64.b64encode(b.png).decode("ascii")
@@ -536,7 +545,7 @@ class _Piece:
 
     height: float
     kind: str
-    payload: object = None
+    payload: Any = None
 
 
 class _FlowLayout:
@@ -623,8 +632,8 @@ class _FlowLayout:
         if block.kind == "text":
             return 2 * self._line(9.5)
         if block.kind == "table":
-            t = _TableLayout(block.table, self.width)
-            n = len(t.rows) if len(block.table) <= _KEEP_TABLE_ROWS else min(3, len(t.rows))
+            t = _TableLayout(block.frame, self.width)
+            n = len(t.rows) if len(block.frame) <= _KEEP_TABLE_ROWS else min(3, len(t.rows))
             return self._line(8.5) * 1.2 + t.header_h + sum(t.heights[:n])
         if block.kind == "figure":
             return self._figure_size(block)[1] * 0.75
@@ -699,7 +708,7 @@ class _FlowLayout:
         cap_lines = self._wrap(caption, 8.5, bold=True) if caption else []
         cap_h = len(cap_lines) * self._line(8.5) + (0.04 if caption else 0.0)
         total = cap_h + t.header_h + sum(t.heights)
-        keep = len(b.table) <= _KEEP_TABLE_ROWS
+        keep = len(b.frame) <= _KEEP_TABLE_ROWS
         if (keep and total > self._room() and total <= self.body) or \
                 (cap_h + t.header_h + sum(t.heights[:3]) > self._room()):
             self._new_page()
@@ -748,7 +757,7 @@ class _FlowLayout:
 
     def _draw_frame(self, fig: Figure, page: int, n_pages: int) -> None:
         rep = self.report
-        style = dict(fontsize=7.5, color="0.27", family=self._font)
+        style: dict[str, Any] = dict(fontsize=7.5, color="0.27", family=self._font)
         y_head = self.top - 0.12
         fig.text(*self._xy(self.left, y_head), rep.running_header, ha="left", va="bottom", **style)
         fig.text(*self._xy(self.left + self.width, y_head), rep.title, ha="right", va="bottom", **style)
@@ -774,7 +783,7 @@ class _FlowLayout:
             png, w = piece.payload
             h = piece.height - 0.05
             x0 = self.left + (self.width - w) / 2
-            ax = fig.add_axes([x0 / _A4[0], 1 - (top + h) / _A4[1], w / _A4[0], h / _A4[1]])
+            ax = fig.add_axes((x0 / _A4[0], 1 - (top + h) / _A4[1], w / _A4[0], h / _A4[1]))
             ax.axis("off")
             # the PNG the HTML embeds, placed as it is (interpolation "none": no resampling)
             ax.imshow(matplotlib.image.imread(io.BytesIO(png), format="png"), interpolation="none", aspect="auto")
@@ -822,12 +831,12 @@ class _TableLayout:
     def draw(self, fig: Figure, left: float, top: float, start: int, stop: int) -> None:
         heights = [self.header_h] + self.heights[start:stop]
         height = float(sum(heights))
-        ax = fig.add_axes([left / _A4[0], 1 - (top + height) / _A4[1], self.width / _A4[0], height / _A4[1]])
+        ax = fig.add_axes((left / _A4[0], 1 - (top + height) / _A4[1], self.width / _A4[0], height / _A4[1]))
         ax.axis("off")
         cells = self.rows[start:stop]
         if not cells:
             return
-        tab = Table(ax, bbox=[0, 0, 1, 1])
+        tab = Table(ax, bbox=Bbox.from_bounds(0, 0, 1, 1))
         for r, row in enumerate([self.header] + cells):
             for c, text in enumerate(row):
                 right = self.numeric[c] and (r == 0 or _is_number(text.replace("\n", "")))

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from oma.modes import Estimate, Method, Mode, ModeSet
+from oma.modes import Body, Estimate, Method, Mode, ModeSet
 
 __all__ = [
     "MODES_COLUMNS",
@@ -197,9 +197,9 @@ class ResultsFolder:
                     float(r.get("frequency_std_hz", np.nan)),
                     float(r.get("damping_std", np.nan)),
                     float(r.get("mpc", np.nan)),
-                    method=_text(r, "method") or None,
-                    found_by=_text(r, "found_by") or None,
-                    body=_text(r, "body") or None,
+                    method=Method(_text(r, "method")) if _text(r, "method") else None,
+                    found_by=Method(_text(r, "found_by")) if _text(r, "found_by") else None,
+                    body=Body(_text(r, "body")) if _text(r, "body") else None,
                     estimates=tuple(estimates),
                     flags=tuple(f.strip() for f in flags.split(";") if f.strip()),
                     label=_text(r, "label"),

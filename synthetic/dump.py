@@ -33,16 +33,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from model import ModelParameters, Scales, compute_modes
 from model.modal import Location
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 from oma.synthetic import modal_response
-from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from pipelines.placement import sensor_locations as _locations
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
@@ -405,13 +405,13 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
         t_nominal = s.first_transit_s
         while t_nominal < s.duration_s - 1.0:
             # the jitter is drawn from its own stream: a dump without jitter keeps its bytes
-            t0 = t_nominal + (float(np.random.default_rng([s.seed, len(transit_starts)]).normal(scale=s.transit_jitter_s))
-                              if s.transit_jitter_s > 0 else 0.0)
+            jitter = np.random.default_rng([s.seed, len(transit_starts)])
+            t0 = t_nominal + (float(jitter.normal(scale=s.transit_jitter_s)) if s.transit_jitter_s > 0 else 0.0)
             transit_starts.append(t0)
             _add_at(dyn, gyro, battery, tr_acc, tr_rate, int(round(t0 * fs)) + pad, n_sig)
             if opp is not None:
-                jit = (float(np.random.default_rng([s.seed, 7919, len(transit_starts)]).normal(scale=s.opposite_jitter_s))
-                       if s.opposite_jitter_s > 0 else 0.0)
+                rng_opp = np.random.default_rng([s.seed, 7919, len(transit_starts)])
+                jit = float(rng_opp.normal(scale=s.opposite_jitter_s)) if s.opposite_jitter_s > 0 else 0.0
                 opposite_starts.append(t_nominal + delay_s + jit)
                 _add_at(dyn, None, battery, opp, None, int(round((t_nominal + delay_s + jit) * fs)) + pad, n_sig)
             t_nominal += period
@@ -433,7 +433,7 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     for p in placements:
         ppm[p.id] = float(rng.uniform(-s.ppm_max, s.ppm_max))
         tilts[p.id] = float(rng.uniform(0.5, s.tilt_max_deg))
-        mounting = dict(tilt_deg=tilts[p.id], tilt_about=tuple(_unit(rng.normal(size=3))))
+        mounting: dict[str, Any] = dict(tilt_deg=tilts[p.id], tilt_about=tuple(_unit(rng.normal(size=3))))
         incl = phi_deg if p.body == "battery" else 0.0
         # the logger's n-th sample is taken at true time n / (fs (1 + ppm)); cubic, not linear,
         # interpolation so that the clock walk does not filter the signal
@@ -519,7 +519,8 @@ def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
         names = tuple(p.name for p in battery)
         paper = tuple(f"S{i:02d}" for i in range(1, 11))
         if set(names) - set(paper):
-            raise ValueError(f"mode_source='table3' gives shapes at S01..S10 only, not at {sorted(set(names) - set(paper))}")
+            raise ValueError(f"mode_source='table3' gives shapes at S01..S10 only, not at "
+                             f"{sorted(set(names) - set(paper))}")
         idx = [paper.index(n) for n in names]
         modes = tuple(Mode(f / s.time_s, z, normalise_shape(np.asarray(phi)[idx]), method=Method.TRUTH,
                            body=Body.BATTERY, label="Table 3")

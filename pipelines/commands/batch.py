@@ -17,8 +17,7 @@ from pipelines.commands._common import (
     require_folder,
     writable_folder,
 )
-from oma.defaults import METHOD as DEFAULT_METHOD  # imports nothing: no numpy for --help
-from pipelines.commands.identify import MethodChoice, ReportChoice
+from pipelines.commands.identify import DEFAULT_METHOD_CHOICE, MethodChoice, ReportChoice
 
 __all__ = ["batch", "register"]
 
@@ -51,7 +50,7 @@ def batch(
     campaign_report: ReportChoice = typer.Option(ReportChoice.both, "--campaign-report",
                                                  help="The campaign report (campaign_report.html/.pdf): both, "
                                                       "html, pdf or none."),
-    method: MethodChoice = typer.Option(MethodChoice(DEFAULT_METHOD), "--method",
+    method: MethodChoice = typer.Option(DEFAULT_METHOD_CHOICE, "--method",
                                         help="Mode estimates after FDD peak picking: ssi-cov or efdd."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis", help="Skip the transit diagnosis of every dump."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or progress messages."),
@@ -109,8 +108,14 @@ def batch(
 def _with_progress_bar(campaign, out, settings, scheduler, workers, formats, total, run_campaign):
     """``run_campaign`` under a progress bar (with ETA) on stderr, a line per dump above it."""
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
     columns = (TextColumn("[oma] {task.description}", markup=False), BarColumn(), MofNCompleteColumn(),

@@ -32,7 +32,8 @@ def export(
                                      help="uff: Universal File Format (ARTeMIS, MEscope, MACEC) - geometry.uff "
                                           "(dataset 15, a node per battery sensor), modes.uff (55, battery "
                                           "modes with frequency and damping) and, with --dump, "
-                                          "time_histories.uff (58, global X, Y, Z of each battery sensor, 20 bytes a sample)."),
+                                          "time_histories.uff (58, global X, Y, Z of each battery sensor, "
+                                          "20 bytes a sample)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (created; must be writable)."),
     dump: Optional[Path] = typer.Option(None, "--dump", metavar="DUMP",
                                         show_default="no time histories; geometry from the dump in summary.json",

@@ -22,7 +22,7 @@ from pipelines.commands._common import (
     writable_folder,
 )
 
-__all__ = ["ReportChoice", "MethodChoice", "identify", "echo_modes", "register"]
+__all__ = ["ReportChoice", "MethodChoice", "DEFAULT_METHOD_CHOICE", "identify", "echo_modes", "register"]
 
 #: the smallest Welch segment taken: fewer samples leave no spectral line between the battery modes
 MIN_SEGMENT = 16
@@ -46,6 +46,10 @@ class MethodChoice(str, enum.Enum):
 
     ssi_cov = "ssi-cov"
     efdd = "efdd"
+
+
+#: ``--method``'s default, the library's (:data:`oma.defaults.METHOD`)
+DEFAULT_METHOD_CHOICE = MethodChoice(DEFAULT_METHOD)
 
 
 def _segment(value: Optional[int]) -> Optional[int]:
@@ -86,7 +90,7 @@ def identify(
                                           help=f"Welch segment length in samples (>= {MIN_SEGMENT})."),
     keep_transits: bool = typer.Option(False, "--keep-transits", help="Do not leave the cabin transits out."),
     no_align: bool = typer.Option(False, "--no-align", help="Do not correct the loggers' clock walk."),
-    method: MethodChoice = typer.Option(MethodChoice(DEFAULT_METHOD), "--method",
+    method: MethodChoice = typer.Option(DEFAULT_METHOD_CHOICE, "--method",
                                         help="Mode estimates after FDD peak picking: ssi-cov (stable SSI poles, "
                                              "EFDD where none) or efdd (the paper's procedure alone)."),
     no_diagnosis: bool = typer.Option(False, "--no-diagnosis",

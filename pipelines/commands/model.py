@@ -6,7 +6,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
@@ -38,7 +38,7 @@ def _load(params: Optional[Path]):
     try:
         return load_parameters(params)
     except (KeyError, ValueError, OSError) as exc:
-        raise typer.BadParameter(str(exc.args[0] if isinstance(exc, KeyError) else exc), param_hint="--params")
+        raise typer.BadParameter(str(exc.args[0] if isinstance(exc, KeyError) else exc), param_hint="--params") from exc
 
 
 @model_app.command("modes")
@@ -55,7 +55,7 @@ def modes(
 
     if (length_m is None) != (time_s is None):
         raise typer.BadParameter("give both --length-m and --time-s, or neither", param_hint="--time-s")
-    if time_s is not None and not (time_s > 0 and length_m > 0):
+    if time_s is not None and length_m is not None and not (time_s > 0 and length_m > 0):
         raise typer.BadParameter("scales must be > 0", param_hint="--time-s")
     rows = compute_modes(_load(params)).table(time_scale_s=time_s, n_modes=n_modes)
     if as_json:
@@ -138,7 +138,7 @@ def simulate(
         result = simulate_transits(parameters, n_cabins=cabins, speed=speed, spacing=spacing,
                                    tail=tail, sample_rate=rate)
     except ValueError as exc:
-        raise typer.BadParameter(str(exc))
+        raise typer.BadParameter(str(exc)) from exc
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         result.to_parquet(out)
@@ -260,7 +260,7 @@ def read_mode_tables(modes_csv: str | Path, shapes_csv: str | Path | None = None
     elif wide:
         if "mode" not in st.columns and shapes_csv is not None:
             raise ValueError(f"{shapes_csv}: a wide shapes table needs a 'mode' column")
-        sensors = tuple(_sensor_name(c) for c in wide)
+        sensors = tuple(str(_sensor_name(c)) for c in wide)  # every wide column names a sensor
         rows = st["mode"].astype(int).tolist() if "mode" in st.columns else numbers
         for n, (_, r) in zip(rows, st.iterrows()):
             shapes[int(n)] = r[wide].to_numpy(float)
@@ -289,7 +289,7 @@ def parse_candidates(text: str | None) -> tuple[tuple[str, ...], ...] | None:
     return tuple(out)
 
 
-def _battery_locations(manifest: Optional[Path]) -> tuple[list, object | None, str | None]:
+def _battery_locations(manifest: Optional[Path]) -> tuple[list, Any, str | None]:
     """Sensor locations (paper layout or a manifest's), the manifest's scales and direction."""
     from sensors.manifest import load_manifest, paper_layout
 
@@ -299,7 +299,7 @@ def _battery_locations(manifest: Optional[Path]) -> tuple[list, object | None, s
         try:
             camp = load_manifest(manifest)
         except Exception as exc:  # ManifestError names key and line
-            raise typer.BadParameter(str(exc), param_hint="--manifest")
+            raise typer.BadParameter(str(exc), param_hint="--manifest") from exc
         placements, scales, direction = camp.sensors, camp.scales, camp.acquisition.direction
     from pipelines.placement import sensor_locations
 
@@ -339,7 +339,7 @@ def update(
     try:
         measured, t_c = read_mode_tables(modes_csv, shapes_csv, time_scale_s=t_c)
     except ValueError as exc:
-        raise typer.BadParameter(str(exc), param_hint="--modes/--shapes")
+        raise typer.BadParameter(str(exc), param_hint="--modes/--shapes") from exc
     p = _load(params)
     if direction is not None:
         p = p.for_direction(direction)
@@ -348,9 +348,9 @@ def update(
         result = update_parameters(measured, p, locs if measured.points else None, candidates=cands,
                                    time_scale_s=t_c)
     except KeyError as exc:
-        raise typer.BadParameter(str(exc.args[0]), param_hint="--candidates/--shapes")
+        raise typer.BadParameter(str(exc.args[0]), param_hint="--candidates/--shapes") from exc
     except ValueError as exc:
-        raise typer.BadParameter(str(exc))
+        raise typer.BadParameter(str(exc)) from exc
     payload = result.to_dict()
     labels = [m.label for m in measured.modes]
     for row, label in zip(payload["modes"], labels):

@@ -19,7 +19,8 @@ from pipelines.commands._common import (
 
 def report(
     results: List[Path] = typer.Argument(..., metavar="RESULTS", show_default=False,
-                                         help="Results folders written by 'oma identify' (the first is the reference)."),
+                                         help="Results folders written by 'oma identify' "
+                                              "(the first is the reference)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output file, .html or .pdf."),
 ) -> None:
     """One report over several acquisitions: one tower at several cable speeds, say."""
