@@ -407,7 +407,7 @@ def _spectral_passes(data: np.ndarray, fs: float, valid: np.ndarray | None, S_a:
 
 
 # One BLAS thread for the whole identification: measured on the 120 s sample dump (14 sensors, 2 cores shared
-# with other work), the SSI's 62 SVDs took 5.5 s with OpenBLAS's two threads and 0.1 s with one (the threads
+# with other work), the SSI's 62 SVDs took 3.4-5.5 s with OpenBLAS's two threads and 0.05 s with one (the threads
 # spin-wait for a core; a 1200 x 1200 SVD alone: 2.4-8 s with two, 1.1 s with one). The spectra and FDD split
 # their work over the cores themselves.
 @single_thread_blas()
