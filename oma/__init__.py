@@ -47,7 +47,14 @@ _HOME = {
 __all__ = list(_HOME)
 
 
+#: the submodules, reachable as attributes after ``import oma`` as when this package imported them all
+_SUBMODULES = ("averaging", "blas", "defaults", "efdd", "fdd", "forcing", "identify", "logdec", "masks", "modes",
+               "spectral", "ssi", "synthetic", "transits")
+
+
 def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"oma.{name}")
     home = _HOME.get(name)
     if home is None:
         raise AttributeError(f"module 'oma' has no attribute {name!r}")
