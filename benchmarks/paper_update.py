@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,15 +37,22 @@ if str(_root) not in sys.path:
     sys.path.insert(0, str(_root))
 
 from model import ModelParameters, compute_modes  # noqa: E402
-from model.updating import (PARAMETERS, fit_parameters, model_mode_set, pair_modes,  # noqa: E402
-                            shape_subspace_share, update_parameters)
+from model.updating import (  # noqa: E402
+    PARAMETERS,
+    fit_parameters,
+    model_mode_set,
+    pair_modes,
+    shape_subspace_share,
+    update_parameters,
+)
 from oma.modes import Mode, ModeSet, mac_matrix  # noqa: E402
 from pipelines.commands.model import read_mode_tables  # noqa: E402
+from pipelines.placement import sensor_locations  # noqa: E402
 from sensors.manifest import paper_layout  # noqa: E402
 
 TABLE3 = _root / "docs" / "data" / "paper_table3.csv"
 P0 = ModelParameters()
-LOCS = [(p.name, tuple(p.at), float(p.fraction)) for p in paper_layout() if p.body == "battery"]
+LOCS = list(sensor_locations(paper_layout()))
 
 
 def fmt(d: dict) -> str:
@@ -152,7 +160,8 @@ def section_d(ms: ModeSet) -> dict:
         lo, hi = PARAMETERS[name].bounds
         g = d[2] - d[1]
         best = min(g * math.log(lo), g * math.log(hi))
-        print(f"| {name} | {d[0]:+.3f} | {d[1]:+.3f} | {d[2]:+.3f} | {g:+.3f} | {d[6]:+.3f} | {d[7]:+.3f} | {best:+.3f} |")
+        print(f"| {name} | {d[0]:+.3f} | {d[1]:+.3f} | {d[2]:+.3f} | {g:+.3f} | {d[6]:+.3f} | {d[7]:+.3f} "
+              f"| {best:+.3f} |")
     return {"sensitivities": sens, "theta_b_gap_change_needed": need,
             "twelve": {"rms": fit.rms_pct, "factors": fit.factor_dict, "pairs": fit.pairs},
             "corner_mode7": float(f[6]), "corner_mode1": float(f[0])}
@@ -189,7 +198,6 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
           f"random shapes {zshare.mean():.3f}")
     # the paper speaks of "vertical" accelerations: the same share with vertical instead of normal components
     from model.kinematics import POINT_NAMES
-    from model.modal import _parse_location
     from model.system import RollerBatteryModel
     bm = RollerBatteryModel(P0)
     J = bm.point_jacobian(bm.layout)
@@ -197,7 +205,7 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
     comp = v[0] * J[:, 0, :] + v[1] * J[:, 1, :]
     rows = []
     for loc in LOCS:
-        _, at, fr = _parse_location(loc)
+        at, fr = loc.at, loc.fraction
         r = comp[POINT_NAMES.index(at[0])] * (1 - fr)
         rows.append(r + fr * comp[POINT_NAMES.index(at[1])] if len(at) == 2 else r)
     U, sv, _ = np.linalg.svd(np.array(rows), full_matrices=False)
@@ -215,9 +223,9 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
         "mirrored S1-S6 only": [(f"S{i:02d}", (f"P{9 - i}", f"A{(10 - i) // 2}"), 0.5) for i in range(1, 7)] + LOCS[6:],
         "roller sides swapped in each pair": [(f"S{i:02d}", (f"P{i + 1 if i % 2 else i - 1}", f"A{(i + 1) // 2}"), 0.5)
                                               for i in range(1, 7)] + LOCS[6:],
-        "fraction 0.25 (near P)": [(n, at, 0.25) for n, at, _ in LOCS[:6]] + LOCS[6:],
-        "fraction 0.75 (near A)": [(n, at, 0.75) for n, at, _ in LOCS[:6]] + LOCS[6:],
-        "at the rollers (fraction 0)": [(n, at, 0.0) for n, at, _ in LOCS[:6]] + LOCS[6:],
+        "fraction 0.25 (near P)": [replace(loc, fraction=0.25) for loc in LOCS[:6]] + LOCS[6:],
+        "fraction 0.75 (near A)": [replace(loc, fraction=0.75) for loc in LOCS[:6]] + LOCS[6:],
+        "at the rollers (fraction 0)": [replace(loc, fraction=0.0) for loc in LOCS[:6]] + LOCS[6:],
     }
     print("| layout | rank | rigid share (mean) | mean MAC, nominal | mean MAC, best update | update chosen |")
     print("|---|---|---|---|---|---|")
@@ -263,8 +271,10 @@ def section_e(ms: ModeSet, n_null: int, seed: int = 0) -> dict:
     return {"share_paper": share.tolist(), "rank": rank, "share_random_mean": float(zshare.mean()),
             "alternatives": rows, "n_layouts": len(space), "mac_paper_layout": float(scores[i_paper]),
             "best_layout": space[order[0]][0], "mac_best_layout": float(scores[order[0]]),
-            "null_paper_median": float(np.median(null_paper)), "null_paper_ge": float(np.mean(null_paper >= scores[i_paper])),
-            "null_best_median": float(np.median(null_max)), "null_best_ge": float(np.mean(null_max >= scores[order[0]]))}
+            "null_paper_median": float(np.median(null_paper)),
+            "null_paper_ge": float(np.mean(null_paper >= scores[i_paper])),
+            "null_best_median": float(np.median(null_max)),
+            "null_best_ge": float(np.mean(null_max >= scores[order[0]]))}
 
 
 def section_f(ms: ModeSet, n: int, seed: int = 1) -> dict:
@@ -334,7 +344,7 @@ def section_g0(n: int, synthetic) -> dict:
         for case, fac in (("K2", {"K_2": 0.5}), ("N0", {"N0": 1.05}), ("clean", {})):
             res0[case].append(update_parameters(synthetic(fac, 1000 + seed, sf), P0, LOCS, min_z=0.0).chosen)
     want = {"K2": ("K_2",), "N0": ("N0",), "clean": ()}
-    print(f"\nwithout the z floor (min_z=0), 0.5 %: " + "; ".join(
+    print("\nwithout the z floor (min_z=0), 0.5 %: " + "; ".join(
         f"{case}: right {sum(1 for c in v if c == want[case])}/{n}, named "
         f"{sorted({'+'.join(c) for c in v if c and c != want[case]}) or '-'}" for case, v in res0.items()))
     return {k: [list(c) for c in v] for k, v in res0.items()}

@@ -12,25 +12,85 @@ forcing    speed-explained lines, harmonic statistics, multi-speed comparison
 transits   cabin-transit detection
 synthetic  exact synthetic records with known truth
 modes      Mode, ModeSet, MAC, pairing of two mode sets
+blas       one BLAS thread for a block (threadpoolctl)
+masks      runs of True in a boolean mask
+
+defaults   the identification's defaults (shared with the pipeline and the CLI)
 
 oma never imports sensors/: it works on numpy arrays and a sample rate.
+
+The names below are loaded on first use, so that ``import oma.defaults``
+(the command line's ``--help``) loads no numpy.
 """
 
-from .efdd import EfddResult  # the function stays oma.efdd.efdd (the name would shadow the module)
-from .fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra
-from .forcing import ForcingLine, compare_speeds
-from .identify import IdentificationResult, identify_modes
-from .logdec import LogDecrementResult, log_decrement
-from .modes import Mode, ModePair, ModeSet, compare_modes, mac, mac_matrix, modal_phase_collinearity, normalise_shape
-from .spectral import SpectralMatrix, spectral_matrix
-from .ssi import CorrelationMatrices, SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
-from .transits import detect_transits
 
-__all__ = [
-    "EfddResult", "Peak", "SingularSpectra", "manual_peaks", "pick_peaks", "singular_spectra",
-    "ForcingLine", "compare_speeds", "IdentificationResult", "identify_modes", "LogDecrementResult",
-    "log_decrement", "Mode", "ModePair", "ModeSet", "compare_modes", "mac", "mac_matrix",
-    "modal_phase_collinearity", "normalise_shape", "SpectralMatrix", "spectral_matrix", "detect_transits",
-    "CorrelationMatrices", "SsiEstimate", "SsiPoles", "correlation_matrices", "match_poles", "pole_clusters",
-    "ssi_cov",
-]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: each public name and the module that defines it
+_HOME = {
+    "EfddResult": "efdd",  # the function stays oma.efdd.efdd (the name would shadow the module)
+    "Peak": "fdd", "SingularSpectra": "fdd", "manual_peaks": "fdd", "pick_peaks": "fdd", "singular_spectra": "fdd",
+    "ForcingLine": "forcing", "compare_speeds": "forcing",
+    "IdentificationResult": "identify", "identify_modes": "identify",
+    "LogDecrementResult": "logdec", "log_decrement": "logdec",
+    "Mode": "modes", "ModePair": "modes", "ModeSet": "modes", "compare_modes": "modes", "mac": "modes",
+    "mac_matrix": "modes", "modal_phase_collinearity": "modes", "normalise_shape": "modes",
+    "SpectralMatrix": "spectral", "spectral_matrix": "spectral",
+    "CorrelationMatrices": "ssi", "SsiEstimate": "ssi", "SsiPoles": "ssi", "correlation_matrices": "ssi",
+    "match_poles": "ssi", "pole_clusters": "ssi", "ssi_cov": "ssi",
+    "detect_transits": "transits",
+}
+
+__all__ = list(_HOME)
+
+
+#: the submodules, reachable as attributes after ``import oma`` as when this package imported them all
+_SUBMODULES = ("averaging", "blas", "defaults", "efdd", "fdd", "forcing", "identify", "logdec", "masks", "modes",
+               "spectral", "ssi", "synthetic", "transits")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"oma.{name}")
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module 'oma' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"oma.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # the same names for type checkers and editors (F401: they are what __getattr__ returns)
+    from oma.efdd import EfddResult  # noqa: F401
+    from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra  # noqa: F401
+    from oma.forcing import ForcingLine, compare_speeds  # noqa: F401
+    from oma.identify import IdentificationResult, identify_modes  # noqa: F401
+    from oma.logdec import LogDecrementResult, log_decrement  # noqa: F401
+    from oma.modes import (  # noqa: F401
+        Mode,
+        ModePair,
+        ModeSet,
+        compare_modes,
+        mac,
+        mac_matrix,
+        modal_phase_collinearity,
+        normalise_shape,
+    )
+    from oma.spectral import SpectralMatrix, spectral_matrix  # noqa: F401
+    from oma.ssi import (  # noqa: F401
+        CorrelationMatrices,
+        SsiEstimate,
+        SsiPoles,
+        correlation_matrices,
+        match_poles,
+        pole_clusters,
+        ssi_cov,
+    )
+    from oma.transits import detect_transits  # noqa: F401

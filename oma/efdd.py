@@ -28,12 +28,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import scipy.fft as sfft
 from scipy import optimize, signal
 
-from .fdd import Peak, SingularSpectra, sdof_bell
+from oma._extrema import half_cycle_extrema, zero_crossings
+from oma.fdd import Peak, SingularSpectra, sdof_bell
 
 __all__ = ["EfddResult", "efdd", "lag_window", "modal_filters"]
 
@@ -205,28 +207,9 @@ def _efdd_once(
     shape = shape / np.linalg.norm(shape)
 
     # Zero crossings (linear interpolation) and the extremum of |R| between crossings.
-    s = np.sign(corr)
-    zc = np.nonzero(s[:-1] * s[1:] < 0)[0]
+    zc = zero_crossings(corr)
     tz = (zc + corr[zc] / (corr[zc] - corr[zc + 1])) / fs
-    ext_t, ext_a = [], []
-    for a, b in zip(zc[:-1], zc[1:]):
-        seg = np.abs(corr[a + 1 : b + 1])
-        if seg.size == 0:
-            continue
-        j = int(np.argmax(seg))
-        k = a + 1 + j
-        # Parabolic refinement of the extremum.
-        if 0 < k < corr.size - 1:
-            y0, y1, y2 = abs(corr[k - 1]), abs(corr[k]), abs(corr[k + 1])
-            den = y0 - 2 * y1 + y2
-            d = 0.5 * (y0 - y2) / den if den != 0 else 0.0
-            ext_t.append((k + d) / fs)
-            ext_a.append(y1 - 0.25 * (y0 - y2) * d)
-        else:
-            ext_t.append(k / fs)
-            ext_a.append(abs(corr[k]))
-    ext_t = np.asarray(ext_t)
-    ext_a = np.asarray(ext_a)
+    ext_t, ext_a = half_cycle_extrema(corr, fs, zc)
     empty = np.zeros(0)
     if ext_a.size:
         # Contiguous run from the first extremum under `upper` to the first under `lower`.
@@ -242,7 +225,8 @@ def _efdd_once(
             fd = 1.0 / (2 * np.polyfit(np.arange(tz.size), tz, 1)[0])
         return EfddResult(float(fd), float("nan"), lines, which, lags, corr, empty, empty, float("nan"),
                           int(sel.size), shape, False,
-                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope", power_bell)
+                          f"only {sel.size} extrema between {lower} and {upper} of the correlation envelope",
+                          power_bell)
     t_fit = ext_t[sel]
     la = np.log(ext_a[sel])
     slope, _ = np.polyfit(t_fit, la, 1)
@@ -326,7 +310,7 @@ def efdd(
     -------
     EfddResult
     """
-    kw = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
+    kw: dict[str, Any] = dict(mac_threshold=mac_threshold, upper=upper, lower=lower, max_lag_fraction=max_lag_fraction,
               correct_window=correct_window, sqrt=sqrt, filter_vector=filter_vector)
     r = _efdd_once(spectra, peak, bandwidth=bandwidth, **kw)
     if adaptive_bandwidth and r.ok and 10 * r.damping_ratio > bandwidth:

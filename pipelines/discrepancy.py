@@ -42,6 +42,7 @@ import numpy as np
 
 from model import ModelParameters
 from model.ambient import forced_response
+from model.modal import LocationLike
 from oma.averaging import (
     align_on_template,
     covariance_similarity,
@@ -52,6 +53,7 @@ from oma.averaging import (
     residual_envelope,
     synchronous_average,
 )
+from oma.masks import runs
 
 __all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
            "EVENT_THRESHOLD"]
@@ -199,14 +201,15 @@ class DiscrepancyResult:
         }
 
 
-def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Sequence[str], float]],
+def input_signatures(params: ModelParameters, locations: Sequence[LocationLike],
                      rate_nd: float, inputs: Sequence[str] = CANDIDATE_INPUTS, duration_nd: float = 50.0) -> dict:
     """Spatial covariance (unit trace, over the sensors) of the response to an impulsive load at each input.
 
     Parameters
     ----------
     params : ModelParameters
-    locations : sequence of (name, model points, fraction)
+    locations : sequence of Location
+        Where each sensor sits (:class:`model.modal.Location`, or tuples).
     rate_nd : float
         Samples per nondimensional time unit.
     inputs : sequence of str
@@ -224,8 +227,7 @@ def input_signatures(params: ModelParameters, locations: Sequence[tuple[str, Seq
     for name in inputs:
         u = np.zeros((1, n))
         u[0, 0] = 1.0
-        acc = forced_response(params, [(a, tuple(b), f) for a, b, f in locations], u, sample_rate=rate_nd,
-                              inputs=(name,)).accelerations
+        acc = forced_response(params, locations, u, sample_rate=rate_nd, inputs=(name,)).accelerations
         out[name] = normalised_covariance(acc)
     return out
 
@@ -234,20 +236,12 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
             signatures: dict, *, threshold: float = EVENT_THRESHOLD) -> tuple[TransitEvent, ...]:
     env = residual_envelope(residual, floor, fs)
     hot = env > threshold
-    # merge what is closer than 0.3 s
-    idx = np.flatnonzero(hot)
-    if idx.size == 0:
+    # one event where fewer than 0.3 s separate two excursions
+    starts, stops = runs(hot, bridge=int(0.3 * fs) - 1)
+    if starts.size == 0:
         return ()
-    gap = int(0.3 * fs)
-    groups, start, prev = [], idx[0], idx[0]
-    for i in idx[1:]:
-        if i - prev > gap:
-            groups.append((start, prev + 1))
-            start = i
-        prev = i
-    groups.append((start, prev + 1))
     out = []
-    for a, b in groups:
+    for a, b in zip(starts, stops):
         if b - a < max(2, int(0.02 * fs)):
             continue
         seg = residual[:, a:b]
@@ -258,7 +252,7 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
         if own[0] <= mid <= own[1]:
             cause = "this transit"
         else:
-            best = max(sim, key=sim.get)
+            best = max(sim, key=lambda k: sim[k])
             cause = "frame" if best == "v_tip" else f"roller {best}"
         out.append(TransitEvent(float(t[a]), float(t[b - 1]), float(mid), float(np.max(np.abs(seg))),
                                 float(env[j]), principal_direction(seg), sim, cause))
@@ -398,11 +392,11 @@ def _excerpt(data: np.ndarray, entries: Sequence[int], start: int, length: int, 
 
     for e in entries:
         add(model, crossing, int(e) - start)
-        if ext is not None:
+        if ext is not None and opposite is not None:
             add(ext, crossing, int(e) - start)
             add(ext, opposite, int(e) - start + offset, coupling)
     # the cabin before the excerpt's first: its other-battery response may reach into it
-    if ext is not None and len(entries) >= 2:
+    if ext is not None and opposite is not None and len(entries) >= 2:
         period = int(np.median(np.diff(sorted(entries))))
         add(ext, opposite, int(min(entries)) - period - start + offset, coupling)
     model -= model.mean(axis=1, keepdims=True)

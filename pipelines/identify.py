@@ -30,22 +30,24 @@ import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
 
-from model import ModelParameters, compute_modes, load_parameters
+from model import ModelParameters, Scales, compute_modes, load_parameters
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
+from oma.blas import single_thread_blas
 from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
-from oma.transits import find_cabin_transits
 from oma.modes import Body, Mode, ModeSet
+from oma.transits import find_cabin_transits
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
+from pipelines.placement import placement_of, sensor_locations
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
-from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
 from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
 __all__ = [
@@ -62,9 +64,8 @@ __all__ = [
 ]
 
 def battery_inclination_deg(params: ModelParameters, direction: str) -> float:
-    """The battery's inclination (degrees) for the acquisition direction: phi_R < 0 uphill, > 0 downhill."""
-    phi = abs(params.phi_R)
-    return math.degrees(-phi if direction == "uphill" else phi)
+    """The battery's inclination (degrees) for the acquisition direction (:meth:`ModelParameters.for_direction`)."""
+    return math.degrees(params.for_direction(direction).phi_R)
 
 
 def auto_segment_length(n_samples: int, sample_rate_hz: float, *, transit_period_s: float | None = None) -> int:
@@ -85,8 +86,7 @@ def auto_segment_length(n_samples: int, sample_rate_hz: float, *, transit_period
 
 def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParameters:
     params = load_parameters(settings.params_file) if settings.params_file else ModelParameters()
-    phi = abs(params.phi_R)
-    return params.with_overrides(phi_R=-phi if direction == "uphill" else phi)
+    return params.for_direction(direction)
 
 
 def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySettings,
@@ -98,7 +98,8 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     fs = mc.sample_rate_hz
     band = settings.band_hz or (2.0, 0.4 * fs)
     acq = dump.manifest.acquisition
-    L = dump.manifest.scales.length_m
+    scales = Scales.of(dump.manifest.scales)
+    L = scales.length_m
     period_s = (acq.cabin_spacing_m / acq.cable_speed_m_s) if (acq.cabin_spacing_m and acq.cable_speed_m_s) else None
     crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
     progress("finding the cabin transits")
@@ -116,7 +117,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         spacing_s = free_s / (1.5 * 0.45)
     seg = settings.segment_length or auto_segment_length(mc.n_samples, fs, transit_period_s=spacing_s)
     progress(f"identifying battery modes on {len(names)} channels, {mc.n_samples / fs:.0f} s, segments of {seg}")
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         valid=mc.valid,
         channel_names=names,
         band=band,
@@ -133,7 +134,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
         min_mpc=settings.min_mpc,
         method=settings.method,
         # SSI over the battery's mode band (the paper's modes lie below f t_c = 0.45)
-        ssi_band=settings.band_hz or (band[0], settings.max_mode_frequency_nd / dump.manifest.scales.time_s),
+        ssi_band=settings.band_hz or (band[0], scales.frequency_hz(settings.max_mode_frequency_nd)),
     )
     # the decimated low-frequency pass needs long segments between transits: only on long records
     if mc.n_samples < 16 * 4 * seg:
@@ -143,14 +144,18 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     except ValueError as exc:
         raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
     above: tuple[Mode, ...] = ()
-    f_max = settings.max_mode_frequency_nd / dump.manifest.scales.time_s if settings.band_hz is None else np.inf
+    f_max = scales.frequency_hz(settings.max_mode_frequency_nd) if settings.band_hz is None else np.inf
     keep = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz <= f_max)
     above = tuple(replace(m, body=Body.BATTERY) for m in result.modes if m.frequency_hz > f_max)
     result = replace(result, modes=ModeSet(keep, result.modes.points, result.modes.source))
-    locations = tuple((c.name, tuple(c.at), float(c.fraction or 0.0)) for c in mc.channels)
+    locations = sensor_locations(mc.channels)
     return result, locations, above, mc
 
 
+# one BLAS thread for the whole analysis (the identification, the diagnosis's simulations), as every process of
+# `oma batch` runs: the same dump gives the same numbers either way, and threaded BLAS on a busy machine was
+# measured 2x slower end to end (oma.identify.identify_modes says where)
+@single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
@@ -179,11 +184,11 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
-    has_cabin = any(dump.recordings[s].placement.body == "cabin" and dump.recordings[s].n_valid > 0
+    has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
-    names = tuple(loc[0] for loc in locations)
+    names = tuple(loc.name for loc in locations)
     if battery is None:
         if not has_cabin:
             raise AnalysisError(f"{dump.path}: no battery or cabin sensor with data: nothing to identify")
@@ -240,8 +245,8 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
     if len(guesses) < 4:
         return None, f"no transit diagnosis: {len(guesses)} transit(s) detected, at least 4 are needed"
     progress("transit diagnosis: the model's crossing against the cabin-synchronous average")
-    sc = dump.manifest.scales
-    scales = TransitScales(acq.cable_speed_m_s, sc.length_m, sc.time_s, channels.sample_rate_hz)
+    scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s,
+                       sample_rate_hz=channels.sample_rate_hz)
     crossing, _, crossing_s = transit_at_sensors(params, locations, scales)
     signatures = input_signatures(params, locations, scales.rate_nd)
     try:
@@ -249,7 +254,7 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
             channels.data, channels.sample_rate_hz, guesses,
             period_s=acq.cabin_spacing_m / acq.cable_speed_m_s, crossing=crossing, crossing_s=crossing_s,
             opposite=lambda: opposite_transit_at_sensors(params, locations, scales), signatures=signatures,
-            channel_names=[loc[0] for loc in locations])
+            channel_names=[loc.name for loc in locations])
     except ValueError as exc:
         return None, f"no transit diagnosis: {exc}"
     return res, ""
@@ -274,7 +279,7 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
                         "cable_speed_m_s": acq.cable_speed_m_s, "cabin_spacing_m": acq.cabin_spacing_m},
         "scales": {"length_m": outcome.length_scale_m, "time_s": outcome.time_scale_s},
         "sensors": [
-            {"id": s, "name": f"S{s:02d}", "body": outcome.dump.recordings[s].placement.body,
+            {"id": s, "name": f"S{s:02d}", "body": placement_of(outcome.dump, s).body,
              "samples": int(outcome.dump.recordings[s].n_valid),
              "tilt_deg": outcome.dump.orientation(s).tilt_deg,
              "clock_ppm": (align.ppm.get(s) if align is not None and s not in align.failed else None)}

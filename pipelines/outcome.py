@@ -14,7 +14,9 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters
-from oma.identify import METHODS, IdentificationResult
+from model.modal import Location
+from oma.defaults import METHOD, METHODS, MIN_MPC
+from oma.identify import IdentificationResult
 from oma.logdec import LogDecrementResult
 from oma.modes import Mode, ModeSet
 from pipelines.discrepancy import DiscrepancyResult
@@ -58,11 +60,13 @@ class IdentifySettings:
         forcing lines are flagged).
     min_mpc : float
         Smallest modal phase collinearity of a reported mode: a proportionally
-        damped structure has nearly real shapes, a transit artefact does not.
+        damped structure has nearly real shapes, a transit artefact does not
+        (default :data:`oma.defaults.MIN_MPC`).
     method : {"ssi-cov", "efdd"}
         How frequency, damping and shape of each battery mode are estimated
         once FDD has picked the peaks and set the forcing lines apart
-        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default) from
+        (:func:`oma.identify.identify_modes`): ``"ssi-cov"`` (default,
+        :data:`oma.defaults.METHOD`) from
         the stable poles of covariance-driven SSI over the mode band, with
         EFDD where no stable pole matches; ``"efdd"`` the paper's procedure
         alone. The EFDD values are written to ``modes.csv`` either way.
@@ -84,8 +88,8 @@ class IdentifySettings:
     report_formats: tuple[str, ...] = REPORT_FORMATS
     n_model_modes: int = 12
     max_mode_frequency_nd: float = 0.45
-    min_mpc: float = 0.9
-    method: str = "ssi-cov"
+    min_mpc: float = MIN_MPC
+    method: str = METHOD
     diagnose: bool = True
     window_s: float | None = None
 
@@ -164,7 +168,7 @@ class IdentifyOutcome:
     warnings : tuple of str
     above_band : tuple of Mode
         Peaks identified above the battery mode band (not in ``battery.modes``).
-    battery_locations : tuple of (sensor, model points, fraction)
+    battery_locations : tuple of Location
         Where each battery channel sits on the model, in the order of ``battery_channels``.
     discrepancy : DiscrepancyResult or None
         The transit diagnosis (:mod:`pipelines.discrepancy`).
@@ -187,7 +191,7 @@ class IdentifyOutcome:
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     above_band: tuple[Mode, ...] = ()
-    battery_locations: tuple[tuple[str, tuple[str, ...], float], ...] = ()
+    battery_locations: tuple[Location, ...] = ()
     discrepancy: DiscrepancyResult | None = None
     discrepancy_note: str = ""
     windows: pd.DataFrame | None = None

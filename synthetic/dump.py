@@ -33,15 +33,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from model import ModelParameters, compute_modes
+from model import ModelParameters, Scales, compute_modes
+from model.modal import Location
+from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
 from oma.modes import Body, Method, Mode, ModeSet, normalise_shape
 from oma.synthetic import modal_response
-from model.sensor_response import TransitScales, opposite_transit_at_sensors, transit_at_sensors
+from pipelines.placement import sensor_locations as _locations
 from sensors import CardSpec, SensorPlacement, paper_layout, write_dump
 from sensors.synthetic import body_to_sensor
 from sensors.writer import CorruptBlock, FifoGap, Truncate
@@ -237,9 +239,10 @@ class SyntheticDumpSettings:
                 raise ValueError(f"mounting error of S{sid:02d} must be one of {MOUNTING_ERRORS}, got {kind!r}")
 
     @property
-    def transit_scales(self) -> TransitScales:
-        """Speed, scales and rate for the model's transits (nondimensional speed, m/s^2 per unit)."""
-        return TransitScales(self.cable_speed_m_s, self.length_m, self.time_s, self.sample_rate_hz)
+    def scales(self) -> Scales:
+        """The model's units with this dump's cable speed and rate (nondimensional speed, m/s^2 per unit)."""
+        return Scales(self.length_m, self.time_s, cable_speed_m_s=self.cable_speed_m_s,
+                      sample_rate_hz=self.sample_rate_hz)
 
     @property
     def cabin_period_s(self) -> float:
@@ -300,20 +303,19 @@ class SyntheticDumpTruth:
     opposite_starts_s: tuple[float, ...] = ()
 
 
-def sensor_locations(placements: Sequence[SensorPlacement]) -> list[tuple[str, tuple[str, ...], float]]:
-    """Model locations ``(name, at, fraction)`` of the battery sensors of a placement list."""
-    return [(p.name, tuple(p.at), float(p.fraction or 0.0)) for p in placements if p.body == "battery"]
+def sensor_locations(placements: Sequence[SensorPlacement]) -> list[Location]:
+    """Model locations of the battery sensors of a placement list (:func:`pipelines.placement.sensor_locations`)."""
+    return list(_locations(placements))
 
 
 def _true_parameters(settings: SyntheticDumpSettings) -> ModelParameters:
     base = ModelParameters()
-    phi = -abs(base.phi_R) if settings.direction == "uphill" else abs(base.phi_R)
     other = {}
     for name, factor in settings.parameter_factors:
         value = getattr(base, name)
         other[name] = tuple(v * factor for v in value) if isinstance(value, tuple) else value * factor
-    return base.with_overrides(
-        phi_R=phi, K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors)), **other
+    return base.for_direction(settings.direction).with_overrides(
+        K_contact=tuple(k * f for k, f in zip(base.K_contact, settings.contact_factors)), **other
     )
 
 
@@ -390,25 +392,25 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     if s.transits and s.kind == "operational" and battery:
         period = s.cabin_period_s
         locs = sensor_locations(battery)
-        tr_acc, tr_rate, crossing_s = transit_at_sensors(params, locs, s.transit_scales)
+        tr_acc, tr_rate, crossing_s = transit_at_sensors(params, locs, s.scales)
         # the other battery's cabins: same period, a fixed delay (the cabins are evenly spaced on the loop)
         opp = None
         if s.opposite_coupling > 0:
             delay_s = 0.4 * period if s.opposite_delay_s is None else float(s.opposite_delay_s) % period
-            opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.transit_scales)
+            opp = s.opposite_coupling * opposite_transit_at_sensors(params, locs, s.scales)
         if s.roller_comb == "pulses":
             tr_acc = tr_acc + _roller_pulses(params, locs, s, tr_acc.shape[1])
         tr_acc, tr_rate = s.transit_gain * tr_acc, s.transit_gain * tr_rate
         t_nominal = s.first_transit_s
         while t_nominal < s.duration_s - 1.0:
             # the jitter is drawn from its own stream: a dump without jitter keeps its bytes
-            t0 = t_nominal + (float(np.random.default_rng([s.seed, len(transit_starts)]).normal(scale=s.transit_jitter_s))
-                              if s.transit_jitter_s > 0 else 0.0)
+            jitter = np.random.default_rng([s.seed, len(transit_starts)])
+            t0 = t_nominal + (float(jitter.normal(scale=s.transit_jitter_s)) if s.transit_jitter_s > 0 else 0.0)
             transit_starts.append(t0)
             _add_at(dyn, gyro, battery, tr_acc, tr_rate, int(round(t0 * fs)) + pad, n_sig)
             if opp is not None:
-                jit = (float(np.random.default_rng([s.seed, 7919, len(transit_starts)]).normal(scale=s.opposite_jitter_s))
-                       if s.opposite_jitter_s > 0 else 0.0)
+                rng_opp = np.random.default_rng([s.seed, 7919, len(transit_starts)])
+                jit = float(rng_opp.normal(scale=s.opposite_jitter_s)) if s.opposite_jitter_s > 0 else 0.0
                 opposite_starts.append(t_nominal + delay_s + jit)
                 _add_at(dyn, None, battery, opp, None, int(round((t_nominal + delay_s + jit) * fs)) + pad, n_sig)
             t_nominal += period
@@ -430,7 +432,7 @@ def make_synthetic_dump(path: str | Path, settings: SyntheticDumpSettings | None
     for p in placements:
         ppm[p.id] = float(rng.uniform(-s.ppm_max, s.ppm_max))
         tilts[p.id] = float(rng.uniform(0.5, s.tilt_max_deg))
-        mounting = dict(tilt_deg=tilts[p.id], tilt_about=tuple(_unit(rng.normal(size=3))))
+        mounting: dict[str, Any] = dict(tilt_deg=tilts[p.id], tilt_about=tuple(_unit(rng.normal(size=3))))
         incl = phi_deg if p.body == "battery" else 0.0
         # the logger's n-th sample is taken at true time n / (fs (1 + ppm)); cubic, not linear,
         # interpolation so that the clock walk does not filter the signal
@@ -520,7 +522,7 @@ def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings,
     from model.ambient import forced_response
     from model.kinematics import POINT_NAMES, reference_positions
 
-    sc = s.transit_scales
+    sc = s.scales
     rate_nd = sc.rate_nd
     ref = reference_positions(params)
     x_c = {name: float(ref[i][0]) for i, name in enumerate(POINT_NAMES)}
@@ -536,7 +538,7 @@ def _roller_pulses(params: ModelParameters, locations, s: SyntheticDumpSettings,
             continue
         u[0, k0:k0 + width] = s.roller_pulse_nd * pulse
         out += forced_response(params, list(locations), u, sample_rate=rate_nd, inputs=(f"P{i}",)).accelerations
-    return out * sc.acc_scale
+    return out * sc.acceleration_unit_m_s2
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -551,7 +553,8 @@ def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
         names = tuple(p.name for p in battery)
         paper = tuple(f"S{i:02d}" for i in range(1, 11))
         if set(names) - set(paper):
-            raise ValueError(f"mode_source='table3' gives shapes at S01..S10 only, not at {sorted(set(names) - set(paper))}")
+            raise ValueError(f"mode_source='table3' gives shapes at S01..S10 only, not at "
+                             f"{sorted(set(names) - set(paper))}")
         idx = [paper.index(n) for n in names]
         modes = tuple(Mode(f / s.time_s, z, normalise_shape(np.asarray(phi)[idx]), method=Method.TRUTH,
                            body=Body.BATTERY, label="Table 3")
@@ -566,7 +569,7 @@ def _battery_modes(params: ModelParameters, s: SyntheticDumpSettings,
 def _c_response(params: ModelParameters, s: SyntheticDumpSettings, battery: Sequence[SensorPlacement],
                 amb: np.ndarray) -> np.ndarray:
     """Hinge C's normal acceleration, from the battery channels by least squares on the mode shapes."""
-    mc = compute_modes(params).to_modeset([("C", ("C",), 0.0)] + sensor_locations(battery),
+    mc = compute_modes(params).to_modeset([Location("C", ("C",))] + sensor_locations(battery),
                                           time_scale_s=s.time_s, n_modes=s.n_modes)
     shapes = mc.shapes  # (n_modes, 1 + n_battery)
     q, *_ = np.linalg.lstsq(shapes[:, 1:].T, amb, rcond=None)

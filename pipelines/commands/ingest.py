@@ -15,11 +15,10 @@ from pipelines.commands._common import EXIT_BAD_INPUT, EXIT_STATUS_EPILOG, fail,
 def _model_inclination_deg(dump: Path) -> float:
     """The model's phi_R (deg), signed by the acquisition direction of the dump's manifest."""
     from model import ModelParameters
-    from pipelines.identify import battery_inclination_deg
     from sensors import load_manifest
 
     direction = load_manifest(Path(dump) / "campaign.toml").acquisition.direction
-    return battery_inclination_deg(ModelParameters(), direction)
+    return math.degrees(ModelParameters().for_direction(direction).phi_R)
 
 
 def _inclination(value: Optional[float]) -> Optional[float]:
@@ -43,7 +42,8 @@ def ingest(
         None, "--battery-inclination-deg", callback=_inclination,
         show_default="the model's phi_R, -14.5 deg uphill, +14.5 deg downhill by campaign.toml",
         help="phi_R: the battery frame's nominal inclination (deg) for the orientation."),
-    align: bool = typer.Option(True, "--align/--no-align", help="Estimate clock drift and resample onto the reference logger."),
+    align: bool = typer.Option(True, "--align/--no-align",
+                               help="Estimate clock drift and resample onto the reference logger."),
     reference: Optional[int] = typer.Option(None, "--reference", callback=_reference,
                                             show_default="the lowest sensor id with data",
                                             help="Reference sensor id for the clock alignment."),
