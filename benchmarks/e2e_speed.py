@@ -46,7 +46,8 @@ ss.add_algorithms(alg)
 ss.run_by_name("EFDD")
 ss.mpe("EFDD", sel_freq=freqs, MAClim=0.85)
 print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
-                  "fn": [float(v) for v in np.ravel(alg.result.Fn)], "xi": [float(v) for v in np.ravel(alg.result.Xi)]}))
+                  "fn": [float(v) for v in np.ravel(alg.result.Fn)],
+                  "xi": [float(v) for v in np.ravel(alg.result.Xi)]}))
 """
 
 

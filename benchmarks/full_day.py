@@ -262,9 +262,9 @@ def main() -> None:
             b = next(r for r in rows if r["step"] == s and r["hours"] == h1)
             t18 = b["s"] / h1 * 18
             m18 = b["total_maxrss_MB"] + (b["total_maxrss_MB"] - a["total_maxrss_MB"]) / (h1 - h0) * (18 - h1)
-            print(f"  {s:<9} time x {b['s'] / a['s']:.2f}, peak RSS {a['total_maxrss_MB']:.0f} -> {b['total_maxrss_MB']:.0f} MB "
-                  f"(x {b['total_maxrss_MB'] / a['total_maxrss_MB']:.2f}, parent + 2 workers); 18 h: about {t18 / 60:.1f} min, "
-                  f"peak RSS about {m18:.0f} MB (extrapolated linearly)")
+            print(f"  {s:<9} time x {b['s'] / a['s']:.2f}, peak RSS {a['total_maxrss_MB']:.0f} -> "
+                  f"{b['total_maxrss_MB']:.0f} MB (x {b['total_maxrss_MB'] / a['total_maxrss_MB']:.2f}, parent + 2 "
+                  f"workers); 18 h: about {t18 / 60:.1f} min, peak RSS about {m18:.0f} MB (extrapolated linearly)")
     print(json.dumps(rows))
     if args.clean:
         for h in hours:

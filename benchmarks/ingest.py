@@ -165,7 +165,7 @@ def stage_channels(dump: Path) -> dict:
         t = time.perf_counter()
         mc = d.channels("acc", "normal", lazy=True)
         n_valid = 0
-        for _, x, v, _ in mc.blocks(1 << 18):
+        for _, _x, v, _ in mc.blocks(1 << 18):
             n_valid += int(v.sum())
         t_ch = time.perf_counter() - t
     return {"align_s": t_al, "channels_s": t_ch, "shape": list(mc.data.shape), "valid": n_valid,
@@ -182,7 +182,8 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
         warnings.simplefilter("ignore")
         ingest_dump(dump, out_dir, float_dtype=float_dtype)
     dt = time.perf_counter() - t
-    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6, "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
+    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6,
+            "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
             "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s(),
             # the loggers are written in forked worker processes: the largest of them
             "worker_maxrss_MB": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3}
@@ -265,7 +266,8 @@ def main() -> None:
           f"retained {tm['tracemalloc_retained_MB']:.0f} MB for {tm['bytes'] / 1e6:.0f} MB of card files "
           f"(largest file {tm['largest_file_MB']:.0f} MB); ru_maxrss {tm['ru_maxrss_MB']:.0f} MB")
     ch = _sub("channels", args)
-    print(f"align {ch['align_s']:.2f} s, channels('acc','normal') streamed in {ch['channels_s']:.2f} s -> {ch['shape']}, "
+    print(f"align {ch['align_s']:.2f} s, channels('acc','normal') streamed in {ch['channels_s']:.2f} s "
+          f"-> {ch['shape']}, "
           f"ru_maxrss {ch['ru_maxrss_MB']:.0f} MB, CPU {ch['cpu_s']:.1f} s")
     result = {"raw": raw, "crc": crc, "read": rd, "memory": tm, "channels": ch}
     if args.cold:
@@ -280,7 +282,8 @@ def main() -> None:
     if args.parquet:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
-            print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, {pq_['MB_s']:.0f} MB/s of card bytes, "
+            print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, "
+                  f"{pq_['MB_s']:.0f} MB/s of card bytes, "
                   f"CPU {pq_['cpu_s']:.1f} s, output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
                   f"+ 2 workers of at most {pq_['worker_maxrss_MB']:.0f} MB "
                   f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")

@@ -39,7 +39,15 @@ from oma.efdd import EfddResult, efdd, modal_filters
 from oma.fdd import Peak, SingularSpectra, manual_peaks, pick_peaks, singular_spectra, vector_mac
 from oma.forcing import ForcingLine, harmonic_threshold, match_speed_line, speed_lines
 from oma.modes import Estimate, Method, Mode, ModeSet, modal_phase_collinearity, normalise_shape
-from oma.spectral import DEFAULT_SEGMENT_LENGTH, SpectralMatrix, _as_chunks, _bad_samples, _Decimator, spectral_matrix
+from oma.spectral import (
+    DEFAULT_SEGMENT_LENGTH,
+    Array2D,
+    SpectralMatrix,
+    _as_chunks,
+    _bad_samples,
+    _Decimator,
+    spectral_matrix,
+)
 from oma.ssi import SsiEstimate, SsiPoles, correlation_matrices, match_poles, pole_clusters, ssi_cov
 from oma.transits import TransitSearch, find_cabin_transits
 
@@ -413,7 +421,7 @@ def _spectral_passes(data: np.ndarray, fs: float, valid: np.ndarray | None, S_a:
 # their work over the cores themselves.
 @single_thread_blas()
 def identify_modes(
-    data: np.ndarray,
+    data: Array2D,
     sample_rate_hz: float,
     *,
     valid: np.ndarray | None = None,
@@ -788,7 +796,7 @@ MERGED_PAIR_MAC = 0.9
 
 
 def _flag_merged_pairs(found: list, sp: SingularSpectra, lines_hz: Sequence[float] = ()) -> list:
-    """Flag modes whose half-power band holds a second shape that no other reported mode or forcing line accounts for."""
+    """Flag modes whose half-power band holds a second shape no other reported mode or forcing line accounts for."""
     f = sp.frequencies_hz
     freqs = [m.frequency_hz for m, _, _ in found] + list(lines_hz)
     out = []

@@ -49,6 +49,10 @@ from scipy import signal
 
 from oma.blas import single_thread_blas
 
+#: channels x samples: an ndarray, or anything that slices like one (numpy.memmap, sensors' lazy arrays),
+#: read block by block
+Array2D = Any
+
 __all__ = ["SpectralMatrix", "spectral_matrix", "DEFAULT_SEGMENT_LENGTH", "WelchSettings", "welch_settings",
            "SegmentPlanner", "SpectralAccumulator"]
 

@@ -122,7 +122,7 @@ def modal_response(
     harmonics: Sequence[tuple] = (),
     transits: Sequence[tuple[float, float, float]] = (),
     channel_names: Sequence[str] | None = None,
-    seed: int | None = 0,
+    seed: int | Sequence[int] | None = 0,
     dtype: type = np.float64,
 ) -> SyntheticRecord:
     """Generate an ambient-vibration record by exact modal superposition.

@@ -31,7 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from oma.masks import runs
-from oma.spectral import _array_like
+from oma.spectral import Array2D, _array_like
 
 __all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
            "mask_crossings", "merge_intervals", "TransitSearch"]
@@ -446,7 +446,7 @@ def _is_tail(first: TransitSearch, second: TransitSearch, fs: float, crossing_s:
     return bool(end - 1.0 <= d <= end + 1.5 and weak)
 
 
-def find_cabin_transits(data: np.ndarray, sample_rate_hz: float, *, period_s: float | None = None,
+def find_cabin_transits(data: Array2D, sample_rate_hz: float, *, period_s: float | None = None,
                         crossing_s: float | None = None, level_options: dict | None = None,
                         band_hz: tuple[float, float] | None = None) -> TransitSearch:
     """This battery's transits (:func:`find_transits`) and, when there is one, a second train left out too.

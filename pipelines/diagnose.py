@@ -206,12 +206,14 @@ def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[
     -------
     findings, rejections, corrected axes (sensor id -> (axis_normal, axis_along))
     """
-    found, rejected, axes = [], [], {}
+    found: list[Finding] = []
+    rejected: list[Rejection] = []
+    axes: dict[int, tuple[str, str]] = {}
     for s in dump.sensor_ids:
         rec = dump.recordings[s]
-        if rec.n_valid == 0:
-            continue
         pl = rec.placement
+        if rec.n_valid == 0 or pl is None:
+            continue
         incl = dump.inclination_deg.get(pl.body, 0.0)
         n = rec.n_samples
         halves = [dump.orientation(s, rest=(0, n // 2)), dump.orientation(s, rest=(n // 2, n))]
@@ -261,7 +263,8 @@ def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], lis
     from sensors.alignment import estimate_drift_spectral
 
     align = dump.alignment
-    found, rejected = [], []
+    found: list[Finding] = []
+    rejected: list[Rejection] = []
     walking = {s: r for s, r in align.ppm.items()
                if s != align.reference and s not in align.failed and abs(r) > threshold_ppm}
     if not walking:
@@ -317,7 +320,8 @@ def modal_findings(outcome: IdentifyOutcome, causes: Sequence[str]) -> tuple[lis
     measured = ModeSet(tuple(replace(m, shape=m.shape) for m in modes), modes.points, "identified")
     res = update_parameters(measured, outcome.parameters, list(outcome.battery_locations),
                             time_scale_s=outcome.time_scale_s)
-    found, rejected = [], []
+    found: list[Finding] = []
+    rejected: list[Rejection] = []
     metric = "leave-one-mode-out RMS frequency error of the model (%)"
     kind = res.kind
     if kind == "none":
@@ -397,7 +401,7 @@ def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None])
     sig = input_signatures(outcome.parameters, locs, scales.rate_nd)
     cov = normalised_covariance(W.mean(axis=0))
     sim = {k: covariance_similarity(cov, v) for k, v in sig.items()}
-    best = max(sim, key=sim.get)
+    best = max(sim, key=lambda k: sim[k])
     fit_idx, test_idx = np.arange(0, len(wins), 2), np.arange(1, len(wins), 2)
     tt = float(np.sum(tmpl * tmpl))
     alpha_k = np.array([float(np.sum(w * tmpl)) / tt for w in W])

@@ -280,7 +280,7 @@ def _write_time_histories(path: Path, dump: str | Path, nodes: Sequence[int], ph
             continue
         mc = d.channels("acc", ("normal", "along", "lateral"), sensors=[node], align=align)
         fs = mc.sample_rate_hz
-        ok = mc.valid.all(axis=0)
+        ok = np.asarray(mc.valid).all(axis=0)
         filled[node] = int(np.count_nonzero(~ok))
         xyz = frame.T @ np.where(ok, mc.data, 0.0)  # (3, n): global X, Y, Z
         t0 = mc.first_sample / fs

@@ -252,7 +252,8 @@ def build_identify_report(outcome: IdentifyOutcome,
                      "misalignment [deg]": o.misalignment_deg,
                      "clock [ppm]": _clock_ppm(align, s)})
     rep.add_table(pd.DataFrame(rows), caption="Loggers: valid samples, tilt of the normal axis from the measured "
-                                              "vertical, mounting misalignment, estimated clock error", float_format="{:.3g}")
+                                              "vertical, mounting misalignment, estimated clock error",
+                  float_format="{:.3g}")
     if align is not None:
         rates = {s: r for s, r in align.ppm.items() if s != align.reference and s not in align.failed}
         if rates:
@@ -506,6 +507,8 @@ def _windows_section(rep: Report, outcome: IdentifyOutcome) -> None:
     from pipelines.windows import temperature_law
 
     w = outcome.windows
+    if w is None:
+        return
     rep.add_heading("Modes through the record")
     n_win = int(w["window"].nunique()) if len(w) else 0
     span = float(w["stop_s"].iloc[0] - w["start_s"].iloc[0]) if len(w) else float("nan")

@@ -8,7 +8,7 @@ into one bar per stage, with elapsed time and ETA, on stderr.
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import Callable, Iterator, Mapping, Optional
+from typing import Any, Callable, Iterator, Mapping, Optional
 
 ProgressCallback = Callable[[str, float, float], None]
 
@@ -17,7 +17,8 @@ STAGE_LABELS = {"read": "reading cards", "align": "clock alignment", "write": "w
 
 
 @contextmanager
-def progress_bars(enabled: bool = True, labels: Optional[Mapping[str, str]] = None) -> Iterator[Optional[ProgressCallback]]:
+def progress_bars(enabled: bool = True,
+                  labels: Optional[Mapping[str, str]] = None) -> Iterator[Optional[ProgressCallback]]:
     """A ``progress(stage, done, total)`` callback that draws one bar per stage (None when disabled).
 
     Parameters
@@ -29,12 +30,19 @@ def progress_bars(enabled: bool = True, labels: Optional[Mapping[str, str]] = No
         yield None
         return
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     names = dict(STAGE_LABELS if labels is None else labels)
     bars = Progress(TextColumn("{task.description:<16}"), BarColumn(), TaskProgressColumn(), TimeElapsedColumn(),
                     TextColumn("ETA"), TimeRemainingColumn(), console=Console(stderr=True))
-    tasks: dict[str, int] = {}
+    tasks: dict[str, Any] = {}  # rich's TaskID per stage
 
     def update(stage: str, done: float, total: float) -> None:
         task = tasks.get(stage)

@@ -36,7 +36,7 @@ def parse_duration(text: str) -> float:
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([a-z]*)\s*", str(text).lower())
     if not m or (m.group(2) and m.group(2) not in _UNITS):
         raise ValueError(f"{text!r} is not a duration: give e.g. 10min, 600s or 1h")
-    value = float(m.group(1)) * _UNITS.get(m.group(2) or "s")
+    value = float(m.group(1)) * _UNITS[m.group(2) or "s"]
     if not value > 0:
         raise ValueError(f"a window must last more than 0 s, got {text!r}")
     return value

@@ -9,9 +9,19 @@ record length: see ``sensors/README.md``.
 
 from sensors.alignment import Alignment, DriftEstimate, estimate_drift, estimate_drift_spectral
 from sensors.dump import ChannelInfo, Dump, MultiChannel, read_dump
-from sensors.lazy import LazyArray
 from sensors.faults import FAULT_KINDS, CardFormatError, DumpError, DumpWarning, Fault, ManifestError
-from sensors.manifest import Acquisition, Campaign, Scales, SensorPlacement, load_manifest, manifest_text, paper_layout, parse_manifest, write_manifest
+from sensors.lazy import LazyArray
+from sensors.manifest import (
+    Acquisition,
+    Campaign,
+    Scales,
+    SensorPlacement,
+    load_manifest,
+    manifest_text,
+    paper_layout,
+    parse_manifest,
+    write_manifest,
+)
 from sensors.orientation import Orientation, estimate_orientation, nominal_rotation
 from sensors.reader import Recording, read_card
 from sensors.writer import CardLayout, CardSpec, write_card, write_card_counts, write_dump

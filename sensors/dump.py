@@ -14,12 +14,19 @@ from typing import Callable, Iterable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from sensors.alignment import MAX_PPM, Alignment, DriftEstimate, estimate_drift, estimate_drift_spectral, resample_linear
+from sensors.alignment import (
+    MAX_PPM,
+    Alignment,
+    DriftEstimate,
+    estimate_drift,
+    estimate_drift_spectral,
+    resample_linear,
+)
 from sensors.faults import CardFormatError, DumpWarning, Fault, ManifestError, summarize_faults
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
+from sensors.lazy import BlockSource, LazyArray
 from sensors.manifest import Campaign, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
-from sensors.lazy import BlockSource, LazyArray
 from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
 #: columns decoded, rotated and resampled at a time by body_signals: 16 k samples x 7 rows of

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import mmap
 import os
-from concurrent.futures import ThreadPoolExecutor
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
@@ -502,9 +502,10 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
         raise CardFormatError(f"{rel}: cannot read file: {exc}") from None
     size = int(data.size)
     empty = np.empty(0, dtype=np.int64)
+    no_records = np.empty((0, RECORDS_PER_BLOCK, N_FIELDS), np.int16)
 
     def result(info_kwargs, usable=False, trusted=False, firsts=empty, ns=empty, flags=empty, offsets=empty,
-               records=np.empty((0, RECORDS_PER_BLOCK, N_FIELDS), np.int16)):
+               records=no_records):
         base = dict(number=number, file=rel, size=size, header_ok=False, sensor_id=None, file_number=None,
                     start_beacon_us=None, sample_rate_hz=None, first_sample=None, scales=None, firmware="",
                     n_blocks=max(0, size // SECTOR - 1), n_good_blocks=int(len(firsts)), sample_range=None)

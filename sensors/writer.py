@@ -24,7 +24,6 @@ from typing import Any, Optional, Sequence, Union
 import numpy as np
 
 from sensors._runs import runs
-
 from sensors.format import (
     BLOCK_DTYPE,
     DEFAULT_ACC_SCALE,

@@ -62,7 +62,7 @@ def diagnose(
             typer.echo(f"[oma] {msg}", err=True)
 
     settings = DiagnoseSettings(IdentifySettings(params_file=params, report_formats=report.formats),
-                                causes=causes or CAUSES)
+                                causes=_causes(causes) or CAUSES)
     try:
         diag = diagnose_dump(dump, settings, progress=progress)
         files = write_diagnosis(diag, out_dir, progress)
