@@ -40,8 +40,8 @@ def _nuisance(rng, **kw) -> SyntheticDumpSettings:
 
 
 def test_the_foreign_example_is_a_worn_roller_2(tmp_path):
-    """Made by an independent simulator: K_2 at 0.5 of the paper's. Measured: roller 2, factor 0.510 +- 0.009,
-    leave-one-mode-out RMS frequency error 1.42 % -> 0.17 %; no other finding."""
+    """Made by an independent simulator: K_2 at 0.5 of the paper's. Measured: roller 2, factor 0.504 +- 0.015,
+    leave-one-mode-out RMS frequency error 1.43 % -> 0.31 %; no other finding."""
     res = runner_diagnose(FOREIGN, tmp_path)
     (f,) = res["findings"]
     assert f["cause"] == "contact_stiffness" and f["held_out"]
