@@ -1,4 +1,4 @@
-"""Generated dumps shared by the pipeline tests (module-scoped: generation takes seconds)."""
+"""Generated dumps shared by the pipeline tests (session-scoped: generation takes seconds)."""
 
 import importlib.util
 import sys
@@ -33,3 +33,35 @@ def check_html():
     sys.modules[spec.name] = module  # its dataclass looks its module up there
     spec.loader.exec_module(module)
     return module.check_html_in_browser
+
+
+@pytest.fixture(scope="session")
+def free_cabin_dump(tmp_path_factory):
+    """The paper's free-oscillation test with only the cabin's three loggers, 90 s (a second to analyse)."""
+    from sensors import paper_layout
+
+    path = tmp_path_factory.mktemp("dumps") / "free-cabin"
+    placements = tuple(p for p in paper_layout() if p.body == "cabin")
+    return make_synthetic_dump(path, SyntheticDumpSettings(
+        duration_s=90.0, kind="free-oscillation", placements=placements, faults=False, name="free-cabin", seed=12))
+
+
+@pytest.fixture(scope="session")
+def operational_cli_run(operational_dump, tmp_path_factory):
+    """``oma identify OPERATIONAL --json --report none`` once, with every warning recorded.
+
+    Returns the CliRunner result, the recorded warnings and the results folder. Shared by the test of
+    the JSON summary and the test that no RuntimeWarning leaks (the same command, one analysis).
+    """
+    import warnings
+
+    from typer.testing import CliRunner
+
+    from pipelines.cli import app
+
+    out = tmp_path_factory.mktemp("cli") / "r"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = CliRunner().invoke(app, ["identify", str(operational_dump.path), "--out", str(out), "--json",
+                                          "--report", "none"])
+    return result, list(caught), out

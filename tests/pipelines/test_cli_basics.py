@@ -5,7 +5,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import warnings
 from pathlib import Path
 
 import pytest
@@ -219,16 +218,14 @@ def test_report_checks_its_folders_and_its_output_first(tmp_path):
     assert not (tmp_path / "b.html").exists()
 
 
-def test_no_runtime_warning_leaks_from_identify(operational_dump, tmp_path):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        result = runner.invoke(app, ["identify", str(operational_dump.path), "--out", str(tmp_path / "r"),
-                                     "--report", "none", "--quiet"])
+def test_no_runtime_warning_leaks_from_identify(operational_cli_run):
+    """``oma identify`` on the operational dump, every warning recorded (the run is shared, see conftest.py)."""
+    result, caught, out = operational_cli_run
     assert result.exit_code == 0, result.output
     leaked = [f"{w.filename}:{w.lineno}: {w.message}" for w in caught if issubclass(w.category, RuntimeWarning)]
     assert not leaked
     assert "RuntimeWarning" not in result.output
-    assert json.loads((tmp_path / "r" / "summary.json").read_text())["n_modes"] >= 1
+    assert json.loads((out / "summary.json").read_text())["n_modes"] >= 1
 
 
 @pytest.mark.slow

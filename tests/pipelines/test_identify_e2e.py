@@ -16,7 +16,8 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def identified(operational_dump, tmp_path_factory):
     out = tmp_path_factory.mktemp("results") / "op"
-    outcome, files = run_identify(operational_dump.path, out, IdentifySettings(report_formats=("html",)))
+    # both reports in one run (the figures are drawn once for both): the browser test below reads them
+    outcome, files = run_identify(operational_dump.path, out, IdentifySettings(report_formats=("html", "pdf")))
     return operational_dump, outcome, files
 
 
@@ -70,13 +71,12 @@ def test_comparison_pairs_with_the_model(identified):
     assert (comp["mac"] > 0.8).all()
 
 
-def test_cli_identify_json_and_errors(operational_dump, tmp_path):
-    res = runner.invoke(app, ["identify", str(operational_dump.path), "--out", str(tmp_path / "r"), "--json",
-                              "--report", "none"])
+def test_cli_identify_json_and_errors(operational_dump, operational_cli_run, tmp_path):
+    res, _, out = operational_cli_run
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)
     assert summary["acquisition"]["name"] == "e2e-operational"
-    assert not (tmp_path / "r" / "report.html").exists()
+    assert not (out / "report.html").exists()
     res = runner.invoke(app, ["identify", str(tmp_path / "missing")])
     assert res.exit_code == 2
     errors = [line for line in res.output.splitlines() if line.startswith("oma identify:")]
@@ -86,18 +86,13 @@ def test_cli_identify_json_and_errors(operational_dump, tmp_path):
     assert res.exit_code == 2 and "abc" in res.output
 
 
-def test_free_oscillation_of_the_cabin_alone(tmp_path):
+def test_free_oscillation_of_the_cabin_alone(free_cabin_dump, tmp_path):
     """The paper's test: only the cabin's loggers, the cabin released by hand (issue #9: it was refused).
 
     The pendulum by log decrement within 2 % in frequency and 10 % in damping (the paper: 8.19 %), the battery part
     simply absent: no battery rows, no comparison, the report says so and shows the decay fit.
     """
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
-    from sensors import paper_layout
-
-    placements = tuple(p for p in paper_layout() if p.body == "cabin")
-    truth = make_synthetic_dump(tmp_path / "free-cabin", SyntheticDumpSettings(
-        duration_s=90.0, kind="free-oscillation", placements=placements, faults=False, name="free-cabin", seed=12))
+    truth = free_cabin_dump
     outcome, files = run_identify(truth.path, tmp_path / "r", IdentifySettings(report_formats=("html",)))
     assert outcome.battery is None and outcome.cabin.method == "log-decrement"
     (mode,) = outcome.modes
@@ -112,18 +107,21 @@ def test_free_oscillation_of_the_cabin_alone(tmp_path):
     assert "No battery sensor with data" in html and "free decay" in html.lower()
 
 
-def test_a_results_folder_is_written_whole(tmp_path, free_oscillation_dump):
-    """A second run replaces the whole folder: no report of the first run beside the CSVs of the second."""
+def test_a_results_folder_is_written_whole(tmp_path, free_cabin_dump):
+    """A second run replaces the whole folder: no report of the first run beside the CSVs of the second.
+
+    On the cabin's three loggers: what is checked is the folder, not the analysis (a second per run).
+    """
     out = tmp_path / "r"
-    run_identify(free_oscillation_dump.path, out, IdentifySettings(report_formats=("html",), diagnose=False))
+    run_identify(free_cabin_dump.path, out, IdentifySettings(report_formats=("html",), diagnose=False))
     assert (out / "report.html").is_file()
-    _, files = run_identify(free_oscillation_dump.path, out, IdentifySettings(report_formats=(), diagnose=False))
+    _, files = run_identify(free_cabin_dump.path, out, IdentifySettings(report_formats=(), diagnose=False))
     assert not (out / "report.html").exists() and files["modes"].is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no staging folder left behind
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("not a results folder")
     with pytest.raises(FileExistsError, match="not a results folder"):
-        run_identify(free_oscillation_dump.path, tmp_path / "mine", IdentifySettings(report_formats=()))
+        run_identify(free_cabin_dump.path, tmp_path / "mine", IdentifySettings(report_formats=()))
     assert (tmp_path / "mine" / "notes.txt").is_file()
 
 
@@ -149,18 +147,14 @@ def test_auto_segment_length():
     assert auto_segment_length(600, 1000.0) == 256
 
 
-def test_report_renders_in_a_browser_and_pdf_parses(identified, tmp_path, check_html):
+def test_report_renders_in_a_browser_and_pdf_parses(identified, check_html):
     import os
     import shutil
     import subprocess
 
     from pipelines.report import find_chromium
-    from pipelines.identify import write_outputs
-    from dataclasses import replace
 
-    truth, outcome, _ = identified
-    files = write_outputs(replace(outcome, settings=replace(outcome.settings, report_formats=("html", "pdf"))),
-                          tmp_path / "rep")
+    truth, outcome, files = identified
     require = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
     if find_chromium() is None:
         if require:
