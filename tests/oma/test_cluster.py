@@ -111,12 +111,14 @@ def test_frequency_of_a_five_percent_mode():
     assert abs(fit.damping_ratio / 0.0529 - 1) < 0.1
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.slow),
+                                  pytest.param(3, marks=pytest.mark.slow)])
 def test_roller_battery_ssi_cov(seed):
     """SSI-cov after FDD peak picking: the oma/ tolerances on every seed, the FDD-merged cluster mode included.
 
     EFDD alone on the same records (8192-sample segments) loses 13.2 Hz on seed 2 and gives damping
-    0.77 x the truth at 10.1 Hz on seed 3.
+    0.77 x the truth at 10.1 Hz on seed 3. Seed 1 runs by default; seeds 2 and 3 (the same code path,
+    the other records) are in the slow suite.
     """
     rec = modal_response(FREQS, ZETAS, _shapes(), duration_s=1200, noise_ratio=0.05, seed=seed)
     res = identify_modes(rec.data, FS, band=(2, 60), exclude_transits=False, segment_length=8192,

@@ -169,10 +169,14 @@ def test_identify_with_ssi_on_the_standard_record(standard_record):
     assert not any(abs(m.frequency_hz - h) < 0.1 for m in res.modes for h in (5.0, 12.0))
 
 
+@pytest.mark.slow
 def test_jackknife_uncertainties_cover_the_errors():
     """The reported standard deviations are those of the estimate: on the roller-battery truth (10 min,
     3 seeds, 24 modes) the errors over the jackknife std have an RMS near 1 (measured 0.92 in frequency and
-    0.93 in damping; the blocks' own std over sqrt(n) gave 1.27 and 1.28)."""
+    0.93 in damping; the blocks' own std over sqrt(n) gave 1.27 and 1.28).
+
+    Slow: the statement is about the spread over 24 modes, three records. By default the jackknife runs
+    in test_identify_with_ssi_on_the_standard_record (a finite, positive damping std for every SSI mode)."""
     from oma.identify import identify_modes
     from oma.synthetic import ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_SHAPES
 

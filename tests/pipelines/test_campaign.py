@@ -122,9 +122,19 @@ def test_tower_from_the_name_then_from_the_path(name, path, expected):
     assert tower_of(name, path) == expected
 
 
+@pytest.mark.slow
 def test_local_and_cluster_runs_give_the_same_tables(local_run, cluster_run):
+    """Slow (a two-process LocalCluster: about 9 s of CPU): the Dask path of ``oma batch``, command and all.
+
+    The default suite runs the same tasks on the local process pool (every other test of this module) and
+    the scheduler's connection error (test_an_unreachable_scheduler_is_one_clear_error).
+    """
     out, result = cluster_run
     assert result.exit_code == 1, result.output  # two dumps failed
+    # the failures as the command prints them, the campaign report as the command writes it
+    assert "2 of 5 dump(s) failed" in result.output
+    assert "tower-7/bad-manifest: " in result.output and "tower-7/foreign-cards: " in result.output
+    assert (out / "campaign_report.html").is_file() and not (out / "campaign_report.pdf").exists()
     local = pd.read_parquet(local_run.files["modes"])
     cluster = pd.read_parquet(out / "campaign_modes.parquet")
     pd.testing.assert_frame_equal(local, cluster, check_exact=True)
@@ -178,7 +188,7 @@ def test_tracked_modes_are_the_same_true_mode(local_run, campaign):
     assert (per_mode == 2).sum() >= min(3, len(uphill)) and uphill["tracked_mode"].notna().all(), per_mode
 
 
-def test_failed_dumps_are_listed_and_do_not_stop_the_others(local_run, cluster_run):
+def test_failed_dumps_are_listed_and_do_not_stop_the_others(local_run):
     failures = pd.read_csv(local_run.files["failures"])
     assert dict(zip(failures["dump"], failures["error_type"])) == BAD
     errors = dict(zip(failures["dump"], failures["error"]))
@@ -187,19 +197,14 @@ def test_failed_dumps_are_listed_and_do_not_stop_the_others(local_run, cluster_r
     assert all("\n" not in e for e in errors.values())
     assert not local_run.ok and {r.dump for r in local_run.failed} == set(BAD)
     assert all((local_run.out_dir / rel / "modes.csv").is_file() for rel in GOOD)
-    _, result = cluster_run
-    assert "2 of 5 dump(s) failed" in result.output
-    assert "tower-7/bad-manifest: " in result.output and "tower-7/foreign-cards: " in result.output
 
 
-def test_campaign_report_and_the_frequencies_against_time(local_run, cluster_run):
+def test_campaign_report_and_the_frequencies_against_time(local_run):
     html = Path(local_run.files["report_html"]).read_text()
     for text in ("Failed dumps", "Tower 5: 2 acquisition(s)", "Tower 12: 1 acquisition(s)", "tower-7/foreign-cards",
                  "run [uphill]", "run [downhill]", "data:image/png"):
         assert text in html, text
     assert Path(local_run.files["report_pdf"]).read_bytes()[:5] == b"%PDF-"
-    out, _ = cluster_run
-    assert (out / "campaign_report.html").is_file() and not (out / "campaign_report.pdf").exists()
     # the plot puts each tracked mode at its acquisitions' start times
     rows = local_run.modes[local_run.modes["tower"] == "5"]
     fig = plot_modes_against_time(rows)
@@ -218,6 +223,18 @@ def test_batch_command_exits_0_when_every_dump_is_identified(campaign, tmp_path)
     assert result.exit_code == 0, result.output
     modes = pd.read_parquet(tmp_path / "campaign_modes.parquet")
     assert modes["dump"].unique().tolist() == ["check"] and (tmp_path / "check" / "modes.csv").is_file()
+
+
+def test_batch_command_lists_the_failed_dumps_and_exits_1(campaign, tmp_path):
+    """The command's own account of failures (the cluster run of the slow suite prints the same for 5 dumps)."""
+    root, _ = campaign
+    result = runner.invoke(app, ["batch", str(root / "tower-7"), "--out", str(tmp_path), "-j", "1",
+                                 "--report", "none", "--campaign-report", "none", "--no-diagnosis", "--quiet"])
+    assert result.exit_code == 1, result.output
+    assert "2 of 2 dump(s) failed" in result.output
+    assert "bad-manifest: " in result.output and "foreign-cards: " in result.output
+    failures = pd.read_csv(tmp_path / "campaign_failures.csv")
+    assert sorted(failures["error_type"]) == sorted(BAD.values())
 
 
 def test_batch_command_refuses_bad_input_before_any_work(campaign, tmp_path):

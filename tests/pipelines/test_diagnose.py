@@ -59,8 +59,13 @@ def runner_diagnose(dump: Path, tmp_path: Path) -> dict:
     return json.loads((out / "diagnosis.json").read_text())
 
 
+@pytest.mark.slow
 def test_a_clean_dump_gives_no_finding(tmp_path):
-    """The model is never exact (contact stiffnesses +-5 %, grip height and damping otherwise): no cause either."""
+    """The model is never exact (contact stiffnesses +-5 %, grip height and damping otherwise): no cause either.
+
+    Slow (a 200 s dump generated and diagnosed: about 7 s of CPU), as the hidden effects below. By default
+    the foreign example checks the rejections on another structure: every cause but its worn roller.
+    """
     truth = make_synthetic_dump(tmp_path / "clean", _nuisance(np.random.default_rng(40)))
     res = _diagnose(truth.path)
     assert res.findings == (), [f.to_dict() for f in res.findings]
