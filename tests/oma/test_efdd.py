@@ -87,8 +87,13 @@ def test_damping_half_hz_60_min():
         assert abs(m.damping_ratio / z[p.index_a] - 1) < 0.2, (f[p.index_a], m.damping_ratio)
 
 
+@pytest.mark.slow
 def test_adaptive_range_for_two_percent_mode():
-    """+-10 % cuts a 2 % bell at 5 half-widths (damping biased up); the adapted range fixes it (4 records)."""
+    """+-10 % cuts a 2 % bell at 5 half-widths (damping biased up); the adapted range fixes it (4 records).
+
+    Slow: a statement about the mean over four 30-minute records. By default the adapted range is the one
+    identify_modes applies in test_damping_2_to_20_hz (five 1-1.5 % modes within 15 % in damping).
+    """
     fixed, adapted = [], []
     for seed in (13, 14, 15, 16):
         rng = np.random.default_rng(2)

@@ -62,7 +62,11 @@ def test_the_other_battery_is_found_and_fitted(with_other_side):
     assert "Transit response: model against measurement" in html and "other battery" in html
 
 
+@pytest.mark.slow
 def test_nothing_is_invented_without_the_other_side(without_other_side):
+    """Slow (a second 200 s dump, generated and analysed: about 5 s of CPU). By default the skipping of
+    incomplete periods is test_synchronous_average_skips_incomplete_periods_and_needs_three, and the foreign
+    example's diagnosis rejects the other battery (tests/pipelines/test_diagnose.py)."""
     truth, outcome, _ = without_other_side
     d = outcome.discrepancy
     assert d is not None and {"bad_crc", "gap"} <= {f.kind for f in outcome.faults}

@@ -318,11 +318,15 @@ def _check_files_join(files, truth):
     assert out.is_file() and "[again]" in out.read_text()
 
 
+@pytest.mark.slow
 def test_the_operational_pendulum_from_700_s(tmp_path):
     """Issue #9: the operational pendulum on records of 600 s or more, from each cabin logger's sway.
 
     Measured: 0.2382 Hz and 6.9 % (3 of 3 loggers) against 0.2326 Hz (damped) and 8.19 %: +2.4 % and -16 %,
     within the statistical limit of the damping on 700 s (1/sqrt(pi zeta f T) = 16 %).
+
+    Slow: the pendulum needs 600 s (pipelines.cabin.MIN_PENDULUM_RECORD_S). By default the same per-logger
+    cabin analysis runs in test_cabin_modes_do_not_need_aligned_cabin_clocks (the suspension, 300 s).
     """
     import warnings
 
