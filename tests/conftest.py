@@ -8,10 +8,11 @@ lands on the first test that asks for it. The machine is shared, so CPU, not
 wall, is what says which tests are expensive.
 
 OpenBLAS runs one thread per test process unless the environment says
-otherwise: its idle threads spin, and on a busy 2-core machine the SVDs of
-SSI-cov took 3x the CPU and twice the wall time with two threads (measured:
-the SSI identification of the standard record, 14.0 s of CPU with two
-threads, 4.4 s with one). The library's own worker threads are not affected.
+otherwise: its idle threads spin on the busy 2-core machine. identify_modes
+limits its own calls (oma.blas); the rest (direct ssi_cov calls, the model's
+eigenproblems, the generator) took 11 % more CPU with two threads even at
+load 1 (tests/oma and tests/model: 51.2 s against 46.1 s). The library's own
+worker threads are not affected.
 """
 
 import os
