@@ -16,8 +16,17 @@ import numpy as np
 import pytest
 
 from model import ModelParameters, compute_modes
-from model.updating import (PARAMETERS, _Evaluator, apply_factors, default_candidates, fit_parameters,
-                            model_mode_set, pair_modes, shape_subspace_share, update_parameters)
+from model.updating import (
+    PARAMETERS,
+    _Evaluator,
+    apply_factors,
+    default_candidates,
+    fit_parameters,
+    model_mode_set,
+    pair_modes,
+    shape_subspace_share,
+    update_parameters,
+)
 from oma.modes import Mode, ModeSet, compare_modes
 from pipelines.commands.model import read_mode_tables
 

@@ -12,8 +12,7 @@ from oma.fdd import pick_peaks, singular_spectra
 from oma.identify import identify_modes
 from oma.modes import compare_modes, mac_matrix
 from oma.spectral import spectral_matrix
-from oma.synthetic import (ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_SHAPES,
-                           modal_response)
+from oma.synthetic import ROLLER_BATTERY_DAMPING, ROLLER_BATTERY_FREQUENCIES_HZ, ROLLER_BATTERY_SHAPES, modal_response
 from oma.transits import detect_transits
 
 FS = 1000.0

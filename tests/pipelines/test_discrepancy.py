@@ -7,8 +7,8 @@ import pytest
 
 from oma.averaging import main_train, synchronous_average
 from pipelines.identify import IdentifySettings, run_identify
-from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 from sensors import paper_layout
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
 PLACEMENTS = tuple(p for p in paper_layout() if p.body in ("battery", "tower"))
 

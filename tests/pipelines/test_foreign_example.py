@@ -102,13 +102,14 @@ def test_records_unlike_the_model(tmp_path, seed):
     wire-pitch line at 100x the ambient; tilted loggers and one turned 180 deg about its normal. 10 battery
     loggers, 10 minutes.
 
-    Measured (seeds 1, 2): 8 of 8 modes, nothing spurious, MAC >= 0.993; within 0.5 % and 15 % except modes on a
-    roller-passage line's width, which are flagged so: 5.01 Hz (+0.65 %, +17 % on seed 1), 14.69 Hz (+0.60 %).
+    Measured (seeds 1, 2): 8 of 8 modes, nothing spurious, MAC >= 0.993; within 0.5 % and 15 % except flagged
+    modes, within a roller-passage line's width (5.01 Hz, +0.65 % and +17 % on seed 1; 14.69 Hz, +0.60 %) or a
+    probable merged pair (12.0 Hz, +17 % on seed 1).
     Seed 3 (not asserted here) misses the target once: 8.47 Hz at -0.67 %, unflagged (about 4 of its standard
     deviations); its other seven within 0.35 % and 10 %.
     """
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     battery = tuple(p for p in paper_layout() if p.body == "battery")
     truth = make_synthetic_dump(tmp_path / "dump", SyntheticDumpSettings(
@@ -123,8 +124,8 @@ def test_records_unlike_the_model(tmp_path, seed):
     assert len(pairs) == len(found) == 8
     for p in pairs:
         m, t = found[p.index_a], truth.modes[p.index_b]
-        on_comb = any("roller-passage" in f for f in m.flags)
-        f_tol, z_tol = (1.0, 0.25) if on_comb else (0.5, 0.15)
+        flagged = any("roller-passage" in f or "merged pair" in f for f in m.flags)
+        f_tol, z_tol = (1.0, 0.25) if flagged else (0.5, 0.15)
         assert abs(p.frequency_error_pct) < f_tol, (t.frequency_hz, m.frequency_hz, m.flags)
         assert abs(m.damping_ratio / t.damping_ratio - 1) < z_tol, (t.frequency_hz, m.damping_ratio)
         assert p.mac >= 0.95

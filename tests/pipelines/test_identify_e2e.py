@@ -172,8 +172,8 @@ def test_report_renders_in_a_browser_and_pdf_parses(identified, check_html):
 def test_speeds_natural_frequencies_stay_forcing_moves(tmp_path):
     """Three acquisitions at three cable speeds: the batch report tells modes from forcing."""
     from pipelines.batch import batch_report, mode_tracking_table, speed_rows
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     battery = tuple(p for p in paper_layout() if p.body == "battery")
     folders = []
@@ -255,8 +255,8 @@ def test_sample_data_result(tmp_path):
 
 def test_operational_cabin_modes_by_fdd(tmp_path):
     """Long enough operational records: the cabin channels get their own FDD (suspension bounce found)."""
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     placements = tuple(p for p in paper_layout() if p.body in ("cabin", "battery"))
     truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(
@@ -362,8 +362,8 @@ def test_cabin_modes_do_not_need_aligned_cabin_clocks(tmp_path):
 
     from model import ModelParameters
     from pipelines.cabin import identify_cabin
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout, read_dump
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     placements = tuple(p for p in paper_layout() if p.body == "cabin")
     truth = make_synthetic_dump(tmp_path / "cab", SyntheticDumpSettings(

@@ -16,8 +16,8 @@ import pytest
 
 from oma.modes import compare_modes
 from pipelines.identify import IdentifySettings, analyse_dump
-from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 from sensors import paper_layout
+from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
 pytestmark = pytest.mark.slow
 

@@ -221,10 +221,9 @@ def test_pdf_engine_is_checked(tmp_path):
 def _fake_outcome(discrepancy=None):
     """The parts of an :class:`~pipelines.identify.IdentifyOutcome` the summary reads (known values)."""
     from oma.forcing import ForcingLine
-    from sensors.faults import Fault
-
     from oma.modes import Mode, ModeSet
     from oma.transits import TransitSearch
+    from sensors.faults import Fault
 
     modes = ModeSet(tuple(Mode(f, z, body="battery") for f, z in ((5.25, 0.0512), (7.99, 0.0504), (23.84, 0.0193))))
     search = TransitSearch(((0, 1),) * 6, entries=(0,) * 6, confirmed=(True,) * 5 + (False,), expected=6)

@@ -211,8 +211,8 @@ def test_spectral_alignment_on_structural_data_120s(structural_dump_120s):
 
 
 def test_spectral_alignment_battery_600s(tmp_path):
-    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
     from sensors import paper_layout
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
     pls = tuple(p for p in paper_layout() if p.body == "battery")
     truth = make_synthetic_dump(tmp_path / "d600", SyntheticDumpSettings(duration_s=600.0, placements=pls, transits=False))

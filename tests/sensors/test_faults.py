@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from sensors import DumpWarning, Fault, read_card, read_dump
+from sensors import writer as w
 from sensors.format import HEADER_OFFSETS
 from sensors.synthetic import random_counts, small_placements
-from sensors import writer as w
 
 N = 4000
 PER_FILE = 39  # data blocks per file with file_max_bytes = 40 sectors

@@ -107,7 +107,7 @@ def test_mutated_dump_reads_or_raises_dump_error(base_dump, muts, data_seed):
             for f in d.faults:
                 assert f.kind in FAULT_KINDS
                 assert f.file.startswith(("S01/", "S02/"))
-            for s, r in d.recordings.items():
+            for r in d.recordings.values():
                 assert r.counts.shape == (r.n_samples, 7) and r.valid.shape == (r.n_samples,)
             mc = d.channels("acc", "all")
             assert mc.data.shape[1] == mc.valid.shape[1]

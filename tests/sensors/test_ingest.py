@@ -126,7 +126,7 @@ def test_ingest_processes_threads_and_serial_write_the_same(small_dump, tmp_path
                      ("processes", dict(workers=2, processes=True))):
         calls = []
         with pytest.warns(Warning):
-            runs[name] = ingest_dump(small_dump, tmp_path / name, chunk_rows=5_000, progress=lambda *a: calls.append(a), **kw)
+            runs[name] = ingest_dump(small_dump, tmp_path / name, chunk_rows=5_000, progress=lambda *a, calls=calls: calls.append(a), **kw)
         w = [c for c in calls if c[0] == "write"]
         assert w[-1][1] == w[-1][2] == sum(s["rows"] for s in runs[name].report["sensors"]), name
     for s in (1, 2, 3, 4):

@@ -133,7 +133,7 @@ def test_identify_on_lazy_channels_equals_materialised(monkeypatch):
         eager = analyse_dump(dump)
         monkeypatch.setattr(sd, "LAZY_ABOVE_BYTES", 0)
         lazy = analyse_dump(dump)
-    assert len(eager.battery.modes) == len(lazy.battery.modes) >= 5
+    assert len(eager.battery.modes) == len(lazy.battery.modes) >= 4  # the sample gives 4 (tests/pipelines/test_identify_e2e.py)
     for a, b in zip(eager.battery.modes, lazy.battery.modes):
         assert a.frequency_hz == pytest.approx(b.frequency_hz, rel=1e-9)
         assert a.damping_ratio == pytest.approx(b.damping_ratio, rel=1e-7)

@@ -2,10 +2,10 @@ import warnings
 
 import numpy as np
 import pytest
-from sensors.synthetic import random_counts, small_placements
 
 from sensors import read_card, read_dump
 from sensors.format import DEFAULT_ACC_SCALE, DEFAULT_GYRO_SCALE, DEFAULT_TEMP_SCALE, HEADER_DTYPE, SECTOR
+from sensors.synthetic import random_counts, small_placements
 from sensors.writer import CardSpec, write_card, write_card_counts, write_dump
 
 
