@@ -801,6 +801,9 @@ def _flag_merged_pairs(found: list, sp: SingularSpectra, lines_hz: Sequence[floa
     freqs = [m.frequency_hz for m, _, _ in found] + list(lines_hz)
     out = []
     for m, r, p in found:
+        if any("merged pair" in fl for fl in m.flags):
+            out.append((m, r, p))
+            continue
         zeta = m.damping_ratio if np.isfinite(m.damping_ratio) else 0.02
         half = max(zeta * m.frequency_hz, 1.5 * sp.resolution_hz)
         lines = np.flatnonzero(np.abs(f - m.frequency_hz) <= half)
@@ -918,6 +921,10 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             est[k] = None
             forced.add(k)
             warnings.append(f"SSI-cov pole at {fl.frequency_hz:.4f} Hz is forcing: {fl.evidence}")
+    # stable columns not reported as modes because their shapes could not be told from a neighbour's: one
+    # inside a reported mode's half-power band says that mode may be two (issue #9's close pair, seed 3: 15.25 Hz,
+    # 17 orders, 3.95 %, MPC 0.73, beside the reported 15.44 Hz)
+    shadows: list[tuple[SsiEstimate, str]] = []
     if add_modes:
         taken = np.concatenate([e.poles for e in est if e is not None] or [np.zeros(0, int)])
         z_floor = 0.05 * sp_a.resolution_hz
@@ -934,7 +941,10 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
             # two modes are told apart by their shapes, and these sensors could not tell these two
             twin = any(e is not None and abs(c.frequency_hz / e.frequency_hz - 1) < 0.1
                        and float(np.abs(np.vdot(c.shape, e.shape)) ** 2) > 0.8 for e in list(est) + extra)
-            if near_line or near_mode or twin:
+            if near_line or near_mode:
+                continue
+            if twin:
+                shadows.append((c, "its shape is that of this mode"))
                 continue
             if c.damping_ratio * c.frequency_hz < z_floor:
                 m = match_speed_line(c.frequency_hz, expected, tolerance=speed_tolerance,
@@ -945,7 +955,8 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
                                          + f"SSI-cov column of {c.n_orders} orders with damping "
                                            f"{100 * c.damping_ratio:.3f} % (a sinusoid)", float("nan")))
                 continue
-            if n_ch > 1 and modal_phase_collinearity(c.shape) < min_mpc:
+            if n_ch > 1 and (mpc_c := modal_phase_collinearity(c.shape)) < min_mpc:
+                shadows.append((c, f"its shape is complex (MPC {mpc_c:.2f})"))
                 continue
             extra.append(c)
     # Standard deviations: "jackknife" (default) re-identifies the record without each block in turn,
@@ -1022,4 +1033,27 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
         warnings.append(f"mode at {c.frequency_hz:.4f} Hz found by SSI-cov (stable at {c.n_orders} orders), "
                         f"not separated by FDD peak picking")
     out.sort(key=lambda t: t[0].frequency_hz)
+    out = [(_flag_shadowed(m, shadows, [t[0].frequency_hz for t in out]), r, p, e) for m, r, p, e in out]
     return [(m, r, p) for m, r, p, _ in out], poles, lines
+
+
+def _flag_shadowed(mode: Mode, shadows: Sequence[tuple[SsiEstimate, str]], reported_hz: Sequence[float]) -> Mode:
+    """``mode`` flagged as a probable merged pair when an unreported stable SSI column lies in its half-power band.
+
+    The column must be a mode of its own by frequency (more than 1 % away, and no reported mode within 1 % of
+    it) and by damping (0.5-2 times this mode's); what kept it out is that its shape could not be told apart.
+    """
+    zeta = mode.damping_ratio
+    if not shadows or not np.isfinite(zeta) or zeta <= 0:
+        return mode
+    for c, why in shadows:
+        df = abs(c.frequency_hz - mode.frequency_hz)
+        if not (0.01 * mode.frequency_hz < df <= zeta * mode.frequency_hz and 0.5 <= c.damping_ratio / zeta <= 2):
+            continue
+        if any(abs(c.frequency_hz / f - 1) <= 0.01 for f in reported_hz):
+            continue
+        return replace(mode, flags=mode.flags + (
+            f"probable merged pair: a stable SSI-cov column at {c.frequency_hz:.2f} Hz ({c.n_orders} orders, "
+            f"{100 * c.damping_ratio:.2f} % damping) lies within this mode's half-power band and is not reported: "
+            f"{why}",))
+    return mode

@@ -165,15 +165,14 @@ def test_an_unseparated_close_pair_is_flagged():
 def test_a_close_pair_is_separated_or_flagged():
     """Two modes 1.65 % apart with 4 % damping on 4 minutes (issue #9: one 15.37 Hz mode, 7.5 % damped, unflagged).
 
-    Measured over seeds 1-6: separated on seeds 2, 4 and 6; one mode flagged "probable merged pair" on seeds 1
-    and 5; on seed 3 one mode (15.44 Hz, MAC 0.97 with the 15.49 Hz truth, 3.8 % damping) and the other missed,
-    unflagged: the first singular vector keeps its shape across the band (the two shapes have MAC 0.58).
-    No single mode is ever flagged.
+    Measured over seeds 1-6: separated on seeds 2, 4 and 6; one mode flagged "probable merged pair" on seeds 1,
+    3 and 5. On seed 1 by the first singular vector across the half-power band (MAC 0.08 with the mode's
+    shape); on seeds 3 and 5 by the stable SSI column of the other mode (15.25 Hz, MPC 0.68; 15.46 Hz, MPC 0.74),
+    left out because its shape is complex: the first singular vector keeps the reported shape across the band
+    there (the two true shapes have MAC 0.58 on seed 3). No single mode is ever flagged.
     """
-    handled = 0
     for seed in range(1, 7):
         res, merged, pair = _close_pair(seed)
         assert all(15.0 < m.frequency_hz < 15.7 for m in merged), seed  # singles are never flagged
         assert not any(m.damping_ratio > 0.06 for m in pair), seed  # no blend with doubled damping
-        handled += len(pair) == 2 or bool(merged)
-    assert handled >= 5
+        assert len(pair) == 2 or merged, seed

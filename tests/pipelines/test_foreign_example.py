@@ -95,18 +95,19 @@ def test_clocks_agree_with_the_truth(outcome, truth):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, 2, 3])
 def test_records_unlike_the_model(tmp_path, seed):
     """Issue #9's records, from the generator's wider range: the paper's measured (Table 3) modes and shapes,
     not the model's; weak transits (2 s RMS barely above the ambient) with the grips' roller pulses; the
     wire-pitch line at 100x the ambient; tilted loggers and one turned 180 deg about its normal. 10 battery
     loggers, 10 minutes.
 
-    Measured (seeds 1, 2): 8 of 8 modes, nothing spurious, MAC >= 0.993; within 0.5 % and 15 % except flagged
-    modes, within a roller-passage line's width (5.01 Hz, +0.65 % and +17 % on seed 1; 14.69 Hz, +0.60 %) or a
-    probable merged pair (12.0 Hz, +17 % on seed 1).
-    Seed 3 (not asserted here) misses the target once: 8.47 Hz at -0.67 %, unflagged (about 4 of its standard
-    deviations); its other seven within 0.35 % and 10 %.
+    Measured (seeds 1-6): 8 of 8 modes on every seed, nothing spurious, MAC >= 0.993. Unflagged modes: within
+    0.5 % and 15 % on seeds 1-5 (seed 3: 0.24 % and 11 %); seed 6 has one miss, 12.01 Hz at 11.93 Hz (-0.70 %,
+    1.6 of its reported standard deviation; EFDD gives 11.94 Hz and the record with its transits kept 11.90 Hz,
+    so the record itself carries it). Flagged modes, within a roller-passage line's width (5.01 Hz up to
+    -0.85 %, 9.77 Hz, 14.69 Hz) or a probable merged pair (12.0 Hz, +17 % damping on seed 1), within 1 % and 25 %.
+    Seeds 1-3 are asserted.
     """
     from sensors import paper_layout
     from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
