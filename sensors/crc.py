@@ -65,7 +65,7 @@ def sector_crc_ok_loop(sectors: np.ndarray) -> np.ndarray:
     buf = np.ascontiguousarray(sectors)
     if len(buf) == 0:
         return np.ones(0, dtype=bool)
-    mv = memoryview(buf).cast("B")
+    mv = buf.data.cast("B")  # not memoryview(buf): numpy's stubs give ndarray __buffer__ only from Python 3.12
     computed = np.fromiter(
         (zlib.crc32(mv[i * SECTOR : i * SECTOR + _CRC_AT]) for i in range(len(buf))),
         dtype=np.uint32,
@@ -111,7 +111,7 @@ def sector_crc_ok(sectors: np.ndarray) -> np.ndarray:
     ok = np.ones(n, dtype=bool)
     if n == 0:
         return ok
-    mv = memoryview(buf).cast("B")
+    mv = buf.data.cast("B")  # not memoryview(buf): numpy's stubs give ndarray __buffer__ only from Python 3.12
     # start from fixed-size runs so that one bad sector costs one small re-check
     stack = [(a, min(a + _TOP, n)) for a in range(0, n, _TOP)][::-1]
     while stack:

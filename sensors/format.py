@@ -61,8 +61,17 @@ BLOCK_DTYPE = np.dtype(
 
 assert HEADER_DTYPE.itemsize == SECTOR and BLOCK_DTYPE.itemsize == SECTOR
 
+
+def _field_offsets(dtype: np.dtype) -> dict[str, int]:
+    """Byte offset of every field of a structured dtype, in field order."""
+    fields, names = dtype.fields, dtype.names
+    if fields is None or names is None:
+        raise TypeError(f"not a structured dtype: {dtype}")
+    return {name: fields[name][1] for name in names}
+
+
 #: byte offsets of header fields, for fault reports
-HEADER_OFFSETS = {name: HEADER_DTYPE.fields[name][1] for name in HEADER_DTYPE.names}
+HEADER_OFFSETS = _field_offsets(HEADER_DTYPE)
 
 FILE_NAME_RE = re.compile(r"^LOG(\d{5})\.BIN$", re.IGNORECASE)
 CARD_DIR_RE = re.compile(r"^S(\d{2})$")

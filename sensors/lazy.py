@@ -177,6 +177,7 @@ class LazyArray:
         ck = k[1] if len(k) > 1 else slice(None)
         rows, drop_row = self._rows(rk)
         n = self.shape[1]
+        local: slice | np.ndarray  # the columns asked within [a, b): a slice, or offsets for a non-unit step
         if rows is None:
             return np.asarray(self)[key]
         if isinstance(ck, (int, np.integer)) and not isinstance(ck, (bool, np.bool_)):
