@@ -197,7 +197,8 @@ def _quantise(x: np.ndarray, scale: float, offset: float = 0.0) -> np.ndarray:
 
 def _block_sector_crc(buf: np.ndarray) -> None:
     """Fill the CRC field (bytes 508..511) of every sector of a (n, 512) uint8 array in place."""
-    mv = memoryview(buf).cast("B")
+    # ndarray.data, not memoryview(buf): numpy's stubs give ndarray __buffer__ only from Python 3.12
+    mv = buf.data.cast("B")
     crcs = np.fromiter((zlib.crc32(mv[i * SECTOR : i * SECTOR + 508]) for i in range(len(buf))), dtype="<u4", count=len(buf))
     buf[:, 508:] = crcs.view(np.uint8).reshape(-1, 4)
 
@@ -350,24 +351,25 @@ def write_card_counts(
         a, b = fn * per_file, min(nb, (fn + 1) * per_file)
         path = folder / file_name(fn)
         files.append((fn, path, a, b - a))
-        cut_here = truncate is not None and a <= truncate.block < b
+        cut = truncate if truncate is not None and a <= truncate.block < b else None  # the file the battery died in
         after_cut = truncate is not None and truncate.block < a
         if fn in missing or after_cut:
             written.append(False)
             continue
-        hdr = dict(
-            sensor_id=sensor_id, file_number=fn, start_beacon_us=start_beacon_us, first_sample=int(firsts[a]),
-            sample_rate_hz=sample_rate_hz, acc_scale=acc_scale, gyro_scale=gyro_scale, temp_scale=temp_scale,
-            temp_offset=temp_offset, firmware=firmware,
-        )
+        # header fields a fault overrides (the last fault of a kind for this file wins)
+        hdr_sensor_id, hdr_file_number, hdr_beacon_us = sensor_id, fn, start_beacon_us
         for f in faults:
             if isinstance(f, WrongSensorId) and f.file == fn:
-                hdr["sensor_id"] = f.sensor_id
+                hdr_sensor_id = f.sensor_id
             elif isinstance(f, WrongBeacon) and f.file == fn:
-                hdr["start_beacon_us"] = f.start_beacon_us
+                hdr_beacon_us = f.start_beacon_us
             elif isinstance(f, DuplicateFileNumber) and f.file == fn:
-                hdr["file_number"] = f.number
-        header = _header_bytes(**hdr)
+                hdr_file_number = f.number
+        header = _header_bytes(
+            sensor_id=hdr_sensor_id, file_number=hdr_file_number, start_beacon_us=hdr_beacon_us,
+            first_sample=int(firsts[a]), sample_rate_hz=sample_rate_hz, acc_scale=acc_scale, gyro_scale=gyro_scale,
+            temp_scale=temp_scale, temp_offset=temp_offset, firmware=firmware,
+        )
         for f in faults:
             if isinstance(f, BadHeader) and f.file == fn:
                 if f.what == "magic":
@@ -382,12 +384,12 @@ def write_card_counts(
                     _block_sector_crc(header.reshape(1, SECTOR))
         with open(path, "wb") as fh:
             fh.write(header.tobytes())
-            if cut_here:
-                fh.write(sectors[a : truncate.block].tobytes())
-                if truncate.unwritten:
-                    fh.write(bytes([truncate.fill]) * (SECTOR * truncate.unwritten))
+            if cut is not None:
+                fh.write(sectors[a : cut.block].tobytes())
+                if cut.unwritten:
+                    fh.write(bytes([cut.fill]) * (SECTOR * cut.unwritten))
                 else:
-                    fh.write(sectors[truncate.block, : truncate.partial_bytes].tobytes())
+                    fh.write(sectors[cut.block, : cut.partial_bytes].tobytes())
             else:
                 fh.write(sectors[a:b].tobytes())
         written.append(True)
@@ -490,6 +492,8 @@ def write_dump(
         if c.counts is not None:
             out[c.sensor_id] = write_card_counts(folder, c.sensor_id, c.counts, **opts)
         else:
+            if c.acc is None or c.gyro is None or c.temperature is None:
+                raise ValueError(f"card S{c.sensor_id:02d}: CardSpec needs counts, or acc, gyro and temperature")
             out[c.sensor_id] = write_card(folder, c.sensor_id, c.acc, c.gyro, c.temperature, **opts)
     if manifest is not None:
         text = manifest if isinstance(manifest, str) else manifest_text(manifest, **manifest_options)
