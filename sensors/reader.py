@@ -21,7 +21,7 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional, Sequence, TypedDict
 
 import numpy as np
 
@@ -300,60 +300,70 @@ class Recording:
         self.sample_rate_hz = float(sample_rate_hz)
         self.start_beacon_us = int(start_beacon_us)
         self.first_sample = int(first_sample)
-        if counts is None and table is None:
-            raise ValueError("a Recording needs counts or a block table")
-        self._counts, self._valid, self._acc_sat, self._gyro_sat = counts, valid, acc_saturated, gyro_saturated
         self._table = table
-        self._span = int(counts.shape[0]) if counts is not None else int(span if span is not None else table.span)
-        self.segments = segments
-        self.files = files
-        self.faults = faults
+        #: (counts, valid, acc_saturated, gyro_saturated) once the whole record is held decoded, else None
+        self._arrays: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
         if counts is not None:
+            if valid is None or acc_saturated is None or gyro_saturated is None:
+                raise ValueError("a Recording given counts needs valid, acc_saturated and gyro_saturated too")
+            self._arrays = (counts, valid, acc_saturated, gyro_saturated)
+            self._span = int(counts.shape[0])
             v = np.flatnonzero(valid)
             self._n_valid = int(v.size)
             self._first_valid, self._last_valid = (int(v[0]), int(v[-1])) if v.size else (-1, -1)
-        else:
+        elif table is not None:
+            self._span = int(span if span is not None else table.span)
             self._n_valid, self._first_valid, self._last_valid = table.n_valid, table.first_valid, table.last_valid
+        else:
+            raise ValueError("a Recording needs counts or a block table")
+        self.segments = segments
+        self.files = files
+        self.faults = faults
+
+    def _block_table(self) -> _BlockTable:
+        # the constructor keeps a table whenever it is given no counts
+        if self._table is None:
+            raise RuntimeError(f"{card_dir_name(self.sensor_id)}: a recording without decoded arrays has no block table")
+        return self._table
 
     # -- full arrays (compatibility; O(card) memory)
-    def _materialise(self) -> None:
-        if self._counts is None:
-            self._counts, self._valid, self._acc_sat, self._gyro_sat = self._table.decode(0, self._span)
-            self._table.release()
+    def _materialise(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._arrays is None:
+            table = self._block_table()
+            self._arrays = table.decode(0, self._span)
+            table.release()
+        return self._arrays
 
     @property
     def counts(self) -> np.ndarray:
-        self._materialise()
-        return self._counts
+        return self._materialise()[0]
 
     @property
     def valid(self) -> np.ndarray:
-        self._materialise()
-        return self._valid
+        return self._materialise()[1]
 
     @property
     def acc_saturated(self) -> np.ndarray:
-        self._materialise()
-        return self._acc_sat
+        return self._materialise()[2]
 
     @property
     def gyro_saturated(self) -> np.ndarray:
-        self._materialise()
-        return self._gyro_sat
+        return self._materialise()[3]
 
     @property
     def decoded(self) -> bool:
         """True when the whole record is held decoded in memory."""
-        return self._counts is not None
+        return self._arrays is not None
 
     def decode(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Columns ``a..b-1`` (clipped to the record): (counts (m, 7) int16, valid, acc_saturated,
         gyro_saturated (m,) bool), decoded from the card files unless the record is held decoded."""
         a, b = max(0, int(a)), min(self._span, int(b))
         b = max(a, b)
-        if self._counts is not None:
-            return self._counts[a:b], self._valid[a:b], self._acc_sat[a:b], self._gyro_sat[a:b]
-        return self._table.decode(a, b)
+        if self._arrays is not None:
+            counts, valid, acc_sat, gyro_sat = self._arrays
+            return counts[a:b], valid[a:b], acc_sat[a:b], gyro_sat[a:b]
+        return self._block_table().decode(a, b)
 
     def release(self) -> None:
         """Unmap the card file kept open by the last :meth:`decode`."""
@@ -401,9 +411,9 @@ class Recording:
         stride = max(1, int(stride))
         n_out = -(-self.n_samples // stride)
         out = np.full((cols.stop - cols.start, n_out), np.nan)
-        if stride > 1 and self._counts is None:
+        if stride > 1 and self._arrays is None:
             # only the blocks that hold the columns kept are read: time O(n / stride), not O(n)
-            counts, valid = self._table.decode_strided(stride)
+            counts, valid = self._block_table().decode_strided(stride)
             for a, b, sc in self.segments:
                 a2, b2 = -(-a // stride), -(-b // stride)
                 if b2 <= a2:
@@ -468,8 +478,19 @@ def _read_bytes(path: Path, mapped: bool = False) -> np.ndarray:
         return np.frombuffer(m, dtype=np.uint8)
     buf = np.empty(size, dtype=np.uint8)
     with open(path, "rb", buffering=0) as fh:
-        got = fh.readinto(memoryview(buf))
+        got = fh.readinto(buf.data)  # not memoryview(buf): numpy's stubs give ndarray __buffer__ only from Python 3.12
     return buf[:got]
+
+
+class _HeaderFields(TypedDict):
+    """The header fields a :class:`FileInfo` takes from a parsed header."""
+
+    sensor_id: int
+    file_number: int
+    start_beacon_us: int
+    sample_rate_hz: int
+    first_sample: int
+    firmware: str
 
 
 def _parse_header(raw: np.ndarray) -> np.void:
@@ -525,7 +546,7 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
     if int(h["version"]) != FORMAT_VERSION:
         holes.append(_FileHole(HEADER_OFFSETS["version"], "ignored", f"unknown format version {int(h['version'])} (reader knows {FORMAT_VERSION}); file ignored"))
         return result({})
-    fields = dict(
+    fields = _HeaderFields(
         sensor_id=int(h["sensor_id"]), file_number=int(h["file_number"]), start_beacon_us=int(h["start_beacon_us"]),
         sample_rate_hz=int(h["sample_rate_hz"]), first_sample=int(h["first_sample"]),
         firmware=bytes(h["firmware"]).split(b"\0", 1)[0].decode("ascii", "replace"),
@@ -559,7 +580,9 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
     if tail:
         holes.append(_FileHole(SECTOR * (n_sect + 1), "partial", f"file ends {tail} bytes into a sector"))
     if n_sect <= 0:
-        info = dict(header_ok=trusted, scales=sc if trusted else sc, **(fields if trusted else {}))
+        info: dict[str, object] = dict(header_ok=trusted, scales=sc)
+        if trusted:
+            info.update(fields)
         return result(info, usable=True, trusted=trusted)
     sectors = data[SECTOR : SECTOR * (n_sect + 1)].reshape(n_sect, SECTOR)
     blocks = sectors.view(BLOCK_DTYPE)[:, 0]
@@ -901,7 +924,7 @@ def _saturation_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks) -> 
     pos, first, flags, fidx = blk.pos, blk.first, blk.flags, blk.fidx
     end = first + blk.n
     sat = (flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED)) != 0
-    faults = []
+    faults: list[Fault] = []
     if not sat.any():
         return faults
     brk = np.concatenate(([True], (fidx[1:] != fidx[:-1]) | (first[1:] != end[:-1])))
@@ -944,21 +967,19 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
         worst = parses[int(fidx[int(np.argmax(end))])].info.file
         raise CardFormatError(f"{worst}: card {card.rel_dir} spans {span} samples ({span / rate / 3600:.1f} h at {rate} Hz), "
                               f"more than {MAX_SPAN_HOURS} h: sample indices are not plausible")
+    # (counts, valid, acc_sat, gyro_sat) of the decoded card; None when lazy (the block table instead)
+    arrays: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
     if sink is not None:
         lo_rel = base - sink.base
-        counts = sink.counts[lo_rel : lo_rel + span]
-        valid = sink.valid[lo_rel : lo_rel + span]
-        acc_sat = sink.acc_sat[lo_rel : lo_rel + span]
-        gyro_sat = sink.gyro_sat[lo_rel : lo_rel + span]
+        arrays = (sink.counts[lo_rel : lo_rel + span], sink.valid[lo_rel : lo_rel + span],
+                  sink.acc_sat[lo_rel : lo_rel + span], sink.gyro_sat[lo_rel : lo_rel + span])
         if span < 0.9 * sink.span:  # do not keep a much larger buffer alive
-            counts, valid, acc_sat, gyro_sat = counts.copy(), valid.copy(), acc_sat.copy(), gyro_sat.copy()
+            arrays = (arrays[0].copy(), arrays[1].copy(), arrays[2].copy(), arrays[3].copy())
     elif not lazy:
-        counts = np.zeros((span, N_FIELDS), dtype=np.int16)
-        valid = np.zeros(span, dtype=bool)
-        acc_sat = np.zeros(span, dtype=bool)
-        gyro_sat = np.zeros(span, dtype=bool)
+        arrays = (np.zeros((span, N_FIELDS), dtype=np.int16), np.zeros(span, dtype=bool), np.zeros(span, dtype=bool),
+                  np.zeros(span, dtype=bool))
     else:
-        counts = valid = acc_sat = gyro_sat = None
+        arrays = None
     tab_f, tab_off, tab_dest, tab_n, tab_flags = [], [], [], [], []
     segments = []
     single = len(parses) == 1
@@ -983,15 +1004,15 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
                 tab_dest.append(f_first)
                 tab_n.append(f_n)
                 tab_flags.append(f_flags)
-        elif not fp.scattered:
+        elif arrays is not None and not fp.scattered:  # not lazy: the arrays are allocated
             recs = fp.records if whole else fp.records[sel]
-            _scatter(counts, valid, acc_sat, gyro_sat, f_first, f_n, f_flags, recs, span)
+            _scatter(*arrays, f_first, f_n, f_flags, recs, span)
         if sc is None:
             faults.append(Fault(sid, fp.info.file, HEADER_OFFSETS["acc_scale"], "bad_header", None, None,
                                 "no trustworthy scales on this card: the file's samples are marked missing"))
             lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
-            if valid is not None:
-                valid[lo:hi] = False
+            if arrays is not None:
+                arrays[1][lo:hi] = False
             continue
         lo, hi = max(0, int(f_first.min())), min(span, int((f_first + f_n).max()))
         segments.append((lo, hi, sc))
@@ -1006,6 +1027,7 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
             return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, np.int64))
 
         table = _BlockTable(list(card.paths), cat(tab_f), cat(tab_off), cat(tab_dest), cat(tab_n), cat(tab_flags), span)
+    counts, valid, acc_sat, gyro_sat = arrays if arrays is not None else (None, None, None, None)
     return Recording(sid, placement, rate, card.beacon if card.beacon is not None else 0, base, counts, valid, acc_sat,
                      gyro_sat, segments, files, faults, table=table, span=span)
 
