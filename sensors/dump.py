@@ -25,7 +25,7 @@ from sensors.alignment import (
 from sensors.faults import CardFormatError, DumpWarning, Fault, ManifestError, summarize_faults
 from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.lazy import BlockSource, LazyArray
-from sensors.manifest import Campaign, find_key_line, load_manifest
+from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
 from sensors.reader import CHUNK_SAMPLES, Recording, read_card
 
@@ -177,6 +177,13 @@ class Dump:
     def __repr__(self) -> str:
         return f"Dump({str(self.path)!r}, sensors {self.sensor_ids}, {len(self.faults)} faults)"
 
+    def _placement(self, sensor_id: int) -> SensorPlacement:
+        """The manifest placement of ``sensor_id`` (its body and axes); every card of a read dump has one."""
+        pl = self.recordings[sensor_id].placement
+        if pl is None:
+            raise ValueError(f"{card_dir_name(sensor_id)}: the recording has no placement (read without a manifest entry)")
+        return pl
+
     # ---------------------------------------------------------- orientation
 
     def orientation(self, sensor_id: int, *, rest: Union[str, tuple[int, int]] = "auto") -> Orientation:
@@ -189,7 +196,7 @@ class Dump:
         if rest == "auto" and sensor_id in self._orient:
             return self._orient[sensor_id]
         rec = self.recordings[sensor_id]
-        pl = rec.placement
+        pl = self._placement(sensor_id)
         # long records: every stride-th sample (>= ORIENTATION_SAMPLES of them) is plenty for a mean
         stride = max(1, rec.n_samples // ORIENTATION_SAMPLES)
         win = rest if not isinstance(rest, tuple) else (rest[0] // stride, -(-rest[1] // stride))
@@ -268,23 +275,30 @@ class Dump:
         rates: dict[int, float] = {ref: 0.0}
         est: dict[int, DriftEstimate] = {}
         failed = []
+        # the reference's signal: |a| for xcorr, the normal acceleration (lazy) for xspectral
         if method == "xcorr":
-            x_ref = _magnitude(rr)
+            x_mag = _magnitude(rr)
         else:
-            x_ref = self._normal_acc(ref)
-            if block_s is None:
-                block_s = self._default_block_s()
+            x_normal = self._normal_acc(ref)
+            spectral_block_s = self._default_block_s() if block_s is None else block_s
         ref_spectra: dict[int, dict] = {}  # reference id -> its segment spectra, computed once
 
-        def spectral(a: int, xa: np.ndarray, b: int, xb: np.ndarray) -> DriftEstimate:
+        def spectral(a: int, xa: LazyArray, b: int, xb: LazyArray) -> DriftEstimate:
+            def estimate(gate: Optional[float]) -> DriftEstimate:
+                return estimate_drift_spectral(
+                    # pending sensors/alignment.py: it reads reference and other by slices (LazyArray too) but
+                    # annotates them np.ndarray
+                    xa, xb,  # type: ignore[arg-type]
+                    first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
+                    sample_rate_hz=self.sample_rate_hz, block_s=spectral_block_s, max_ppm=max_ppm,
+                    max_ppm_std=max_ppm_std, gate=gate, ref_cache=ref_spectra.setdefault(a, {}),
+                )
+
             # every segment, then loud segments (transits) left out: the accepted one with the smaller error
-            kw = dict(first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
-                      sample_rate_hz=self.sample_rate_hz, block_s=block_s, max_ppm=max_ppm, max_ppm_std=max_ppm_std,
-                      ref_cache=ref_spectra.setdefault(a, {}))
-            first = estimate_drift_spectral(xa, xb, **kw)
+            first = estimate(None)
             if first.accepted:
                 return first
-            second = estimate_drift_spectral(xa, xb, gate=2.0, **kw)
+            second = estimate(2.0)
             return second if second.accepted else first
 
         others = [s for s in self.sensor_ids if s != ref]
@@ -297,10 +311,10 @@ class Dump:
             if not r.n_valid:
                 e = None
             elif method == "xcorr":
-                e = estimate_drift(x_ref, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
+                e = estimate_drift(x_mag, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
                                    n_windows=n_windows, max_ppm=max_ppm)
             else:
-                e = spectral(ref, x_ref, s, self._normal_acc(s))
+                e = spectral(ref, x_normal, s, self._normal_acc(s))
             if e is not None:
                 est[s] = e
         if progress is not None:
@@ -378,8 +392,8 @@ class Dump:
     def alignment(self) -> Alignment:
         """The current alignment (estimated with defaults on first use)."""
         if self._alignment is None:
-            self.align()
-        return self._alignment  # type: ignore[return-value]
+            return self.align()
+        return self._alignment
 
     def _span(self, ids: Sequence[int], align: bool, span: str) -> tuple[int, int]:
         los, his = [], []
@@ -530,7 +544,7 @@ class Dump:
                 raise KeyError(f"sensor {s} not in the dump (have {self.sensor_ids})")
         if bodies is not None:
             bl = set(bodies)
-            ids = [s for s in ids if self.recordings[s].placement.body in bl]
+            ids = [s for s in ids if self._placement(s).body in bl]
         ids = [s for s in ids if self.recordings[s].n_valid > 0]
         alignment = self.alignment if align else None
         lo, hi = self._span(ids, align, span)
@@ -538,9 +552,12 @@ class Dump:
         dt = np.dtype(dtype)
         if dt not in (np.float64, np.float32):
             raise ValueError(f"dtype must be float64 or float32, got {dtype!r}")
-        infos, row_sensor, row_comp, groups = [], [], [], []
+        infos: list[ChannelInfo] = []
+        row_sensor: list[int] = []  # the sensor of each row
+        row_comp: list[int] = []  # the index in comps of each row
+        groups: list[list[int]] = []  # the rows of each sensor
         for s in ids:
-            pl = self.recordings[s].placement
+            pl = self._placement(s)
             groups.append(list(range(len(row_sensor), len(row_sensor) + len(comps))))
             for j, c in enumerate(comps):
                 infos.append(ChannelInfo(s, card_dir_name(s), pl.body, pl.at, pl.fraction, quantity, c, UNITS[quantity]))
@@ -568,6 +585,9 @@ class Dump:
             return data, valid, sat
 
         source = BlockSource(len(row_sensor), n, compute, dt, groups)
+        data: Union[np.ndarray, LazyArray]
+        valid: Union[np.ndarray, LazyArray]
+        sat: Union[np.ndarray, LazyArray]
         if lazy is None:
             lazy = len(row_sensor) * n * dt.itemsize > LAZY_ABOVE_BYTES
         if lazy:
