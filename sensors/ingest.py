@@ -41,7 +41,7 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Optional, Union
+from typing import TYPE_CHECKING, Callable, Mapping, Optional, Union
 
 import numpy as np
 import pyarrow as pa
@@ -51,6 +51,9 @@ from sensors.dump import Dump, read_dump
 from sensors.faults import FAULT_KINDS
 from sensors.format import card_dir_name
 from sensors.orientation import COMPONENTS
+
+if TYPE_CHECKING:
+    from multiprocessing.queues import Queue
 
 REPORT_NAME = "ingest_report.json"
 
@@ -129,8 +132,10 @@ def ingest_dump(
     if align:
         have = d._alignment
         # a Dump already aligned (by the caller, on the same reference) is not estimated again
-        reuse = have is not None and have.method != "none" and (reference is None or have.reference == int(reference))
-        al = have if reuse else d.align(reference, progress=progress)
+        if have is not None and have.method != "none" and (reference is None or have.reference == int(reference)):
+            al = have
+        else:
+            al = d.align(reference, progress=progress)
     else:
         from sensors.alignment import Alignment
 
@@ -141,7 +146,7 @@ def ingest_dump(
     spans: dict[int, tuple[int, int]] = {}
     for s in d.sensor_ids:
         r = d.recordings[s]
-        pl = r.placement
+        pl = d._placement(s)
         entry = {"id": s, "name": card_dir_name(s), "body": pl.body, "at": list(pl.at), "fraction": pl.fraction,
                  "samples": r.n_valid, "first_sample": None, "last_sample": None, "rows": 0,
                  "tilt_deg": None, "misalignment_deg": None, "gravity_cosines": None, "rotation": None,
@@ -211,7 +216,7 @@ def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: boo
                   compression: str, chunk_rows: int, entry: dict, on_rows: Callable[[int], None]) -> int:
     """One logger's Parquet file, ``chunk_rows`` rows (one row group) at a time; returns the rows written."""
     o = d.orientation(s)
-    pl = d.recordings[s].placement
+    pl = d._placement(s)
     meta = {"sensor_id": str(s), "body": pl.body, "at": json.dumps(list(pl.at)), "fraction": repr(pl.fraction),
             "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(entry["ppm"]),
             "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
@@ -243,7 +248,7 @@ def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: boo
 
 
 #: (write function, row queue) of the ingest in progress, inherited by the forked workers
-_FORKED: Optional[tuple[Callable, object]] = None
+_FORKED: Optional[tuple[Callable[[int, Callable[[int], None]], tuple[int, Path, int]], Queue[int]]] = None
 
 
 def _fork_context():
@@ -255,7 +260,9 @@ def _fork_context():
 
 
 def _forked_write(s: int) -> tuple[int, Path, int]:
-    write_one, queue = _FORKED  # type: ignore[misc]
+    if _FORKED is None:
+        raise RuntimeError("_forked_write runs only in a worker forked by _write_in_processes")
+    write_one, queue = _FORKED
     return write_one(s, lambda k: queue.put(k))
 
 
