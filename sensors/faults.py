@@ -56,7 +56,7 @@ class Fault:
             raise ValueError(f"negative byte offset {self.offset}")
         if (self.first_sample is None) != (self.last_sample is None):
             raise ValueError("first_sample and last_sample must both be set or both be None")
-        if self.first_sample is not None and self.last_sample < self.first_sample:  # type: ignore[operator]
+        if self.first_sample is not None and self.last_sample is not None and self.last_sample < self.first_sample:
             raise ValueError(f"empty sample range {self.first_sample}..{self.last_sample}")
 
     def to_dict(self) -> dict:

@@ -72,7 +72,9 @@ class BlockSource:
                 pos = {r: j for j, r in enumerate(c[2])}
                 sel = [pos[r] for r in rows]
                 self.fresh = False
-                return tuple(x[sel, a - c[0] : b - c[0]] for x in c[3])  # type: ignore[return-value]
+                data, valid, sat = c[3]
+                cols = slice(a - c[0], b - c[0])
+                return data[sel, cols], valid[sel, cols], sat[sel, cols]
         want = sorted({g for r in rows for g in self._group_of.get(r, (r,))})
         m = max(0, b - a)
         data = np.empty((len(want), m), dtype=self.dtype)
