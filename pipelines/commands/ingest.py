@@ -47,7 +47,8 @@ def ingest(
     reference: Optional[int] = typer.Option(None, "--reference", callback=_reference,
                                             show_default="the lowest sensor id with data",
                                             help="Reference sensor id for the clock alignment."),
-    float32: bool = typer.Option(False, "--float32", help="Write the signal columns as float32 (half the size)."),
+    float64: bool = typer.Option(False, "--float64", help="Write the signal columns as float64 (twice the size; "
+                                 "the default float32 holds the int16 counts times their scale to 6e-8 relative)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
 ) -> None:
     """Decode a dump: faults located, channels in the body frame, clocks aligned."""
@@ -65,7 +66,7 @@ def ingest(
                 battery_inclination_deg = _model_inclination_deg(dump)
             with progress_bars(not quiet) as progress:
                 res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
-                                  reference=reference, float_dtype="float32" if float32 else "float64",
+                                  reference=reference, float_dtype="float64" if float64 else "float32",
                                   progress=progress)
         except DumpError as exc:
             fail("ingest", str(exc), EXIT_BAD_INPUT)

@@ -76,10 +76,18 @@ def test_ingest_unreadable_dump_fails_with_one_message(tmp_path):
 
 def test_ingest_library_function(small_dump, tmp_path):
     with pytest.warns(Warning):
-        r = ingest_dump(small_dump, tmp_path / "o2", align=False, float_dtype="float32")
+        r = ingest_dump(small_dump, tmp_path / "o2", align=False)
     assert sorted(r.parquet_files) == [1, 2, 3, 4] and r.report["alignment"]["method"] == "none"
     t = pq.read_table(r.parquet_files[1])
-    assert str(t.schema.field("acc_normal").type) == "float" and t.column_names == COLUMNS
+    assert str(t.schema.field("acc_normal").type) == "float" and t.column_names == COLUMNS  # float32 by default
+    with pytest.warns(Warning):
+        r64 = ingest_dump(small_dump, tmp_path / "o3", align=False, float_dtype="float64")
+    t64 = pq.read_table(r64.parquet_files[1])
+    assert str(t64.schema.field("acc_normal").type) == "double"
+    # float32 holds the int16 counts times their scale, rotated, to float32's rounding
+    x32, x64 = t["acc_normal"].to_numpy(), t64["acc_normal"].to_numpy()
+    ok = np.isfinite(x64)
+    assert np.array_equal(ok, np.isfinite(x32)) and np.allclose(x32[ok], x64[ok], rtol=2e-7, atol=1e-6)
 
 
 def test_ingest_chunked_row_groups_match_one_chunk(small_dump, tmp_path):
