@@ -8,6 +8,7 @@ interactive session (Jupyter, an IDE) alone.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -43,6 +44,14 @@ def _subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], *
     """Like pyplot's ``subplots``, without pyplot: a free-standing Figure and its axes."""
     fig = Figure(figsize=figsize)
     return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+def _times(x, k):
+    return x * k
+
+
+def _over(x, k):
+    return x / k
 
 
 def _db(values: np.ndarray) -> np.ndarray:
@@ -110,7 +119,8 @@ def plot_singular_values(
         ax.grid(True, color="0.9")
         ax.legend(fontsize=7, loc="lower left")
         if time_scale_s:
-            sec = ax.secondary_xaxis("top", functions=(lambda x: x * time_scale_s, lambda x: x / time_scale_s))
+            # partials, not lambdas: a figure stays picklable (rendered in another process)
+            sec = ax.secondary_xaxis("top", functions=(partial(_times, k=time_scale_s), partial(_over, k=time_scale_s)))
             sec.set_xlabel("nondimensional frequency f t_c [-]")
     fig.tight_layout()
     return fig

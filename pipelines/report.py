@@ -26,6 +26,12 @@ time in an engine the HTML is never viewed with) and LaTeX (a large
 toolchain for a table-and-figure report). Debian's ``chromium`` package is
 what the test suite already uses to check that the HTML renders.
 
+Starting Chromium takes most of a print (about 0.7 s of 1.5 s on a 10-page report), so a report that
+will be printed can start its browser ahead (:meth:`Report.start_pdf_engine`, as ``oma identify``
+does before it draws its figures): :class:`ChromiumSession` drives it through the DevTools protocol
+over a pipe and prints with the options of the command line print below (the same bytes but for the
+creation date); the command line print is the fallback.
+
 The command line print (``--print-to-pdf --no-pdf-header-footer``) is enough:
 the running header and page numbers are CSS ``@page`` margin boxes, which
 Chromium prints since version 131 (an older one prints the pages without
@@ -46,16 +52,24 @@ their header repeated.
 from __future__ import annotations
 
 import base64
+import fcntl
 import html
 import io
+import json
+import multiprocessing
 import os
+import pickle
+import select
 import shutil
 import signal
 import struct
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
+import weakref
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -72,7 +86,7 @@ from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 from matplotlib.transforms import Bbox
 
-__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium"]
+__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession"]
 
 #: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
 PDF_ENGINES = ("auto", "chromium", "matplotlib")
@@ -173,6 +187,9 @@ class _Block:
     css_class: str = ""
     size_in: tuple[float, float] = (0.0, 0.0)
     items: tuple[tuple[str, str], ...] = ()
+    #: a figure being rendered by a worker process (:meth:`Report.start_figure_workers`): its PNG later
+    pending: Any = None
+    dpi: int = 110
 
     @property
     def frame(self) -> pd.DataFrame:
@@ -212,6 +229,10 @@ class Report:
     header: str = ""
     #: which engine wrote the last PDF (``"chromium"`` or ``"matplotlib"``), empty before
     pdf_engine: str = field(default="", compare=False)
+    #: a browser started ahead by :meth:`start_pdf_engine`, used by the next Chromium print
+    _chromium: "ChromiumSession | None" = field(default=None, init=False, repr=False, compare=False)
+    #: the processes that render the figures (:meth:`start_figure_workers`)
+    _renderer: Any = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def running_header(self) -> str:
@@ -240,16 +261,52 @@ class Report:
         self.blocks.append(_Block("table", title=caption, table=formatted.astype(str)))
 
     def add_figure(self, fig: Figure, caption: str = "", dpi: int = 110) -> None:
-        """Add a matplotlib figure, rendered to PNG at once (the one rendering both formats use).
+        """Add a matplotlib figure, rendered to PNG (the one rendering both formats use).
 
-        The figure stays open until :meth:`close_figures`; it is not drawn again.
+        Rendered at once, or by a worker process after :meth:`start_figure_workers` (the same PNG,
+        ready when the report is written). The figure stays open until :meth:`close_figures`; it
+        is not drawn again.
         """
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-        png = buf.getvalue()
-        w_px, h_px = _png_size(png)
-        self.blocks.append(_Block("figure", title=caption, png=png, figure=fig,
-                                  size_in=(w_px / dpi, h_px / dpi)))
+        if self._renderer is not None:
+            try:
+                # pickled here, while the figure is as the caller left it
+                future = self._renderer.submit(_render_pickled, pickle.dumps(fig), dpi)
+            except Exception:  # unpicklable artist, a pool that cannot start: rendered here
+                future = None
+            if future is not None:
+                self.blocks.append(_Block("figure", title=caption, figure=fig, pending=future, dpi=dpi))
+                return
+        block = _Block("figure", title=caption, figure=fig, dpi=dpi)
+        _set_png(block, _render_png(fig, dpi))
+        self.blocks.append(block)
+
+    def start_figure_workers(self, n: int = 1) -> None:
+        """Render the figures added from now on in ``n`` forked processes, while the caller builds the next.
+
+        Only where processes can be forked and this process is not itself a pool's worker
+        (``oma batch`` already runs one dump per core); otherwise the figures are rendered in
+        :meth:`add_figure` as before. The PNGs are the same bytes either way.
+        """
+        if self._renderer is not None or n < 1 or multiprocessing.parent_process() is not None \
+                or "fork" not in multiprocessing.get_all_start_methods():
+            return
+        self._renderer = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork"))
+
+    def _settle(self) -> None:
+        """Wait for the figures rendered by the workers (a failed one is rendered here), stop the workers."""
+        for b in self.blocks:
+            if b.pending is not None:
+                try:
+                    png = b.pending.result()
+                except Exception:
+                    if b.figure is None:
+                        raise
+                    png = _render_png(b.figure, b.dpi)
+                b.pending = None
+                _set_png(b, png)
+        if self._renderer is not None:
+            self._renderer.shutdown(wait=True)
+            self._renderer = None
 
     def add_items(self, items: Sequence[tuple[str, str]]) -> None:
         """Add a list of (title, text) items, e.g. the findings of a summary."""
@@ -263,6 +320,7 @@ class Report:
 
     def to_html(self) -> str:
         """The whole report as one self-contained HTML document (with its print style sheet)."""
+        self._settle()
         print_css = _PRINT_CSS % {
             "mt": _MARGIN_MM[0], "mr": _MARGIN_MM[1], "mb": _MARGIN_MM[2], "ml": _MARGIN_MM[3],
             "header": _css_string(self.running_header), "title": _css_string(self.title),
@@ -350,14 +408,27 @@ class Report:
         """
         if engine not in PDF_ENGINES:
             raise ValueError(f"save_pdf: engine {engine!r} is not one of {PDF_ENGINES}")
+        self._settle()
         path = Path(path)
         if engine in ("auto", "chromium"):
             exe = find_chromium()
             if exe is None and engine == "chromium":
                 raise FileNotFoundError("save_pdf: no chromium executable on PATH (Debian package 'chromium')")
             if exe is not None:
+                document = self.to_html()
+                session, self._chromium = self._chromium, None
+                if session is not None:
+                    # the browser started ahead; if it fails, the command line print below tries again
+                    try:
+                        session.print_pdf(document, path, timeout_s=timeout_s)
+                        self.pdf_engine = "chromium"
+                        return path
+                    except (RuntimeError, OSError, ValueError):
+                        pass
+                    finally:
+                        session.close()
                 try:
-                    print_html_to_pdf(self.to_html(), path, chromium=exe, timeout_s=timeout_s)
+                    print_html_to_pdf(document, path, chromium=exe, timeout_s=timeout_s)
                     self.pdf_engine = "chromium"
                     return path
                 except (RuntimeError, OSError) as exc:
@@ -369,14 +440,56 @@ class Report:
         self.pdf_engine = "matplotlib"
         return path
 
+    def start_pdf_engine(self) -> None:
+        """Start Chromium now, so that :meth:`save_pdf` finds it ready (its start-up overlaps the figures).
+
+        Nothing happens when no Chromium is installed or it cannot be started: :meth:`save_pdf`
+        then prints as it would have. The browser is stopped by :meth:`close_figures`.
+        """
+        if self._chromium is not None:
+            return
+        exe = find_chromium()
+        if exe is None:
+            return
+        try:
+            self._chromium = ChromiumSession(exe)
+        except OSError:
+            self._chromium = None
+
     def close_figures(self) -> None:
-        """Close every matplotlib figure held by the report (frees memory)."""
+        """Close every matplotlib figure held by the report (frees memory) and a browser started ahead."""
+        if self._renderer is not None:
+            for b in self.blocks:
+                if b.pending is not None:
+                    b.pending.cancel()
+            self._renderer.shutdown(wait=True, cancel_futures=True)
+            self._renderer = None
         for b in self.blocks:
             if b.figure is not None:
                 _close(b.figure)
+        if self._chromium is not None:
+            self._chromium.close()
+            self._chromium = None
 
     def _footer(self) -> str:
         return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
+
+
+def _render_png(fig: Figure, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def _render_pickled(data: bytes, dpi: int) -> bytes:
+    """A worker's job: the PNG of a pickled figure (matplotlib pickles a figure with everything it draws)."""
+    return _render_png(pickle.loads(data), dpi)
+
+
+def _set_png(block: _Block, png: bytes) -> None:
+    w_px, h_px = _png_size(png)
+    block.png = png
+    block.size_in = (w_px / block.dpi, h_px / block.dpi)
 
 
 def _close(fig: Figure) -> None:
@@ -384,6 +497,174 @@ def _close(fig: Figure) -> None:
     plt = sys.modules.get("matplotlib.pyplot")
     if plt is not None:
         plt.close(fig)
+
+
+#: the browser's flags, common to the command line print and :class:`ChromiumSession`
+_CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                   "--disable-component-update", "--disable-sync", "--disable-extensions", "--no-first-run",
+                   "--mute-audio")
+#: what ``--print-to-pdf --no-pdf-header-footer`` asks of the browser (the page size and margins of the CSS)
+_PRINT_OPTIONS = {"printBackground": True, "preferCSSPageSize": True, "displayHeaderFooter": False,
+                  "generateTaggedPDF": True}
+# Chromium reads the protocol on its fd 3 and writes on fd 4: this trampoline puts the pipe ends there
+# (a POSIX shell cannot name descriptors above 9, and Python's own may hold 3 and 4)
+_PIPE_TRAMPOLINE = ("import os, sys; r, w = int(sys.argv[1]), int(sys.argv[2]); os.dup2(r, 3); os.dup2(w, 4); "
+                    "os.close(r); os.close(w); os.execv(sys.argv[3], sys.argv[3:])")
+
+
+def _end_browser(proc: subprocess.Popen, fds: list[int], profile: str) -> None:
+    """Stop the browser and its helpers (process group), close the pipe, remove the profile."""
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except OSError:
+            pass
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+    if proc.stderr is not None:
+        proc.stderr.close()
+    for fd in fds:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    fds.clear()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+class ChromiumSession:
+    """A headless Chromium started now, driven through the DevTools protocol over a pipe, to print later.
+
+    Parameters
+    ----------
+    chromium : str, optional
+        The executable (default :func:`find_chromium`).
+
+    Raises
+    ------
+    FileNotFoundError
+        If no Chromium is installed.
+    OSError
+        If it cannot be started.
+
+    Examples
+    --------
+    >>> session = ChromiumSession()  # doctest: +SKIP
+    >>> session.print_pdf(html_text, "report.pdf"); session.close()  # doctest: +SKIP
+    """
+
+    def __init__(self, chromium: str | None = None) -> None:
+        exe = chromium or find_chromium()
+        if exe is None:
+            raise FileNotFoundError("no chromium executable on PATH (Debian package 'chromium')")
+        self._profile = tempfile.mkdtemp(prefix=".oma-chromium-")
+        cmd_r, cmd_w = os.pipe()
+        out_r, out_w = os.pipe()
+        # the child's ends above 9 (their numbers are given to the trampoline) and inheritable
+        hi_r, hi_w = fcntl.fcntl(cmd_r, fcntl.F_DUPFD, 10), fcntl.fcntl(out_w, fcntl.F_DUPFD, 10)
+        for fd in (cmd_r, out_w):
+            os.close(fd)
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-I", "-S", "-c", _PIPE_TRAMPOLINE, str(hi_r), str(hi_w), exe, *_CHROMIUM_FLAGS,
+                 f"--user-data-dir={self._profile}", "--remote-debugging-pipe", "about:blank"],
+                pass_fds=(hi_r, hi_w), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL, start_new_session=True)
+        except OSError:
+            for fd in (cmd_w, out_r):
+                os.close(fd)
+            shutil.rmtree(self._profile, ignore_errors=True)
+            raise
+        finally:
+            os.close(hi_r)
+            os.close(hi_w)
+        self._proc = proc
+        self._w, self._r = cmd_w, out_r
+        self._fds = [cmd_w, out_r]
+        self._buf = b""
+        self._id = 0
+        self._events: list[dict] = []
+        # an exception between start and print (or a forgotten close) still ends the browser
+        self._finalizer = weakref.finalize(self, _end_browser, proc, self._fds, self._profile)
+
+    # -- the protocol ---------------------------------------------------------------------
+
+    def _recv(self, deadline: float) -> dict:
+        while b"\0" not in self._buf:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                raise RuntimeError("chromium did not answer in time")
+            chunk = os.read(self._r, 1 << 20)
+            if not chunk:
+                raise RuntimeError("chromium closed the DevTools pipe")
+            self._buf += chunk
+        msg, self._buf = self._buf.split(b"\0", 1)
+        return json.loads(msg)
+
+    def _call(self, method: str, params: dict | None, session: str | None, deadline: float) -> dict:
+        self._id += 1
+        msg: dict[str, Any] = {"id": self._id, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        data = json.dumps(msg).encode() + b"\0"
+        while data:
+            n = os.write(self._w, data)
+            data = data[n:]
+        while True:
+            reply = self._recv(deadline)
+            if reply.get("id") == self._id:
+                if "error" in reply:
+                    raise RuntimeError(f"chromium: {method}: {reply['error'].get('message', reply['error'])}")
+                return reply.get("result", {})
+            self._events.append(reply)
+
+    def _wait_event(self, name: str, session: str, deadline: float) -> None:
+        for k, ev in enumerate(self._events):
+            if ev.get("method") == name and ev.get("sessionId") == session:
+                del self._events[k]
+                return
+        while True:
+            ev = self._recv(deadline)
+            if ev.get("method") == name and ev.get("sessionId") == session:
+                return
+            self._events.append(ev)
+
+    # -- printing -------------------------------------------------------------------------
+
+    def print_pdf(self, document: str, path: str | Path, *, timeout_s: float = 120.0) -> Path:
+        """Print an HTML document to ``path`` (page size and margins from its CSS); return the path.
+
+        Raises
+        ------
+        RuntimeError
+            If the browser does not answer within ``timeout_s`` (counted from now), reports an
+            error, or returns no PDF.
+        """
+        if not self._fds:
+            raise RuntimeError("the Chromium session is closed")
+        deadline = time.monotonic() + timeout_s
+        path = Path(path).resolve()
+        # the page next to the output, as the command line print does (a confined Chromium sees it there)
+        with tempfile.TemporaryDirectory(prefix=".oma-print-", dir=path.parent) as tmp:
+            page = Path(tmp) / "report.html"
+            page.write_text(document, encoding="utf-8")
+            target = self._call("Target.createTarget", {"url": "about:blank"}, None, deadline)["targetId"]
+            sid = self._call("Target.attachToTarget", {"targetId": target, "flatten": True}, None,
+                             deadline)["sessionId"]
+            self._call("Page.enable", None, sid, deadline)
+            self._call("Page.navigate", {"url": page.as_uri()}, sid, deadline)
+            self._wait_event("Page.loadEventFired", sid, deadline)
+            data = base64.b64decode(self._call("Page.printToPDF", _PRINT_OPTIONS, sid, deadline).get("data", ""))
+        if data[:5] != b"%PDF-":
+            raise RuntimeError("chromium returned no PDF")
+        path.write_bytes(data)
+        return path
+
+    def close(self) -> None:
+        """End the browser (the PDF is already written: no orderly shutdown is waited for)."""
+        self._finalizer()
 
 
 def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None = None,
@@ -411,9 +692,7 @@ def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None =
         page.write_text(document, encoding="utf-8")
         out = Path(tmp) / "report.pdf"
         cmd = [
-            exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-            "--disable-component-update", "--disable-sync", "--disable-extensions", "--no-first-run",
-            "--mute-audio", f"--user-data-dir={Path(tmp) / 'profile'}",
+            exe, *_CHROMIUM_FLAGS, f"--user-data-dir={Path(tmp) / 'profile'}",
             # the first is today's name, the second the name before Chromium 120 (unknown flags are ignored)
             "--no-pdf-header-footer", "--print-to-pdf-no-header",
             f"--print-to-pdf={out}", page.as_uri(),

@@ -169,3 +169,96 @@ def test_a_hanging_chromium_is_stopped(tmp_path):
     assert time.perf_counter() - t0 < 10
     assert not (tmp_path / "x.pdf").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".oma-print-")]
+
+
+def _pdf_text(path: Path) -> str:
+    """The text of a PDF without the lines that carry the time it was made."""
+    text = subprocess.run(["pdftotext", str(path), "-"], capture_output=True, text=True, check=True).stdout
+    return "\n".join(line for line in text.splitlines() if "UTC" not in line)
+
+
+@pytest.mark.browser
+def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path):
+    """start_pdf_engine's DevTools print gives the command line print's pages (same page count, text, size)."""
+    if find_chromium() is None:
+        if _REQUIRE:
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    if shutil.which("pdftotext") is None:
+        pytest.skip("pdftotext not installed")
+    ahead = _report(n_rows=120)
+    ahead.start_pdf_engine()
+    assert ahead._chromium is not None
+    p1 = ahead.save_pdf(tmp_path / "ahead.pdf", engine="chromium")
+    assert ahead._chromium is None  # used once, then ended
+    plain = _report(n_rows=120)
+    plain.created = ahead.created
+    p2 = plain.save_pdf(tmp_path / "plain.pdf", engine="chromium")
+    assert p1.read_bytes()[:5] == b"%PDF-"
+    # the same document gives the same bytes but for the creation date
+    assert abs(p1.stat().st_size - p2.stat().st_size) <= 16
+    assert _pdf_text(p1) == _pdf_text(p2) and len(_pdf_text(p1)) > 100
+    ahead.close_figures()
+    plain.close_figures()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".oma-print-")]
+
+
+@pytest.mark.browser
+def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path):
+    import signal
+
+    if find_chromium() is None:
+        pytest.skip("chromium not installed")
+    rep = _report()
+    rep.start_pdf_engine()
+    session = rep._chromium
+    os.killpg(session._proc.pid, signal.SIGKILL)
+    session._proc.wait(10)
+    path = rep.save_pdf(tmp_path / "r.pdf", engine="chromium")
+    assert rep.pdf_engine == "chromium" and path.read_bytes()[:5] == b"%PDF-"
+    assert not os.path.exists(session._profile)  # ended and cleaned up all the same
+    rep.close_figures()
+
+
+def test_figure_workers_render_the_same_png(tmp_path):
+    """start_figure_workers: the PNG a worker process renders is byte for byte the one add_figure renders."""
+    from pipelines.figures import plot_singular_values
+
+    f = np.linspace(0, 50, 400)
+    sv = np.abs(np.sin(f[:, None] / (1 + np.arange(3)))) + 1e-3
+
+    def fig():
+        return plot_singular_values(f, sv, bands_hz=[(0, 20), (20, 50)], mode_frequencies_hz=[5.0],
+                                    forcing=[(30.0, "wire_pitch")], time_scale_s=0.0116)
+
+    here = Report("here")
+    here.add_figure(fig(), caption="a")
+    there = Report("there")
+    there.start_figure_workers(1)
+    if there._renderer is None:
+        pytest.skip("no fork on this platform")
+    there.add_figure(fig(), caption="a")
+    assert there.blocks[-1].pending is not None
+    html_text = there.to_html()
+    assert there._renderer is None and there.blocks[-1].pending is None
+    assert there.blocks[-1].png == here.blocks[-1].png and len(here.blocks[-1].png) > 1000
+    assert there.blocks[-1].size_in == here.blocks[-1].size_in
+    assert html_text.count("data:image/png;base64,") == 1
+    here.close_figures()
+    there.close_figures()
+
+
+def test_a_figure_the_workers_cannot_take_is_rendered_here():
+    """An unpicklable figure (a lambda in it) is rendered by add_figure itself, the report unchanged."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(3, 2))
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1])
+    ax.secondary_xaxis("top", functions=(lambda x: 2 * x, lambda x: x / 2))
+    rep = Report("t")
+    rep.start_figure_workers(1)
+    rep.add_figure(fig, caption="lambda")
+    assert rep.blocks[-1].pending is None and rep.blocks[-1].png[:8] == b"\x89PNG\r\n\x1a\n"
+    rep.close_figures()
+    assert rep._renderer is None
