@@ -362,8 +362,8 @@ def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None])
                                                                                           list[Rejection]]:
     """The other battery's cabins: a second train at the cabin period, aligned on its own onsets, held out."""
     from model import Scales
-    from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
-    from pipelines.discrepancy import input_signatures
+    from model.sensor_response import opposite_transit_at_sensors
+    from pipelines.discrepancy import crossing_at_sensors, input_signatures
 
     dump, bat = outcome.dump, outcome.battery
     acq = dump.manifest.acquisition
@@ -381,7 +381,7 @@ def opposite_findings(outcome: IdentifyOutcome, progress: Callable[[str], None])
     period = acq.cabin_spacing_m / acq.cable_speed_m_s
     scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s, sample_rate_hz=fs)
     locs = list(outcome.battery_locations)
-    own, _, crossing_s = transit_at_sensors(outcome.parameters, locs, scales)
+    own, _, crossing_s = crossing_at_sensors(outcome.parameters, locs, scales)
     other = np.asarray(opposite_transit_at_sensors(outcome.parameters, locs, scales))
     masked = mask_crossings(x, fs, search.entries, crossing_s)
     guesses = list(search.second_train)

@@ -56,7 +56,7 @@ from oma.averaging import (
 from oma.masks import runs
 
 __all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
-           "EVENT_THRESHOLD"]
+           "EVENT_THRESHOLD", "Prefetch", "prefetch_crossing", "crossing_at_sensors"]
 
 #: an event is where the residual's channel-RMS exceeds this many noise-floor standard deviations
 EVENT_THRESHOLD = 6.0
@@ -407,3 +407,115 @@ def _excerpt(data: np.ndarray, entries: Sequence[int], start: int, length: int, 
 
 #: how the report names the candidate inputs
 INPUT_LABELS = {**{f"P{i}": f"roller P{i}" for i in range(1, 9)}, "v_tip": "hoisting frame (beam tip C)"}
+
+
+class Prefetch:
+    """``fn(*args)`` computed now in a forked process, taken later with :meth:`get` (``oma identify`` starts
+    the model's crossing while the clocks are aligned: two cores, two jobs).
+
+    :meth:`get` with the same arguments returns the forked process's result; with other arguments,
+    or if the process failed, it computes ``fn`` in this process. Either way the result is what
+    ``fn`` returns (arrays read-only, as :func:`model.sensor_response.transit_at_sensors` gives them).
+    """
+
+    def __init__(self, fn: Callable, *args) -> None:
+        import multiprocessing
+
+        self.fn, self.args = fn, args
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_prefetch_main, args=(child, fn, args), daemon=True)
+        self._proc.start()
+        child.close()
+
+    @classmethod
+    def start(cls, fn: Callable, *args) -> "Prefetch | None":
+        """A :class:`Prefetch`, or None where a process cannot be forked here (a pool's worker: ``oma batch``
+        already runs one dump per core; no fork on the platform)."""
+        import multiprocessing
+
+        if multiprocessing.parent_process() is not None or "fork" not in multiprocessing.get_all_start_methods():
+            return None
+        try:
+            return cls(fn, *args)
+        except OSError:
+            return None
+
+    def get(self, *args):
+        """``fn(*args)``: the forked process's result when ``args`` are the ones it was started with."""
+        try:
+            if args == self.args:
+                try:
+                    ok, value = self._conn.recv()
+                except (EOFError, OSError):
+                    ok, value = False, None
+                if ok:
+                    for a in value if isinstance(value, tuple) else (value,):
+                        if isinstance(a, np.ndarray):
+                            a.setflags(write=False)
+                    return value
+        finally:
+            self.close()
+        return self.fn(*args)
+
+    def close(self) -> None:
+        """Stop the process (if it still runs) and close the pipe."""
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._proc.join()
+        self._conn.close()
+
+
+def _prefetch_main(conn, fn: Callable, args: tuple) -> None:
+    try:
+        result = (True, fn(*args))
+    except BaseException:  # the caller computes it again and sees the error there
+        result = (False, None)
+    conn.send(result)
+    conn.close()
+
+
+#: the model's crossings this process has (:func:`crossing_at_sensors`), a few: the same dump analysed again
+#: (``oma diagnose`` after its identification) finds its own
+_CROSSINGS: dict = {}
+
+
+def crossing_at_sensors(params: ModelParameters, locations: Sequence[LocationLike], scales,
+                        prefetched: Prefetch | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`model.sensor_response.transit_at_sensors` (acc, rate, crossing_s), taken from ``prefetched``
+    (:func:`prefetch_crossing`) or from the crossings computed before in this process when it can."""
+    from model.modal import Location
+    from model.sensor_response import transit_at_sensors
+
+    locs = tuple(map(Location.of, locations))
+    key = (params, locs, scales)
+    got = _CROSSINGS.get(key)
+    if got is None:
+        got = (prefetched.get if prefetched is not None else transit_at_sensors)(params, locs, scales)
+        if len(_CROSSINGS) >= 8:
+            _CROSSINGS.pop(next(iter(_CROSSINGS)))
+        _CROSSINGS[key] = got
+    elif prefetched is not None:
+        prefetched.close()
+    return got
+
+
+def prefetch_crossing(dump, params: ModelParameters) -> Prefetch | None:
+    """Start :func:`model.sensor_response.transit_at_sensors` for the battery sensors of ``dump`` (an
+    operational acquisition with cable speed and cabin spacing) in another process; None when no
+    diagnosis will need it or this process has it already (:func:`crossing_at_sensors` takes it)."""
+    from model.parameters import Scales
+    from model.sensor_response import transit_at_sensors
+    from pipelines.placement import sensor_locations
+
+    acq = dump.manifest.acquisition
+    if acq.kind != "operational" or not (acq.cable_speed_m_s and acq.cabin_spacing_m):
+        return None
+    # the channels' metadata only (lazy: nothing decoded), in the order of the analysis's channels
+    locations = sensor_locations(dump.channels("acc", "normal", bodies=["battery"], align=False, lazy=True).channels)
+    if not locations:
+        return None
+    scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s, sample_rate_hz=dump.sample_rate_hz)
+    if (params, locations, scales) in _CROSSINGS:
+        return None
+    return Prefetch.start(transit_at_sensors, params, locations, scales)

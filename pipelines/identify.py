@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from model import ModelParameters, Scales, compute_modes, load_parameters
-from model.sensor_response import opposite_transit_at_sensors, transit_at_sensors
+from model.sensor_response import opposite_transit_at_sensors
 from oma.blas import single_thread_blas
 from oma.identify import TRANSIT_DEFAULTS, IdentificationResult, identify_modes
 from oma.modes import Body, Mode, ModeSet
@@ -44,7 +44,8 @@ from oma.transits import find_cabin_transits
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
-from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
+from pipelines.discrepancy import (DiscrepancyResult, Prefetch, crossing_at_sensors, diagnose_transits,
+                                  input_signatures, prefetch_crossing)
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.placement import placement_of, sensor_locations
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
@@ -179,6 +180,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
         dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)})
+        # the model's crossing needs no record: simulated in another process while the clocks are aligned
+        crossing = prefetch_crossing(dump, params) if settings.diagnose else None
         if settings.align:
             _ = dump.alignment  # estimated here, so that its warnings are recorded with the others
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
@@ -198,7 +201,9 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     t1 = time.perf_counter()
     discrepancy, discrepancy_note = None, "no transit diagnosis: no battery sensor" if battery is None else ""
     if settings.diagnose and battery is not None:
-        discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress)
+        discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress, crossing)
+    if crossing is not None:
+        crossing.close()
     del channels
     timings["diagnosis"] = time.perf_counter() - t1
 
@@ -232,7 +237,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
 
 def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
-              locations, progress: Callable[[str], None]) -> tuple[DiscrepancyResult | None, str]:
+              locations, progress: Callable[[str], None],
+              prefetched: Prefetch | None = None) -> tuple[DiscrepancyResult | None, str]:
     """The transit diagnosis (:mod:`pipelines.discrepancy`) of an operational record, or why there is none."""
     acq = dump.manifest.acquisition
     if acq.kind != "operational":
@@ -247,7 +253,7 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
     progress("transit diagnosis: the model's crossing against the cabin-synchronous average")
     scales = Scales.of(dump.manifest.scales, cable_speed_m_s=acq.cable_speed_m_s,
                        sample_rate_hz=channels.sample_rate_hz)
-    crossing, _, crossing_s = transit_at_sensors(params, locations, scales)
+    crossing, _, crossing_s = crossing_at_sensors(params, locations, scales, prefetched)
     signatures = input_signatures(params, locations, scales.rate_nd)
     try:
         res = diagnose_transits(

@@ -1,0 +1,60 @@
+"""The model's crossing computed in a forked process while the record is read: the same arrays, or computed here."""
+
+import os
+
+import numpy as np
+import pytest
+
+from model import ModelParameters, Scales
+from model.modal import Location
+from model.sensor_response import transit_at_sensors
+from pipelines.discrepancy import Prefetch, crossing_at_sensors
+
+LOCATIONS = (("S01", ("P1", "A1"), 0.5), ("S05", ("B1",)))
+SCALES = Scales(length_m=4.13, time_s=0.01157, cable_speed_m_s=5.0, sample_rate_hz=200.0)
+
+
+def _child_pid() -> int:
+    return os.getpid()
+
+
+def test_prefetch_runs_elsewhere_and_gives_its_result():
+    p = Prefetch.start(_child_pid)
+    if p is None:
+        pytest.skip("no fork here")
+    assert p.get() not in (os.getpid(), None)
+
+
+def test_prefetch_with_other_arguments_computes_here():
+    p = Prefetch.start(abs, -3)
+    if p is None:
+        pytest.skip("no fork here")
+    assert p.get(-5) == 5  # not the -3 it was started with
+    assert not p._proc.is_alive()
+
+
+def _fails(x):
+    raise RuntimeError("boom")
+
+
+def test_a_failed_prefetch_raises_here():
+    p = Prefetch.start(_fails, 1)
+    if p is None:
+        pytest.skip("no fork here")
+    with pytest.raises(RuntimeError, match="boom"):
+        p.get(1)
+
+
+def test_the_prefetched_crossing_is_the_simulated_one():
+    params = ModelParameters()
+    locs = tuple(LOCATIONS)
+    p = Prefetch.start(transit_at_sensors, params, tuple(map(Location.of, locs)), SCALES)
+    if p is None:
+        pytest.skip("no fork here")
+    acc, rate, crossing_s = crossing_at_sensors(params, locs, SCALES, p)
+    ref_acc, ref_rate, ref_s = transit_at_sensors(params, locs, SCALES)
+    assert np.array_equal(acc, ref_acc) and np.array_equal(rate, ref_rate) and crossing_s == ref_s
+    assert not acc.flags.writeable and acc.shape[0] == 2 and np.abs(acc).max() > 0
+    # kept: asked again, the same arrays without a simulation
+    again = crossing_at_sensors(params, list(locs), SCALES)
+    assert again[0] is acc
