@@ -370,6 +370,16 @@ class _SegmentSpectra:
         # estimates of one reference (``ref_cache``, keyed by the segment starts)
         self.ref_cache = ref_cache if ref_cache is not None else {}
         self._cache_key = (id(ref), int(first_ref), int(nperseg), bins.tobytes())
+        # the other record's unrotated segment spectra, by segment starts: the regathering pass asks for the
+        # same segments again (the rotation by the fractional delay is applied afterwards)
+        self.oth_cache: dict = {}
+        # exp(2 pi i frac bins / L) as exp(2 pi i frac hi S / L) exp(2 pi i frac lo / L), bins = hi S + lo:
+        # two small tables of complex exponentials and a product instead of one exponential per bin
+        # (the exponential was a third of the time; the product differs from it by an ulp or two)
+        self._split = 32
+        self._hi, self._lo = np.divmod(bins, self._split)
+        self._hi_f = np.arange(int(self._hi.max()) + 1 if bins.size else 1) * (self._split / float(nperseg))
+        self._lo_f = np.arange(self._split) / float(nperseg)
 
     def _segments(self, x, i: np.ndarray):
         """Segments starting at columns ``i``: (finite (J,), mean-removed (c, J, L))."""
@@ -379,16 +389,34 @@ class _SegmentSpectra:
         fin = np.isfinite(seg).all(axis=(0, 2))
         return fin, seg - seg.mean(axis=-1, keepdims=True)
 
+    def _spectra(self, x, i: np.ndarray):
+        """(finite (J,), rms (J,), spectra (c, J, F), their squared magnitudes (c, J, F)) of the segments at ``i``."""
+        fin, xs = self._segments(x, i)
+        rms = np.sqrt(np.mean(xs**2, axis=(0, 2)))
+        X = np.fft.rfft(xs * self.win, axis=-1)[..., self.bins]
+        return fin, rms, X, np.abs(X) ** 2
+
     def _ref_spectra(self, ir: np.ndarray):
         key = (self._cache_key, ir.tobytes())
         got = self.ref_cache.get(key)
         if got is None:
-            fin, xr = self._segments(self.ref, ir)
-            rms = np.sqrt(np.mean(xr**2, axis=(0, 2)))
-            Xr = np.fft.rfft(xr * self.win, axis=-1)[..., self.bins]
-            got = (fin, rms, Xr)
+            got = self._spectra(self.ref, ir)
             self.ref_cache[key] = got
         return got
+
+    def _oth_spectra(self, io: np.ndarray):
+        key = io.tobytes()
+        got = self.oth_cache.get(key)
+        if got is None:
+            got = self._spectra(self.oth, io)
+            self.oth_cache[key] = got
+        return got
+
+    def _rotation(self, frac: np.ndarray) -> np.ndarray:
+        """(J, F) ``exp(2 pi i frac f)``."""
+        a = np.exp(2j * np.pi * frac[:, None] * self._hi_f[None, :])
+        b = np.exp(2j * np.pi * frac[:, None] * self._lo_f[None, :])
+        return a[:, self._hi] * b[:, self._lo]
 
     def block(self, starts: np.ndarray, tau_pred: np.ndarray):
         """Sums over the valid segments starting at reference samples ``starts`` with predicted delays
@@ -407,23 +435,24 @@ class _SegmentSpectra:
         ir, io, frac, st = ir[ok], io[ok], frac[ok], starts[ok]
         # one contiguous slice of each record (a lazy record decodes just that), then the segments;
         # the reference's spectra come from the cache when another logger asked for them
-        fin_r, rms_r, Xr = self._ref_spectra(ir)
-        fin_o, xo = self._segments(self.oth, io)
+        fin_r, rms_r, Xr, Ar = self._ref_spectra(ir)
+        fin_o, rms_o, Xo, Ao = self._oth_spectra(io)
         fin = fin_r & fin_o
         if not fin.any():
             return None
-        Xr, xo, frac, st = Xr[:, fin], xo[:, fin], frac[fin], st[fin]
+        n_fin = int(fin.sum())
         if self.gate is not None:
-            q = (rms_r[fin] <= self.lim_r) & (np.sqrt(np.mean(xo**2, axis=(0, 2))) <= self.lim_o)
-            if not q.any():
+            fin = fin & (rms_r <= self.lim_r) & (rms_o <= self.lim_o)
+            if not fin.any():
                 return None
-            Xr, xo, frac, st = Xr[:, q], xo[:, q], frac[q], st[q]
-        Xo = np.fft.rfft(xo * self.win, axis=-1)[..., self.bins]
-        Xo *= np.exp(2j * np.pi * frac[:, None] * self.f[None, :])[None]
+        if not fin.all():
+            Xr, Ar, Xo, Ao, frac, st = Xr[:, fin], Ar[:, fin], Xo[:, fin], Ao[:, fin], frac[fin], st[fin]
+        # the rotation by the fractional delay leaves the magnitudes alone
+        Xo = Xo * self._rotation(frac)[None]
         G = np.sum(np.conj(Xr) * Xo, axis=1)
-        Prr = np.sum(np.abs(Xr) ** 2, axis=1)
-        Poo = np.sum(np.abs(Xo) ** 2, axis=1)
-        return G, Prr, Poo, int(fin.sum()), float(np.mean(st) + L / 2)
+        Prr = np.sum(Ar, axis=1)
+        Poo = np.sum(Ao, axis=1)
+        return G, Prr, Poo, n_fin, float(np.mean(st) + L / 2)
 
 
 def _median_level(x: np.ndarray, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:
