@@ -149,8 +149,50 @@ def _peak_sk(S: SpectralMatrix, peak: Peak) -> float:
     return float(np.mean([np.average(S.spectral_kurtosis[i], weights=w) for i in lines]))
 
 
-def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dict) -> tuple[float, float, int]:
-    """Std of frequency and damping over blocks, divided by sqrt(n): the std of the full-record estimate."""
+class _BlockSpectra:
+    """The singular spectra of a pass's block matrices, line by line as the peaks ask for them.
+
+    The peaks' frequency ranges overlap (+-15 to +-32 % around each): each line's eigendecomposition is
+    done once, by :func:`oma.fdd.singular_spectra` itself (line by line it gives the same numbers
+    whatever lines it is given with).
+    """
+
+    def __init__(self, S: SpectralMatrix) -> None:
+        self.S = S
+        self._w: dict[int, np.ndarray] = {}
+        self._v: dict[int, np.ndarray] = {}
+        self._done: dict[int, np.ndarray] = {}
+
+    def get(self, b: int, lo: int, hi: int, sp: SingularSpectra, n_segments: int) -> SingularSpectra:
+        """Lines ``lo:hi`` of block ``b`` (finite there), as ``singular_spectra(blocks[b, lo:hi], ...)``."""
+        blocks = self.S.block_matrices
+        assert blocks is not None
+        if b not in self._done:
+            n_f, n_ch = blocks.shape[1], blocks.shape[2]
+            self._w[b] = np.empty((n_f, n_ch))
+            self._v[b] = np.empty((n_f, n_ch, n_ch), dtype=np.result_type(blocks.dtype, np.complex64))
+            self._done[b] = np.zeros(n_f, dtype=bool)
+        done = self._done[b]
+        todo = lo + np.flatnonzero(~done[lo:hi])
+        f = sp.frequencies_hz
+        if todo.size:
+            part = singular_spectra(blocks[b, todo], frequencies_hz=f[todo], sample_rate_hz=sp.sample_rate_hz,
+                                    segment_length=sp.segment_length, window=sp.window, n_segments=n_segments)
+            self._w[b][todo] = part.values
+            self._v[b][todo] = part.vectors
+            done[todo] = True
+        return SingularSpectra(
+            frequencies_hz=np.asarray(f[lo:hi], dtype=float), values=self._w[b][lo:hi].copy(),
+            vectors=self._v[b][lo:hi].copy(), sample_rate_hz=float(sp.sample_rate_hz),
+            segment_length=int(sp.segment_length), window=str(sp.window), n_segments=int(n_segments))
+
+
+def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dict,
+                     cache: _BlockSpectra | None = None) -> tuple[float, float, int]:
+    """Std of frequency and damping over blocks, divided by sqrt(n): the std of the full-record estimate.
+
+    ``cache``: the block spectra of ``S`` shared by the peaks of one pass (:class:`_BlockSpectra`).
+    """
     blocks, block_segments = S.block_matrices, S.block_segments
     if blocks is None or block_segments is None:
         return float("nan"), float("nan"), 0
@@ -168,10 +210,13 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
         sub = blocks[b, lo:hi]
         if not np.all(np.isfinite(sub)):
             continue
-        bs = singular_spectra(
-            sub, frequencies_hz=f[lo:hi], sample_rate_hz=sp.sample_rate_hz,
-            segment_length=sp.segment_length, window=sp.window, n_segments=int(block_segments[b]),
-        )
+        if cache is not None and cache.S is S:
+            bs = cache.get(b, lo, hi, sp, int(block_segments[b]))
+        else:
+            bs = singular_spectra(
+                sub, frequencies_hz=f[lo:hi], sample_rate_hz=sp.sample_rate_hz,
+                segment_length=sp.segment_length, window=sp.window, n_segments=int(block_segments[b]),
+            )
         i = peak.line - lo
         kmax = min(4, bs.values.shape[1])
         macs = vector_mac(peak.vector[None, :], bs.vectors[i, :, :kmax].T)
@@ -681,6 +726,7 @@ def identify_modes(
             if np.linalg.norm(g) > 0:
                 vecs[j] = g / np.linalg.norm(g)
         filters = modal_filters(vecs, frs)[: len(pending)]
+    block_spectra: dict[int, _BlockSpectra] = {}  # by pass
     for c, w_f in zip(pending, filters):
         S, sp, label, p = c.spectral_pass.matrix, c.spectral_pass.spectra, c.spectral_pass.label, c.peak
         r = efdd(sp, p, filter_vector=w_f, **efdd_kw)
@@ -700,7 +746,8 @@ def identify_modes(
             continue
         if not r.ok:
             warnings.append(f"EFDD failed at {p.frequency_hz:.4f} Hz: {r.message}")
-        f_std, z_std, _ = _block_estimates(S, sp, p, dict(efdd_kw, filter_vector=w_f))
+        cache = block_spectra.setdefault(id(S), _BlockSpectra(S))
+        f_std, z_std, _ = _block_estimates(S, sp, p, dict(efdd_kw, filter_vector=w_f), cache)
         try:
             shape = normalise_shape(r.shape)
             mpc = modal_phase_collinearity(r.shape)
