@@ -28,6 +28,7 @@ so the full-rate record is filtered once.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
@@ -147,6 +148,10 @@ def _peak_sk(S: SpectralMatrix, peak: Peak) -> float:
     if w.sum() <= 0:
         return float("nan")
     return float(np.mean([np.average(S.spectral_kurtosis[i], weights=w) for i in lines]))
+
+
+#: threads for SSI-cov's jackknife identifications (:func:`_refine_by_ssi`): the development machine's 2 cores
+SSI_THREADS = 2
 
 
 class _BlockSpectra:
@@ -924,7 +929,34 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     corr = correlation_matrices(data, fs, max_lag=2 * i, valid=valid, exclude=excl or None, decimate=q,
                                 references=refs, n_blocks=nb_ssi)
     orders = opts.get("orders")
-    poles = ssi_cov(corr, block_rows=i, orders=orders)
+    # the jackknife's (or the blocks') identifications are independent of the record's and of each other, and
+    # spend their time in LAPACK (which releases the GIL): on two threads, started with the record's
+    how = str(opts.get("uncertainty", "jackknife"))
+    if how not in ("jackknife", "blocks"):
+        raise ValueError(f"ssi_options['uncertainty'] must be 'jackknife' or 'blocks', got {how!r}")
+
+    def block_ssi(b: int) -> SsiPoles | None:
+        assert corr.block_values is not None
+        with single_thread_blas():
+            R_b = corr.leave_one_out(b) if how == "jackknife" else corr.block_values[b]
+            try:
+                return ssi_cov(R_b, block_rows=i, orders=orders, sample_rate_hz=corr.sample_rate_hz)
+            except (ValueError, np.linalg.LinAlgError):
+                return None
+
+    def record_ssi() -> SsiPoles:
+        with single_thread_blas():
+            return ssi_cov(corr, block_rows=i, orders=orders)
+
+    n_b = corr.block_values.shape[0] if corr.block_values is not None else 0
+    if n_b == 0:
+        poles, block_poles = record_ssi(), []
+    else:
+        with ThreadPoolExecutor(min(SSI_THREADS, n_b + 1)) as pool:
+            first = pool.submit(record_ssi)
+            futures = [pool.submit(block_ssi, b) for b in range(n_b)]
+            poles = first.result()
+            block_poles = [p for p in (f.result() for f in futures) if p is not None]
     tol = float(opts.get("tolerance", 0.03))
     match_kw: dict[str, Any] = dict(tolerance=tol, **{k: opts[k] for k in ("min_mac", "min_orders") if k in opts})
     vecs = np.array([found[j][1].shape for j in sel])
@@ -1000,17 +1032,6 @@ def _refine_by_ssi(found: list, data: np.ndarray, fs: float, valid: np.ndarray |
     # (benchmarks/e2e_accuracy.py seeds 5-8) the errors over the reported std had an RMS of 0.98 (frequency)
     # and 0.96 (damping) with the jackknife, 1.13 and 1.35 with the blocks: the short blocks' own estimates
     # scatter less than the whole record's estimator would.
-    how = str(opts.get("uncertainty", "jackknife"))
-    if how not in ("jackknife", "blocks"):
-        raise ValueError(f"ssi_options['uncertainty'] must be 'jackknife' or 'blocks', got {how!r}")
-    block_poles: list[SsiPoles] = []
-    if corr.block_values is not None:
-        for b in range(corr.block_values.shape[0]):
-            R_b = corr.leave_one_out(b) if how == "jackknife" else corr.block_values[b]
-            try:
-                block_poles.append(ssi_cov(R_b, block_rows=i, orders=orders, sample_rate_hz=corr.sample_rate_hz))
-            except (ValueError, np.linalg.LinAlgError):
-                continue
 
     def block_std(f0: float, vec: np.ndarray) -> tuple[float, float]:
         fb, zb = [], []
