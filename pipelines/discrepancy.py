@@ -35,6 +35,7 @@ from a record, in four steps:
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -427,6 +428,8 @@ class Prefetch:
         self._proc = ctx.Process(target=_prefetch_main, args=(child, fn, args), daemon=True)
         self._proc.start()
         child.close()
+        # an exception before get() (a failed analysis) still ends the process when this object goes
+        self._finalizer = weakref.finalize(self, _stop_prefetch, self._proc, self._conn)
 
     @classmethod
     def start(cls, fn: Callable, *args) -> "Prefetch | None":
@@ -444,7 +447,7 @@ class Prefetch:
     def get(self, *args):
         """``fn(*args)``: the forked process's result when ``args`` are the ones it was started with."""
         try:
-            if args == self.args:
+            if len(args) == len(self.args) and all(a is b or a == b for a, b in zip(args, self.args)):
                 try:
                     ok, value = self._conn.recv()
                 except (EOFError, OSError):
@@ -458,12 +461,20 @@ class Prefetch:
             self.close()
         return self.fn(*args)
 
+    def result(self):
+        """``fn(*args)`` with the arguments it was started with (computed here if the process failed)."""
+        return self.get(*self.args)
+
     def close(self) -> None:
         """Stop the process (if it still runs) and close the pipe."""
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._proc.join()
-        self._conn.close()
+        self._finalizer()
+
+
+def _stop_prefetch(proc, conn) -> None:
+    if proc.is_alive():
+        proc.terminate()
+    proc.join()
+    conn.close()
 
 
 def _prefetch_main(conn, fn: Callable, args: tuple) -> None:

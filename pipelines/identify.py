@@ -189,6 +189,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
     has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
+    # the cabin loggers are analysed on their own clocks: in another process, beside the battery
+    cabin_job = Prefetch.start(identify_cabin, dump, settings, params, lambda msg: None)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
     names = tuple(loc.name for loc in locations)
@@ -208,7 +210,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    cabin = identify_cabin(dump, settings, params, progress)
+    # (the time waited for it when it ran beside the battery)
+    cabin = cabin_job.result() if cabin_job is not None else identify_cabin(dump, settings, params, progress)
     timings["identify_cabin"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()

@@ -58,3 +58,34 @@ def test_the_prefetched_crossing_is_the_simulated_one():
     # kept: asked again, the same arrays without a simulation
     again = crossing_at_sensors(params, list(locs), SCALES)
     assert again[0] is acc
+
+
+class _NoEquality:
+    def __eq__(self, other):
+        raise TypeError("no equality")
+
+    __hash__ = object.__hash__
+
+
+def _identity(x):
+    return x.__class__.__name__
+
+
+def test_result_takes_the_started_arguments_without_comparing_them():
+    p = Prefetch.start(_identity, _NoEquality())
+    if p is None:
+        pytest.skip("no fork here")
+    assert p.result() == "_NoEquality"
+
+
+def test_a_forgotten_prefetch_is_stopped():
+    import gc
+    import time
+
+    p = Prefetch.start(time.sleep, 30)
+    if p is None:
+        pytest.skip("no fork here")
+    proc = p._proc
+    del p
+    gc.collect()
+    assert not proc.is_alive()
