@@ -40,8 +40,6 @@ __all__ = ["build_identify_report", "add_summary", "summary_items", "diagnosis_f
 
 #: the paper's Fig. 9 bands, nondimensional (f t_c)
 PAPER_BANDS_ND = ((0.0, 0.4), (0.4, 1.4))
-#: processes rendering the figures while the next one is built (:meth:`Report.start_figure_workers`)
-FIGURE_WORKERS = 1
 #: mode shapes drawn per figure (three rows fit under the report's tallest figure at their own size)
 MODES_PER_FIGURE = 3
 
@@ -233,7 +231,6 @@ def build_identify_report(outcome: IdentifyOutcome,
                  header=f"{acq.name}: {acq.kind}, {acq.direction}")
     if "pdf" in outcome.settings.report_formats:
         rep.start_pdf_engine()  # the browser starts while the figures are drawn
-    rep.start_figure_workers(FIGURE_WORKERS)
     add_summary(rep, outcome, findings)
 
     # -- acquisition ---------------------------------------------------------------------

@@ -56,9 +56,7 @@ import fcntl
 import html
 import io
 import json
-import multiprocessing
 import os
-import pickle
 import select
 import shutil
 import signal
@@ -69,7 +67,6 @@ import tempfile
 import time
 import warnings
 import weakref
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -187,8 +184,6 @@ class _Block:
     css_class: str = ""
     size_in: tuple[float, float] = (0.0, 0.0)
     items: tuple[tuple[str, str], ...] = ()
-    #: a figure being rendered by a worker process (:meth:`Report.start_figure_workers`): its PNG later
-    pending: Any = None
     dpi: int = 110
 
     @property
@@ -231,8 +226,6 @@ class Report:
     pdf_engine: str = field(default="", compare=False)
     #: a browser started ahead by :meth:`start_pdf_engine`, used by the next Chromium print
     _chromium: "ChromiumSession | None" = field(default=None, init=False, repr=False, compare=False)
-    #: the processes that render the figures (:meth:`start_figure_workers`)
-    _renderer: Any = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def running_header(self) -> str:
@@ -261,52 +254,13 @@ class Report:
         self.blocks.append(_Block("table", title=caption, table=formatted.astype(str)))
 
     def add_figure(self, fig: Figure, caption: str = "", dpi: int = 110) -> None:
-        """Add a matplotlib figure, rendered to PNG (the one rendering both formats use).
+        """Add a matplotlib figure, rendered to PNG at once (the one rendering both formats use).
 
-        Rendered at once, or by a worker process after :meth:`start_figure_workers` (the same PNG,
-        ready when the report is written). The figure stays open until :meth:`close_figures`; it
-        is not drawn again.
+        The figure stays open until :meth:`close_figures`; it is not drawn again.
         """
-        if self._renderer is not None:
-            try:
-                # pickled here, while the figure is as the caller left it
-                future = self._renderer.submit(_render_pickled, pickle.dumps(fig), dpi)
-            except Exception:  # unpicklable artist, a pool that cannot start: rendered here
-                future = None
-            if future is not None:
-                self.blocks.append(_Block("figure", title=caption, figure=fig, pending=future, dpi=dpi))
-                return
         block = _Block("figure", title=caption, figure=fig, dpi=dpi)
         _set_png(block, _render_png(fig, dpi))
         self.blocks.append(block)
-
-    def start_figure_workers(self, n: int = 1) -> None:
-        """Render the figures added from now on in ``n`` forked processes, while the caller builds the next.
-
-        Only where processes can be forked and this process is not itself a pool's worker
-        (``oma batch`` already runs one dump per core); otherwise the figures are rendered in
-        :meth:`add_figure` as before. The PNGs are the same bytes either way.
-        """
-        if self._renderer is not None or n < 1 or multiprocessing.parent_process() is not None \
-                or "fork" not in multiprocessing.get_all_start_methods():
-            return
-        self._renderer = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork"))
-
-    def _settle(self) -> None:
-        """Wait for the figures rendered by the workers (a failed one is rendered here), stop the workers."""
-        for b in self.blocks:
-            if b.pending is not None:
-                try:
-                    png = b.pending.result()
-                except Exception:
-                    if b.figure is None:
-                        raise
-                    png = _render_png(b.figure, b.dpi)
-                b.pending = None
-                _set_png(b, png)
-        if self._renderer is not None:
-            self._renderer.shutdown(wait=True)
-            self._renderer = None
 
     def add_items(self, items: Sequence[tuple[str, str]]) -> None:
         """Add a list of (title, text) items, e.g. the findings of a summary."""
@@ -320,7 +274,6 @@ class Report:
 
     def to_html(self) -> str:
         """The whole report as one self-contained HTML document (with its print style sheet)."""
-        self._settle()
         print_css = _PRINT_CSS % {
             "mt": _MARGIN_MM[0], "mr": _MARGIN_MM[1], "mb": _MARGIN_MM[2], "ml": _MARGIN_MM[3],
             "header": _css_string(self.running_header), "title": _css_string(self.title),
@@ -408,7 +361,6 @@ class Report:
         """
         if engine not in PDF_ENGINES:
             raise ValueError(f"save_pdf: engine {engine!r} is not one of {PDF_ENGINES}")
-        self._settle()
         path = Path(path)
         if engine in ("auto", "chromium"):
             exe = find_chromium()
@@ -458,12 +410,6 @@ class Report:
 
     def close_figures(self) -> None:
         """Close every matplotlib figure held by the report (frees memory) and a browser started ahead."""
-        if self._renderer is not None:
-            for b in self.blocks:
-                if b.pending is not None:
-                    b.pending.cancel()
-            self._renderer.shutdown(wait=True, cancel_futures=True)
-            self._renderer = None
         for b in self.blocks:
             if b.figure is not None:
                 _close(b.figure)
@@ -479,11 +425,6 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     return buf.getvalue()
-
-
-def _render_pickled(data: bytes, dpi: int) -> bytes:
-    """A worker's job: the PNG of a pickled figure (matplotlib pickles a figure with everything it draws)."""
-    return _render_png(pickle.loads(data), dpi)
 
 
 def _set_png(block: _Block, png: bytes) -> None:
