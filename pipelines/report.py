@@ -422,6 +422,35 @@ class Report:
 
 
 def _render_png(fig: Figure, dpi: int) -> bytes:
+    """The figure as PNG at ``dpi``, cropped to its artists plus ``savefig.pad_inches`` (as ``bbox_inches="tight"``).
+
+    Drawn once: ``savefig(bbox_inches="tight")`` lays the figure out a second time only to find that box
+    (a third of a figure's time with the tight layout's own pass); here the box is taken from the one
+    drawing and its pixels cut out. The crop is whole pixels where savefig shifts the drawing by the
+    fraction of a pixel, so edges may differ by a shade, not the size (to a pixel) or what is drawn.
+    A box that reaches outside the figure (an artist beyond its edge) is left to savefig.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas, old_dpi = fig.canvas, fig.dpi
+    try:
+        fig.dpi = dpi
+        agg = FigureCanvasAgg(fig)
+        agg.draw()
+        box = fig.get_tightbbox(agg.get_renderer()).padded(matplotlib.rcParams["savefig.pad_inches"])
+        w_in, h_in = fig.get_size_inches()
+        if box.x0 >= 0 and box.y0 >= 0 and box.x1 <= w_in and box.y1 <= h_in:
+            pixels = np.asarray(agg.buffer_rgba())
+            height = pixels.shape[0]
+            c0, r0 = int(np.floor(box.x0 * dpi)), int(np.floor(height - box.y1 * dpi))
+            c1, r1 = min(pixels.shape[1], c0 + int(box.width * dpi)), min(height, r0 + int(box.height * dpi))
+            buf = io.BytesIO()
+            matplotlib.image.imsave(buf, np.ascontiguousarray(pixels[max(r0, 0):r1, max(c0, 0):c1]),
+                                    format="png", dpi=dpi)
+            return buf.getvalue()
+    finally:
+        fig.dpi = old_dpi
+        fig.set_canvas(canvas)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     return buf.getvalue()

@@ -218,3 +218,42 @@ def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_pa
     assert rep.pdf_engine == "chromium" and path.read_bytes()[:5] == b"%PDF-"
     assert not os.path.exists(session._profile)  # ended and cleaned up all the same
     rep.close_figures()
+
+
+def _png_pixels(png: bytes) -> np.ndarray:
+    import io
+
+    import matplotlib.image
+
+    return matplotlib.image.imread(io.BytesIO(png), format="png")
+
+
+@pytest.mark.parametrize("outside", [False, True])
+def test_a_figure_drawn_once_is_the_tight_savefig(outside):
+    """_render_png draws once and crops: savefig(bbox_inches="tight")'s size, its pixels but for edge shades;
+    a text beyond the figure's edge (which savefig's box takes in) goes through savefig itself."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    from pipelines.report import _render_png
+
+    fig = Figure(figsize=(5, 3))
+    ax = fig.subplots()
+    ax.plot(np.linspace(0, 10, 200), np.sin(np.linspace(0, 10, 200)), color="k")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("signal [-]")
+    fig.tight_layout()
+    if outside:
+        fig.text(1.02, 0.5, "beyond the edge")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    ref = _png_pixels(buf.getvalue())
+    got = _png_pixels(_render_png(fig, 110))
+    assert got.shape == ref.shape
+    assert fig.dpi == 100 and fig.canvas is not None  # the figure is left as it was
+    diff = np.abs(got - ref)
+    # the same drawing, shifted by under a pixel: a few per cent of the pixels differ, none where it is blank
+    assert float(np.mean(diff > 0.3)) < 0.05
+    if outside:
+        assert diff.max() == 0.0
