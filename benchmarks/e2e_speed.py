@@ -1,6 +1,6 @@
 """The whole ``oma identify`` on a 10-minute, 14-logger dump against pyOMA2's FDD + EFDD on its battery channels.
 
-    python benchmarks/e2e_speed.py [--minutes 10] [--data-dir bench-data] [--pyoma-python PATH] [--repeats 2]
+    python benchmarks/e2e_speed.py [--minutes 10] [--data-dir bench-data] [--pyoma-python PATH] [--repeats 3]
 
 Issue #12's target: end to end with both reports in at most a third of pyOMA2's FDD + EFDD time on the same
 data, measured in the same run. pyOMA2 is not a dependency: give ``--pyoma-python`` the interpreter of a venv
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--data-dir", type=Path, default=Path("bench-data"))
     ap.add_argument("--pyoma-python", type=Path, default=None)
-    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
 
     from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
 
     oma = Path(sys.executable).with_name("oma")
     runs = []
+    print(f"load average before the runs: {os.getloadavg()[0]:.1f}", flush=True)
     for r in range(args.repeats):
         out = Path(tempfile.mkdtemp(prefix="oma-e2e-"))
         c0, w0 = _children_cpu(), time.perf_counter()
@@ -82,6 +83,12 @@ def main(argv: list[str] | None = None) -> int:
         runs.append((wall, cpu, summary))
         print(f"oma identify, run {r + 1}: {wall:.1f} s wall, {cpu:.1f} s CPU; steps: "
               + ", ".join(f"{k} {v:.1f} s" for k, v in summary["timings_s"].items()), flush=True)
+    # the machine may be shared: the median of the repeats and the load they ran under, wall and CPU
+    # (the CPU of the whole process tree: the forked helpers and Chromium included)
+    walls, cpus = sorted(r[0] for r in runs), sorted(r[1] for r in runs)
+    median_wall, median_cpu = float(np.median(walls)), float(np.median(cpus))
+    print(f"oma identify, median of {len(runs)}: {median_wall:.1f} s wall, {median_cpu:.1f} s CPU "
+          f"(load average {os.getloadavg()[0]:.1f} after the runs)", flush=True)
     best = min(runs, key=lambda t: t[0])
     freqs = [m["frequency_hz"] for m in best[2]["modes"] if m["body"] == "battery"]
     nseg = int(best[2]["settings"]["segment_length"])
@@ -120,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         py = json.loads(res.stdout.strip().splitlines()[-1])
     print(f"pyOMA2 FDD + EFDD on the {x.shape[0]} battery channels in memory: {py['wall_s']:.1f} s wall, "
           f"{py['cpu_s']:.1f} s CPU")
-    print(f"oma identify (best run, everything, both reports) / pyOMA2: {best[0] / py['wall_s']:.2f} "
-          f"(target <= 0.33)")
+    print(f"oma identify (median run, everything, both reports) / pyOMA2: {median_wall / py['wall_s']:.2f}, "
+          f"best run {best[0] / py['wall_s']:.2f} (target <= 0.33)")
     return 0
 
 

@@ -44,8 +44,14 @@ from oma.transits import find_cabin_transits
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
 from pipelines.comparison import comparison_table
-from pipelines.discrepancy import (DiscrepancyResult, Prefetch, crossing_at_sensors, diagnose_transits,
-                                  input_signatures, prefetch_crossing)
+from pipelines.discrepancy import (
+    DiscrepancyResult,
+    Prefetch,
+    crossing_at_sensors,
+    diagnose_transits,
+    input_signatures,
+    prefetch_crossing,
+)
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.placement import placement_of, sensor_locations
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
