@@ -433,11 +433,14 @@ class Prefetch:
 
     @classmethod
     def start(cls, fn: Callable, *args) -> "Prefetch | None":
-        """A :class:`Prefetch`, or None where a process cannot be forked here (a pool's worker: ``oma batch``
-        already runs one dump per core; no fork on the platform)."""
+        """A :class:`Prefetch`, or None where a process should not be forked here: a pool's worker (``oma batch``
+        already runs one dump per core), other threads running (a fork copies their locks as they are), no
+        fork on the platform."""
         import multiprocessing
+        import threading
 
-        if multiprocessing.parent_process() is not None or "fork" not in multiprocessing.get_all_start_methods():
+        if multiprocessing.parent_process() is not None or threading.active_count() > 1 \
+                or "fork" not in multiprocessing.get_all_start_methods():
             return None
         try:
             return cls(fn, *args)

@@ -89,3 +89,16 @@ def test_a_forgotten_prefetch_is_stopped():
     del p
     gc.collect()
     assert not proc.is_alive()
+
+
+def test_no_fork_while_other_threads_run():
+    import threading
+
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert Prefetch.start(abs, -1) is None
+    finally:
+        stop.set()
+        t.join()
