@@ -188,6 +188,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
         dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)})
         # the model's crossing needs no record: simulated in another process while the clocks are aligned
         crossing = prefetch_crossing(dump, params) if settings.diagnose else None
+        # the cabin loggers are analysed on their own clocks: in another process too
+        cabin_job = Prefetch.start(identify_cabin, dump, settings, params, lambda msg: None)
         if settings.align:
             _ = dump.alignment  # estimated here, so that its warnings are recorded with the others
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
@@ -195,8 +197,6 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
     has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
-    # the cabin loggers are analysed on their own clocks: in another process, beside the battery
-    cabin_job = Prefetch.start(identify_cabin, dump, settings, params, lambda msg: None)
     t1 = time.perf_counter()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
     names = tuple(loc.name for loc in locations)
