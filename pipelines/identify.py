@@ -216,7 +216,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    # (the time waited for it when it ran beside the battery)
+    # (the time waited for it when it ran in its own process)
     cabin = cabin_job.result() if cabin_job is not None else identify_cabin(dump, settings, params, progress)
     timings["identify_cabin"] = time.perf_counter() - t1
 
