@@ -14,21 +14,26 @@ LOCATIONS = (("S01", ("P1", "A1"), 0.5), ("S05", ("B1",)))
 SCALES = Scales(length_m=4.13, time_s=0.01157, cable_speed_m_s=5.0, sample_rate_hz=200.0)
 
 
+def _start(fn, *args) -> Prefetch:
+    """A Prefetch forked whatever else runs in the test process (Prefetch.start declines while threads run)."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork here")
+    return Prefetch(fn, *args)
+
+
 def _child_pid() -> int:
     return os.getpid()
 
 
 def test_prefetch_runs_elsewhere_and_gives_its_result():
-    p = Prefetch.start(_child_pid)
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(_child_pid)
     assert p.get() not in (os.getpid(), None)
 
 
 def test_prefetch_with_other_arguments_computes_here():
-    p = Prefetch.start(abs, -3)
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(abs, -3)
     assert p.get(-5) == 5  # not the -3 it was started with
     assert not p._proc.is_alive()
 
@@ -38,9 +43,7 @@ def _fails(x):
 
 
 def test_a_failed_prefetch_raises_here():
-    p = Prefetch.start(_fails, 1)
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(_fails, 1)
     with pytest.raises(RuntimeError, match="boom"):
         p.get(1)
 
@@ -48,9 +51,7 @@ def test_a_failed_prefetch_raises_here():
 def test_the_prefetched_crossing_is_the_simulated_one():
     params = ModelParameters()
     locs = tuple(LOCATIONS)
-    p = Prefetch.start(transit_at_sensors, params, tuple(map(Location.of, locs)), SCALES)
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(transit_at_sensors, params, tuple(map(Location.of, locs)), SCALES)
     acc, rate, crossing_s = crossing_at_sensors(params, locs, SCALES, p)
     ref_acc, ref_rate, ref_s = transit_at_sensors(params, locs, SCALES)
     assert np.array_equal(acc, ref_acc) and np.array_equal(rate, ref_rate) and crossing_s == ref_s
@@ -72,9 +73,7 @@ def _identity(x):
 
 
 def test_result_takes_the_started_arguments_without_comparing_them():
-    p = Prefetch.start(_identity, _NoEquality())
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(_identity, _NoEquality())
     assert p.result() == "_NoEquality"
 
 
@@ -82,9 +81,7 @@ def test_a_forgotten_prefetch_is_stopped():
     import gc
     import time
 
-    p = Prefetch.start(time.sleep, 30)
-    if p is None:
-        pytest.skip("no fork here")
+    p = _start(time.sleep, 30)
     proc = p._proc
     del p
     gc.collect()
