@@ -229,6 +229,8 @@ def build_identify_report(outcome: IdentifyOutcome,
     rep = Report(f"Modal identification: {acq.name}",
                  subtitle=f"{acq.kind} acquisition, {acq.direction} side, dump {dump.path}",
                  header=f"{acq.name}: {acq.kind}, {acq.direction}")
+    if "pdf" in outcome.settings.report_formats:
+        rep.start_pdf_engine()  # the browser starts while the figures are drawn
     add_summary(rep, outcome, findings)
 
     # -- acquisition ---------------------------------------------------------------------

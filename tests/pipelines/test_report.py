@@ -169,3 +169,91 @@ def test_a_hanging_chromium_is_stopped(tmp_path):
     assert time.perf_counter() - t0 < 10
     assert not (tmp_path / "x.pdf").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".oma-print-")]
+
+
+def _pdf_text(path: Path) -> str:
+    """The text of a PDF without the lines that carry the time it was made."""
+    text = subprocess.run(["pdftotext", str(path), "-"], capture_output=True, text=True, check=True).stdout
+    return "\n".join(line for line in text.splitlines() if "UTC" not in line)
+
+
+@pytest.mark.browser
+def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path):
+    """start_pdf_engine's DevTools print gives the command line print's pages (same page count, text, size)."""
+    if find_chromium() is None:
+        if _REQUIRE:
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    if shutil.which("pdftotext") is None:
+        pytest.skip("pdftotext not installed")
+    ahead = _report(n_rows=120)
+    ahead.start_pdf_engine()
+    assert ahead._chromium is not None
+    p1 = ahead.save_pdf(tmp_path / "ahead.pdf", engine="chromium")
+    assert ahead._chromium is None  # used once, then ended
+    plain = _report(n_rows=120)
+    plain.created = ahead.created
+    p2 = plain.save_pdf(tmp_path / "plain.pdf", engine="chromium")
+    assert p1.read_bytes()[:5] == b"%PDF-"
+    # the same document gives the same bytes but for the creation date
+    assert abs(p1.stat().st_size - p2.stat().st_size) <= 16
+    assert _pdf_text(p1) == _pdf_text(p2) and len(_pdf_text(p1)) > 100
+    ahead.close_figures()
+    plain.close_figures()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".oma-print-")]
+
+
+@pytest.mark.browser
+def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path):
+    import signal
+
+    if find_chromium() is None:
+        pytest.skip("chromium not installed")
+    rep = _report()
+    rep.start_pdf_engine()
+    session = rep._chromium
+    os.killpg(session._proc.pid, signal.SIGKILL)
+    session._proc.wait(10)
+    path = rep.save_pdf(tmp_path / "r.pdf", engine="chromium")
+    assert rep.pdf_engine == "chromium" and path.read_bytes()[:5] == b"%PDF-"
+    assert not os.path.exists(session._profile)  # ended and cleaned up all the same
+    rep.close_figures()
+
+
+def _png_pixels(png: bytes) -> np.ndarray:
+    import io
+
+    import matplotlib.image
+
+    return matplotlib.image.imread(io.BytesIO(png), format="png")
+
+
+@pytest.mark.parametrize("outside", [False, True])
+def test_a_figure_drawn_once_is_the_tight_savefig(outside):
+    """_render_png draws once and crops: savefig(bbox_inches="tight")'s size, its pixels but for edge shades;
+    a text beyond the figure's edge (which savefig's box takes in) goes through savefig itself."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    from pipelines.report import _render_png
+
+    fig = Figure(figsize=(5, 3))
+    ax = fig.subplots()
+    ax.plot(np.linspace(0, 10, 200), np.sin(np.linspace(0, 10, 200)), color="k")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("signal [-]")
+    fig.tight_layout()
+    if outside:
+        fig.text(1.02, 0.5, "beyond the edge")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    ref = _png_pixels(buf.getvalue())
+    got = _png_pixels(_render_png(fig, 110))
+    assert got.shape == ref.shape
+    assert fig.dpi == 100 and fig.canvas is not None  # the figure is left as it was
+    diff = np.abs(got - ref)
+    # the same drawing, shifted by under a pixel: a few per cent of the pixels differ, none where it is blank
+    assert float(np.mean(diff > 0.3)) < 0.05
+    if outside:
+        assert diff.max() == 0.0
