@@ -15,10 +15,16 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 from scipy import signal
+
+if TYPE_CHECKING:
+    from sensors.lazy import LazyArray
+
+#: a record's rows, in memory or read by slices (``sensors.lazy.LazyArray``, 2-D)
+Rows = Union[np.ndarray, "LazyArray"]
 
 #: largest credible rate between two loggers (ppm): each crystal is within +-30 ppm, so two of
 #: them differ by up to 60 (a 50 ppm limit refused a true +56 ppm logger of a 60-minute dump)
@@ -300,13 +306,13 @@ def estimate_drift(
     pos_a, lag_a, w_a = np.array(centres)[ok], lags[ok], weights[ok]
     slope, icpt = _robust_line(pos_a, lag_a, w_a)
     res = lag_a - (slope * pos_a + icpt)
-    rms = float(np.sqrt(np.mean(res**2)))
-    if abs(slope) * 1e6 > max_ppm or rms > max_residual:
+    rms_res = float(np.sqrt(np.mean(res**2)))
+    if abs(slope) * 1e6 > max_ppm or rms_res > max_residual:
         return None
     # intercept at sample 0: the best window's peak lag, walked back to the start
     offset = offset0 - slope * centres[k0]
     return DriftEstimate(ppm=float(slope * 1e6), offset_samples=float(offset), n_windows=int(ok.sum()),
-                         residual_samples=rms)
+                         residual_samples=rms_res)
 
 
 def _robust_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
@@ -326,7 +332,7 @@ def _robust_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
 # ---------------------------------------------------------------- cross-spectral phase slope
 
 
-def _as_rows(x: np.ndarray) -> np.ndarray:
+def _as_rows(x: Rows) -> Rows:
     """(c, n) rows; a 2-D array-like read by slices (``sensors.lazy.LazyArray``) is kept as it is."""
     if getattr(x, "ndim", None) == 2 and hasattr(x, "__getitem__") and hasattr(x, "shape"):
         return x
@@ -343,7 +349,7 @@ class _SegmentSpectra:
     error of the prediction only.
     """
 
-    def __init__(self, ref: np.ndarray, oth: np.ndarray, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
+    def __init__(self, ref: Rows, oth: Rows, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
                  gate: Optional[float] = None, level_spans: Optional[Sequence[tuple[int, int]]] = None,
                  ref_cache: Optional[dict] = None):
         self.ref, self.oth = ref, oth
@@ -455,7 +461,7 @@ class _SegmentSpectra:
         return G, Prr, Poo, n_fin, float(np.mean(st) + L / 2)
 
 
-def _median_level(x: np.ndarray, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:
+def _median_level(x: Rows, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:
     """Median over the record of the rms (mean removed, all rows) of chunks of ``nperseg`` samples.
 
     Read 256 chunks at a time (memory does not grow with the record); with ``spans`` (column
@@ -527,8 +533,8 @@ def _wls_line(x: np.ndarray, y: np.ndarray, var: np.ndarray, clip: float = 4.0):
 
 
 def estimate_drift_spectral(
-    reference: np.ndarray,
-    other: np.ndarray,
+    reference: Rows,
+    other: Rows,
     *,
     first_reference: int = 0,
     first_other: int = 0,
@@ -601,9 +607,9 @@ def estimate_drift_spectral(
         raise ValueError(f"reference has {ref.shape[0]} rows, other {oth.shape[0]}: they must match")
     fs = float(sample_rate_hz)
 
-    def refuse(reason: str, **kw) -> DriftEstimate:
-        base = dict(ppm=float("nan"), offset_samples=float("nan"), n_windows=0, residual_samples=float("nan"),
-                    method="xspectral", refused=reason)
+    def refuse(reason: str, **kw: Any) -> DriftEstimate:
+        base: dict[str, Any] = dict(ppm=float("nan"), offset_samples=float("nan"), n_windows=0,
+                                    residual_samples=float("nan"), method="xspectral", refused=reason)
         base.update(kw)
         return DriftEstimate(**base)
 
@@ -632,9 +638,9 @@ def estimate_drift_spectral(
     a_hat, d_hat = float(initial_offset) - 0.0, 0.0
     sums = np.zeros(5)  # running weighted sums for the prediction line: w, wx, wxx, wy, wxy
     blocks = []  # (G, Prr, Poo, n_seg, centre, tau_pred_at_centre)
-    R = None
-    Srr = Soo = None
-    rho = []
+    R: np.ndarray | None = None
+    Srr = Soo = np.zeros(0)  # set with R, by the first block
+    rho_track: list[float] = []
     for b in chosen.tolist():
         starts = lo + b * B + offs
         centres = starts + L / 2
@@ -656,7 +662,7 @@ def estimate_drift_spectral(
             R = R + G * np.exp(2j * np.pi * f * r_k)[None]
             Srr, Soo = Srr + Prr, Soo + Poo
         blocks.append((G, Prr, Poo, nseg, c, tp))
-        rho.append(r_k)
+        rho_track.append(r_k)
         # update the prediction line with this block's delay (only credible ones)
         if np.isfinite(var_k) and abs(r_k) < 0.5 * L:
             x, y, wb = c - lo, tp + r_k, 1.0 / var_k
@@ -677,7 +683,7 @@ def estimate_drift_spectral(
         return refuse(f"only {len(blocks)} block(s) with complete data in both records (need {min_blocks})",
                       n_windows=len(blocks))
 
-    rho = np.array(rho)
+    rho = np.array(rho_track)
     slope = icpt = float("nan")  # the line fitted at the end of each pass; the next pass regathers with it
     for it in range(1 + max(0, int(regather))):
         if it > 0:

@@ -286,9 +286,7 @@ class Dump:
         def spectral(a: int, xa: LazyArray, b: int, xb: LazyArray) -> DriftEstimate:
             def estimate(gate: Optional[float]) -> DriftEstimate:
                 return estimate_drift_spectral(
-                    # pending sensors/alignment.py: it reads reference and other by slices (LazyArray too) but
-                    # annotates them np.ndarray
-                    xa, xb,  # type: ignore[arg-type]
+                    xa, xb,
                     first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
                     sample_rate_hz=self.sample_rate_hz, block_s=spectral_block_s, max_ppm=max_ppm,
                     max_ppm_std=max_ppm_std, gate=gate, ref_cache=ref_spectra.setdefault(a, {}),
