@@ -23,7 +23,8 @@ def synchronous_average(data: np.ndarray, sample_rate_hz: float, entries: Sequen
                         before: int, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Average of the windows ``[entry - before, entry - before + length)`` with no missing sample.
 
-    Each window's mean is removed (gravity along a tilted axis is not dynamics).
+    Each window's mean is removed (gravity along a tilted axis is not dynamics). ``data`` (n_channels,
+    n_samples) may be a memory map or a lazy array: the windows are read one at a time.
 
     Returns
     -------
@@ -34,23 +35,32 @@ def synchronous_average(data: np.ndarray, sample_rate_hz: float, entries: Sequen
     used : ndarray of int
         The entries averaged.
     """
-    x = np.asarray(data)
-    wins, used = [], []
+    # ``data`` may be a memory map or a lazy array (sensors.lazy): windows are read one at a time and
+    # accumulated (Welford's running mean and sum of squared deviations), so that memory is a few windows,
+    # not the record (a stack of all the periods grows with it)
+    x = data if hasattr(data, "shape") and hasattr(data, "__getitem__") else np.asarray(data)
+    n_total = int(x.shape[1])
+    used: list[int] = []
+    mean = m2 = None
     for e in entries:
         a, b = int(e) - before, int(e) - before + length
-        if a < 0 or b > x.shape[1]:
+        if a < 0 or b > n_total:
             continue
-        w = np.asarray(x[:, a:b], dtype=float)
-        if np.all(np.isfinite(w)):
-            wins.append(w)
-            used.append(int(e))
-    if len(wins) < 3:
-        raise ValueError(f"only {len(wins)} complete period(s) between transits: at least 3 are needed")
-    # each channel's mean (gravity along the tilted normal) is not dynamics
-    W = np.stack(wins)
-    W = W - W.mean(axis=2, keepdims=True)
-    mean = W.mean(axis=0)
-    floor = np.median(W.std(axis=0, ddof=1), axis=1) / np.sqrt(len(wins))
+        w = np.array(x[:, a:b], dtype=float)
+        if not np.all(np.isfinite(w)):
+            continue
+        # each channel's mean (gravity along the tilted normal) is not dynamics
+        w -= w.mean(axis=1, keepdims=True)
+        used.append(int(e))
+        if mean is None:
+            mean, m2 = w.copy(), np.zeros_like(w)
+            continue
+        delta = w - mean
+        mean += delta / len(used)
+        m2 += delta * (w - mean)
+    if len(used) < 3 or mean is None or m2 is None:
+        raise ValueError(f"only {len(used)} complete period(s) between transits: at least 3 are needed")
+    floor = np.median(np.sqrt(m2 / (len(used) - 1)), axis=1) / np.sqrt(len(used))
     return mean, floor, np.asarray(used)
 
 
