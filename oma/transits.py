@@ -65,7 +65,10 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     w = max(1, int(round(window_s * sample_rate_hz)))
     n_win = x.shape[1] // w
     out = np.full((x.shape[0], n_win), np.nan)
-    step = max(1, (1 << 22) // max(w * x.shape[0], 1))
+    # blocks of about 2**20 values (8 MB): the filter, the masks and a lazy array's decoded block each hold one
+    # (with 2**22, 0.2 GB were measured in this function on 10 channels); sosfilt carries its state across
+    # blocks, so their size does not change the levels
+    step = max(1, (1 << 20) // max(w * x.shape[0], 1))
     sos = zi = None
     if band_hz is not None:
         from scipy import signal

@@ -112,9 +112,10 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
     single = len(cabin_ids) == 1
     for sid in cabin_ids:
         name = f"S{sid:02d}"
-        acc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False)
+        # lazy: the record is decoded block by block on each pass, never held (memory flat in its length)
+        acc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False, lazy=True)
         fs = acc.sample_rate_hz
-        duration = float(np.sum(np.all(np.asarray(acc.valid), axis=0))) / fs
+        duration = _valid_samples(acc.valid) / fs
         if duration < MIN_BOUNCE_RECORD_S:
             notes.append(f"{name}: {duration:.0f} s of data, {MIN_BOUNCE_RECORD_S:.0f} s needed for the suspension "
                          f"and {MIN_PENDULUM_RECORD_S:.0f} s for the pendulum")
@@ -129,7 +130,8 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
         if duration >= MIN_PENDULUM_RECORD_S:
             # the sway (along acceleration) alone: the angular rate lags it by a quarter period, so the two make
             # no normal-mode shape (MPC 0.00-0.71 measured), and one channel needs none
-            pend = _evidenced(np.asarray(acc.data[1:2], float), fs, np.asarray(acc.valid[1:2]), acc.names[1:2],
+            sway = dump.channels("acc", "along", sensors=[sid], align=False, lazy=True)
+            pend = _evidenced(sway.data, fs, sway.valid, acc.names[1:2],
                               PENDULUM_BAND_HZ, decimate=int(max(1, fs // 5)), segment_s=200.0, settings=settings,
                               lines=lines, halves=single, rejected=rejected, logger=name)
             found += [replace(m, shape=np.zeros(0), label="pendulum band") for m in pend]
@@ -153,6 +155,12 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
     notes += rejected
     return CabinResult("fdd", ModeSet(modes, (), "cabin"), sample_rate_hz=dump.sample_rate_hz,
                        channel=", ".join(used), note="; ".join(notes))
+
+
+def _valid_samples(valid, chunk: int = 1 << 20) -> int:
+    """Samples (columns) where every row of ``valid`` (n_rows, n_samples; bool, lazy or not) is True, block by block."""
+    n = int(valid.shape[1])
+    return int(sum(np.count_nonzero(np.all(np.asarray(valid[:, a : a + chunk]), axis=0)) for a in range(0, n, chunk)))
 
 
 def _evidenced(data, fs: float, valid, names, band: tuple[float, float], *, decimate: int, segment_s: float,
