@@ -62,15 +62,19 @@ AGREEMENT = 0.02
 
 
 def identify_cabin(dump: Dump, settings: IdentifySettings, params: ModelParameters,
-                   progress: Callable[[str], None]) -> CabinResult:
-    """The cabin's modes of ``dump`` (free decay or operational), or none with the reason in ``note``."""
+                   progress: Callable[[str], None], *,
+                   bar: Callable[[str, float, float], None] | None = None) -> CabinResult:
+    """The cabin's modes of ``dump`` (free decay or operational), or none with the reason in ``note``.
+
+    ``bar``: optional ``bar("cabin", loggers_done, loggers_total)`` (operational records).
+    """
     cabin_ids = [s for s in dump.sensor_ids if placement_of(dump, s).body == "cabin"
                  and dump.recordings[s].n_valid > 0]
     if not cabin_ids:
         return CabinResult("none", ModeSet((), (), "cabin"), note="no cabin sensor with data in this dump")
     if dump.manifest.acquisition.kind == "free-oscillation":
         return _free_decay(dump, cabin_ids, progress)
-    return _operational(dump, cabin_ids, settings, params, progress)
+    return _operational(dump, cabin_ids, settings, params, progress, bar)
 
 
 def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], None]) -> CabinResult:
@@ -98,7 +102,8 @@ def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], 
 
 
 def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings, params: ModelParameters,
-                 progress: Callable[[str], None]) -> CabinResult:
+                 progress: Callable[[str], None],
+                 bar: Callable[[str, float, float], None] | None = None) -> CabinResult:
     acq = dump.manifest.acquisition
     # the cabin rides the cable: it feels its grip on the rollers (V / 2 d_A) and the wire pitch, not the other
     # cabins' spacing (whose 5th harmonic, 0.245 Hz, would take the 0.23 Hz pendulum for a line)
@@ -110,7 +115,9 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
     notes: list[str] = []
     rejected: list[str] = []
     single = len(cabin_ids) == 1
-    for sid in cabin_ids:
+    for i_logger, sid in enumerate(cabin_ids):
+        if bar is not None:
+            bar("cabin", i_logger, len(cabin_ids))
         name = f"S{sid:02d}"
         # lazy: the record is decoded block by block on each pass, never held (memory flat in its length)
         acc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False, lazy=True)
@@ -142,6 +149,8 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
                          f"operation (or a free-oscillation test)")
         used.append(name)
         per_logger.append(ModeSet(tuple(found), (), name))
+    if bar is not None:
+        bar("cabin", len(cabin_ids), len(cabin_ids))
     if not used:
         return CabinResult("none", ModeSet((), (), "cabin"),
                            note="; ".join(notes) + "; run a free-oscillation test for the pendulum's log decrement")
@@ -157,7 +166,7 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
                        channel=", ".join(used), note="; ".join(notes))
 
 
-def _valid_samples(valid, chunk: int = 1 << 20) -> int:
+def _valid_samples(valid, chunk: int = 1 << 18) -> int:
     """Samples (columns) where every row of ``valid`` (n_rows, n_samples; bool, lazy or not) is True, block by block."""
     n = int(valid.shape[1])
     return int(sum(np.count_nonzero(np.all(np.asarray(valid[:, a : a + chunk]), axis=0)) for a in range(0, n, chunk)))

@@ -47,6 +47,7 @@ from pipelines.comparison import comparison_table
 from pipelines.discrepancy import DiscrepancyResult, diagnose_transits, input_signatures
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.placement import placement_of, sensor_locations
+from pipelines.progress import CountedReads, ProgressCallback, StageCounter
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
 from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
 
@@ -89,8 +90,15 @@ def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParame
     return params.for_direction(direction)
 
 
+#: columns each step reads, in records (for its bar's total; measured with CountedReads on the sample dump and
+#: on 10 minutes of 14 loggers): the transit search's three streamed passes (levels, the period's envelope,
+#: the second train's); the battery's spectra, decimated low-frequency pass and SSI correlations
+TRANSIT_PASSES = 3
+BATTERY_PASSES = 3
+
+
 def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySettings,
-                      progress: Callable[[str], None]):
+                      progress: Callable[[str], None], bar: ProgressCallback | None = None):
     mc = dump.channels("acc", "normal", bodies=["battery"], align=settings.align)
     if mc.n_channels == 0:
         return None, (), (), None
@@ -104,8 +112,11 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     crossing_s = params.span * L / acq.cable_speed_m_s if acq.cable_speed_m_s else None
     progress("finding the cabin transits")
     mode_band = settings.band_hz or (band[0], settings.max_mode_frequency_nd / dump.manifest.scales.time_s)
-    search = find_cabin_transits(mc.data, fs, period_s=period_s if acq.kind == "operational" else None,
+    counter = StageCounter(bar, "transits", TRANSIT_PASSES * mc.n_samples, every=mc.n_samples / 200)
+    search = find_cabin_transits(CountedReads(mc.data, counter) if bar else mc.data, fs,
+                                 period_s=period_s if acq.kind == "operational" else None,
                                  crossing_s=crossing_s, level_options=TRANSIT_DEFAULTS, band_hz=mode_band)
+    counter.finish()
     # two trains of transits (the other battery's cabins too) leave half the period between them: segments
     # that fit there, placed stretch by stretch (measured on 200 s with both: 2 modes with one grid of 4096-sample
     # segments, 6 with 2048 samples placed per stretch)
@@ -140,7 +151,9 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
     if mc.n_samples < 16 * 4 * seg:
         kwargs["low_frequency_decimate"] = None
     try:
-        result = identify_modes(mc.data, fs, **kwargs)
+        counter = StageCounter(bar, "battery", BATTERY_PASSES * mc.n_samples, every=mc.n_samples / 200)
+        result = identify_modes(CountedReads(mc.data, counter) if bar else mc.data, fs, **kwargs)
+        counter.finish()
     except ValueError as exc:
         raise AnalysisError(f"{dump.path}: battery identification failed: {exc}") from exc
     above: tuple[Mode, ...] = ()
@@ -157,8 +170,14 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
 # measured 2x slower end to end (oma.identify.identify_modes says where)
 @single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
-                 progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
+                 progress: Callable[[str], None] | None = None,
+                 bar: ProgressCallback | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
+
+    ``progress(message)`` is told each step; ``bar(stage, done, total)`` (e.g.
+    :func:`pipelines.progress.progress_bars`) how far the long ones are: ``read`` (card bytes), ``align``
+    (loggers), ``transits`` and ``battery`` (record columns read), ``diagnosis`` (periods), ``cabin``
+    (loggers), ``windows`` (windows).
 
     Raises
     ------
@@ -178,16 +197,16 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     params = _model_parameters(settings, manifest.acquisition.direction)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
-        dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)})
+        dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)}, progress=bar)
         if settings.align:
-            _ = dump.alignment  # estimated here, so that its warnings are recorded with the others
+            dump.align(progress=bar)  # estimated here, so that its warnings are recorded with the others
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
     has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
-    battery, locations, above, channels = _identify_battery(dump, params, settings, progress)
+    battery, locations, above, channels = _identify_battery(dump, params, settings, progress, bar)
     names = tuple(loc.name for loc in locations)
     if battery is None:
         if not has_cabin:
@@ -198,12 +217,12 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     t1 = time.perf_counter()
     discrepancy, discrepancy_note = None, "no transit diagnosis: no battery sensor" if battery is None else ""
     if settings.diagnose and battery is not None:
-        discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress)
+        discrepancy, discrepancy_note = _diagnose(dump, params, battery, channels, locations, progress, bar)
     del channels
     timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    cabin = identify_cabin(dump, settings, params, progress)
+    cabin = identify_cabin(dump, settings, params, progress, bar=bar)
     timings["identify_cabin"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -226,13 +245,14 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
         t1 = time.perf_counter()
         progress(f"modes window by window ({settings.window_s:g} s)")
-        outcome = replace(outcome, windows=identify_windows(outcome, settings.window_s, progress))
+        outcome = replace(outcome, windows=identify_windows(outcome, settings.window_s, progress, bar=bar))
         timings["windows"] = time.perf_counter() - t1
     return outcome
 
 
 def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
-              locations, progress: Callable[[str], None]) -> tuple[DiscrepancyResult | None, str]:
+              locations, progress: Callable[[str], None],
+              bar: ProgressCallback | None = None) -> tuple[DiscrepancyResult | None, str]:
     """The transit diagnosis (:mod:`pipelines.discrepancy`) of an operational record, or why there is none."""
     acq = dump.manifest.acquisition
     if acq.kind != "operational":
@@ -250,13 +270,17 @@ def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult
     crossing, _, crossing_s = transit_at_sensors(params, locations, scales)
     signatures = input_signatures(params, locations, scales.rate_nd)
     try:
+        # the onsets' refinement, the synchronous average (every period once) and the per-period coupling read
+        # 1.5-1.8 records (measured on 10 minutes and on the sample dump)
+        counter = StageCounter(bar, "diagnosis", 1.5 * channels.n_samples, every=channels.n_samples / 200)
         res = diagnose_transits(
-            channels.data, channels.sample_rate_hz, guesses,
+            CountedReads(channels.data, counter) if bar else channels.data, channels.sample_rate_hz, guesses,
             period_s=acq.cabin_spacing_m / acq.cable_speed_m_s, crossing=crossing, crossing_s=crossing_s,
             opposite=lambda: opposite_transit_at_sensors(params, locations, scales), signatures=signatures,
             channel_names=[loc.name for loc in locations])
     except ValueError as exc:
         return None, f"no transit diagnosis: {exc}"
+    counter.finish()
     return res, ""
 
 
@@ -321,7 +345,8 @@ def _jsonable(v) -> bool:
 
 
 def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
-                  progress: Callable[[str], None] | None = None, *, diagnosis=None) -> dict[str, Path]:
+                  progress: Callable[[str], None] | None = None, *, diagnosis=None,
+                  bar: ProgressCallback | None = None) -> dict[str, Path]:
     """Write the CSV files, ``summary.json`` and the requested reports; return name -> path.
 
     With ``diagnosis`` (a :class:`pipelines.diagnose.Diagnosis`), also
@@ -351,14 +376,22 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
 
             progress("writing the report")
             t0 = time.perf_counter()
+            # the bar counts the report's parts: its figures and tables, then each file written
+            n_parts = 1 + len(outcome.settings.report_formats)
+            if bar:
+                bar("report", 0, n_parts)
             rep = build_identify_report(outcome, diagnosis=diagnosis)
+            done = 1
+            if bar:
+                bar("report", done, n_parts)
             try:
-                if "html" in outcome.settings.report_formats:
-                    rep.save_html(tmp / "report.html")
-                    names["report_html"] = "report.html"
-                if "pdf" in outcome.settings.report_formats:
-                    rep.save_pdf(tmp / "report.pdf")
-                    names["report_pdf"] = "report.pdf"
+                for fmt in ("html", "pdf"):
+                    if fmt in outcome.settings.report_formats:
+                        getattr(rep, f"save_{fmt}")(tmp / f"report.{fmt}")
+                        names[f"report_{fmt}"] = f"report.{fmt}"
+                        done += 1
+                        if bar:
+                            bar("report", done, n_parts)
             finally:
                 rep.close_figures()
             outcome.timings_s["report"] = time.perf_counter() - t0
@@ -376,13 +409,14 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
 
 def run_identify(dump_path: str | Path, out_dir: str | Path | None = None,
                  settings: IdentifySettings | None = None, *,
-                 progress: Callable[[str], None] | None = None) -> tuple[IdentifyOutcome, dict[str, Path]]:
+                 progress: Callable[[str], None] | None = None,
+                 bar: ProgressCallback | None = None) -> tuple[IdentifyOutcome, dict[str, Path]]:
     """The whole ``oma identify``: analyse the dump and write the results folder.
 
-    ``out_dir`` defaults to ``DUMP/oma-results``.
+    ``out_dir`` defaults to ``DUMP/oma-results``; ``progress`` and ``bar`` as in :func:`analyse_dump`.
     """
-    outcome = analyse_dump(dump_path, settings, progress=progress)
-    files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress)
+    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar)
+    files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress, bar=bar)
     return outcome, files
 
 

@@ -43,8 +43,11 @@ def parse_duration(text: str) -> float:
 
 
 def identify_windows(outcome: IdentifyOutcome, window_s: float,
-                     progress: Callable[[str], None] | None = None) -> pd.DataFrame:
+                     progress: Callable[[str], None] | None = None, *,
+                     bar: Callable[[str, float, float], None] | None = None) -> pd.DataFrame:
     """The battery modes of every ``window_s`` window, tracked to ``outcome``'s.
+
+    ``bar``: optional ``bar("windows", windows_done, windows_total)``.
 
     Returns
     -------
@@ -77,6 +80,8 @@ def identify_windows(outcome: IdentifyOutcome, window_s: float,
     n_win = n // w
     for k in range(n_win):
         a, b = k * w, (k + 1) * w
+        if bar is not None:
+            bar("windows", k, n_win)
         progress(f"window {k + 1} of {n_win}")
         excl = [(max(s0, a) - a, min(s1, b) - a) for s0, s1 in bat.transits if s1 > a and s0 < b]
         try:
@@ -105,6 +110,8 @@ def identify_windows(outcome: IdentifyOutcome, window_s: float,
                          "frequency_std_hz": m.frequency_std_hz, "damping_std": m.damping_std,
                          "mac": p.mac if p is not None else np.nan, "temperature_degC": t_mean,
                          "transits_left_out": len(excl)})
+    if bar is not None:
+        bar("windows", n_win, n_win)
     out = pd.DataFrame(rows, columns=list(WINDOW_COLUMNS))
     out["mode"] = out["mode"].astype("Int64")
     return out

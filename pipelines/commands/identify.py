@@ -110,7 +110,7 @@ def identify(
     window: Optional[str] = typer.Option(None, "--window", callback=_window, show_default="the whole record only",
                                          help="Also identify the battery window by window (e.g. 10min, 600s, 1h): "
                                               "modes_by_window.parquet and a plot against time and temperature."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress messages or bars."),
     as_json: bool = typer.Option(False, "--json", help="Print a machine-readable summary on stdout."),
 ) -> None:
     """Identify the battery and cabin modes of a dump and compare them with the model."""
@@ -141,8 +141,11 @@ def identify(
         )
     except ValueError as exc:
         fail("identify", str(exc), EXIT_BAD_INPUT)
+    from pipelines.progress import IDENTIFY_LABELS, progress_bars
+
     try:
-        outcome, files = run_identify(dump, out_dir, settings, progress=progress)
+        with progress_bars(not quiet and not as_json, labels=IDENTIFY_LABELS) as bar:
+            outcome, files = run_identify(dump, out_dir, settings, progress=progress, bar=bar)
     except tuple(e for e in dump_error_types() if e is not AnalysisError) as exc:
         fail("identify", str(exc), EXIT_BAD_INPUT)  # the dump or its manifest could not be read
     except (AnalysisError, ValueError) as exc:
