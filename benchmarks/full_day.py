@@ -45,6 +45,11 @@ HERE = Path(__file__).resolve()
 MODES_HZ = (5.2, 8.0, 10.1, 13.2, 16.0, 23.9)
 MODES_ZETA = (0.05, 0.04, 0.044, 0.047, 0.038, 0.022)
 CHUNK = 1 << 22
+#: the cabins: one every cabin_spacing / cable_speed = 102 m / 5 m/s; each crossing (1.5 s) multiplies the
+#: battery modes' excitation by TRANSIT_GAIN, with +-0.2 s of timing jitter
+PERIOD_S = 102.0 / 5.0
+CROSSING_S = 1.5
+TRANSIT_GAIN = 6.0
 
 
 def _files(dump: Path) -> list[Path]:
@@ -82,9 +87,14 @@ def generate(dump: Path, hours: float, n_loggers: int = 14, seed: int = 0, rate:
     filters = [signal.iirpeak(f, 1 / (2 * z), rate) for f, z in zip(MODES_HZ, MODES_ZETA)]
     zi = [signal.lfilter_zi(b, a) * 0.0 for b, a in filters]
     ex_rng = np.random.default_rng(seed + 1)
+    jitter = np.random.default_rng(seed + 2)
+    starts = np.arange(5.0, n / rate, PERIOD_S)
+    starts = np.round((starts + jitter.uniform(-0.2, 0.2, starts.size)) * rate).astype(np.int64) + pad
     for c0 in range(0, n + 2 * pad, CHUNK):
         c1 = min(n + 2 * pad, c0 + CHUNK)
         e = ex_rng.standard_normal(c1 - c0)
+        for t0 in starts[(starts < c1) & (starts + int(CROSSING_S * rate) > c0)]:
+            e[max(0, t0 - c0): max(0, min(c1, t0 + int(CROSSING_S * rate)) - c0)] *= 1.0 + TRANSIT_GAIN
         for k, (b, a) in enumerate(filters):
             q[k, c0:c1], zi[k] = signal.lfilter(b, a, e, zi=zi[k])
         q[-1, c0:c1] = signal.lfilter(*signal.iirpeak(3.6, 7.0, rate), ex_rng.standard_normal(c1 - c0))  # the cabin
@@ -180,13 +190,34 @@ def step_channels(dump: Path, out: Path, args) -> dict:
             "failed": list(al.failed), "rms_m_s2": [round(float(x), 4) for x in rms]}
 
 
+def step_identify(dump: Path, out: Path, args) -> dict:
+    """The whole ``oma identify`` (both reports, ``--window`` if given) in a child process: its wall time
+    and its own peak RSS (``RUSAGE_CHILDREN`` of this process, which runs nothing else)."""
+    oma = Path(sys.executable).with_name("oma")
+    cmd = [str(oma), "identify", str(dump), "--out", str(out), "--quiet"]
+    if args.window:
+        cmd += ["--window", args.window]
+    t = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    dt = time.perf_counter() - t
+    if res.returncode != 0:
+        raise SystemExit(f"oma identify {dump} failed:\n{res.stderr[-3000:]}")
+    summary = json.loads((out / "summary.json").read_text())
+    shutil.rmtree(out, ignore_errors=True)
+    return {"s": dt, "peak_MB": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3,
+            "timings_s": {k: round(v, 1) for k, v in summary["timings_s"].items()},
+            "battery_modes": [round(m["frequency_hz"], 3) for m in summary["modes"] if m["body"] == "battery"],
+            "transits": len(summary["transits"])}
+
+
 #: name -> function(dump folder, scratch output folder, args) -> dict with "s" (wall seconds)
-STEPS: dict[str, Callable] = {"raw": step_raw, "ingest": step_ingest, "channels": step_channels}
+STEPS: dict[str, Callable] = {"raw": step_raw, "ingest": step_ingest, "channels": step_channels,
+                              "identify": step_identify}
 
 
 def _sub(step: str, dump: Path, out: Path, args) -> dict:
     cmd = [sys.executable, str(HERE), "--run-step", step, "--dump", str(dump), "--out", str(out),
-           "--float-dtype", args.float_dtype]
+           "--float-dtype", args.float_dtype] + (["--window", args.window] if args.window else [])
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise SystemExit(f"step {step} on {dump} failed:\n{res.stderr[-3000:]}")
@@ -200,6 +231,7 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=Path("bench-data"))
     ap.add_argument("--steps", default="ingest,channels", help=f"among {', '.join(s for s in STEPS if s != 'raw')}")
     ap.add_argument("--float-dtype", default="float64", choices=("float64", "float32"), help="ingest's signal columns")
+    ap.add_argument("--window", default=None, help="the identify step with --window (e.g. 10min)")
     ap.add_argument("--regen", action="store_true", help="regenerate the dumps even if present")
     ap.add_argument("--clean", action="store_true", help="delete the generated dumps at the end")
     ap.add_argument("--run-step", help=argparse.SUPPRESS)
@@ -216,7 +248,8 @@ def main() -> None:
         # ingest writes in forked worker processes: the largest of them, and parent + 2 workers as an
         # upper bound of what the machine holds at once (pages shared with the parent count twice)
         res["worker_maxrss_MB"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3
-        res["total_maxrss_MB"] = res["maxrss_MB"] + 2 * res["worker_maxrss_MB"]
+        # the identify step runs one child, `oma identify`: its own peak is the step's
+        res["total_maxrss_MB"] = res.get("peak_MB", res["maxrss_MB"] + 2 * res["worker_maxrss_MB"])
         ru = resource.getrusage(resource.RUSAGE_SELF)
         # CPU seconds of the step's process (user + system): on a shared machine the wall time
         # depends on the other jobs, this much less (an idle 2-core machine needs about cpu_s / 2)
@@ -249,6 +282,11 @@ def main() -> None:
                      raw_share=raw / r["s"])
             rows.append(r)
             extra = "".join(f", {k} {r[k]:.1f} s" for k in ("read_s", "align_s", "stream_s") if k in r)
+            if s == "identify":
+                print(f"{h:>4g} h  {s:<9} {r['s']:7.1f} s  peak RSS {r['peak_MB']:.0f} MB (the oma process), "
+                      f"CPU {r['cpu_s']:.0f} s; steps: " + ", ".join(f"{k} {v:.0f} s" for k, v in r["timings_s"].items())
+                      + f"; {len(r['battery_modes'])} battery modes {r['battery_modes']}", flush=True)
+                continue
             print(f"{h:>4g} h  {s:<9} {r['s']:7.1f} s  {r['MB_s']:6.0f} MB/s of {total / 1e9:.2f} GB of cards "
                   f"({100 * r['raw_share']:.0f} % of the raw read, {total / raw / 1e6:.0f} MB/s)  "
                   f"peak RSS {r['maxrss_MB']:.0f} MB" + (f" + workers {r['worker_maxrss_MB']:.0f} MB each"
@@ -262,9 +300,10 @@ def main() -> None:
             b = next(r for r in rows if r["step"] == s and r["hours"] == h1)
             t18 = b["s"] / h1 * 18
             m18 = b["total_maxrss_MB"] + (b["total_maxrss_MB"] - a["total_maxrss_MB"]) / (h1 - h0) * (18 - h1)
+            what = "the oma process" if s == "identify" else ("parent + 2 workers" if s == "ingest" else "the process")
             print(f"  {s:<9} time x {b['s'] / a['s']:.2f}, peak RSS {a['total_maxrss_MB']:.0f} -> "
-                  f"{b['total_maxrss_MB']:.0f} MB (x {b['total_maxrss_MB'] / a['total_maxrss_MB']:.2f}, parent + 2 "
-                  f"workers); 18 h: about {t18 / 60:.1f} min, peak RSS about {m18:.0f} MB (extrapolated linearly)")
+                  f"{b['total_maxrss_MB']:.0f} MB (x {b['total_maxrss_MB'] / a['total_maxrss_MB']:.2f}, {what}); "
+                  f"18 h: about {t18 / 60:.1f} min, peak RSS about {m18:.0f} MB (extrapolated linearly)")
     print(json.dumps(rows))
     if args.clean:
         for h in hours:

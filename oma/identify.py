@@ -28,6 +28,7 @@ so the full-rate record is filtered once.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
@@ -187,19 +188,82 @@ def _block_estimates(S: SpectralMatrix, sp: SingularSpectra, peak: Peak, kw: dic
     return float(np.std(fr, ddof=1) / np.sqrt(n)), float(np.std(zr, ddof=1) / np.sqrt(n)), n
 
 
-def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.ndarray:
-    """``data`` decimated by ``q`` (streamed anti-alias filter), float32, missing samples as NaN."""
+#: a decimated record larger than this (bytes) is kept in a temporary file, not in memory (:class:`_SpilledRecord`)
+SPILL_ABOVE_BYTES = 32 * 1024 * 1024
+
+
+class _SpilledRecord:
+    """A float32 (n_channels, n_samples) record in an unnamed temporary file, read back by column slices.
+
+    The decimated low-frequency pass of a long record grows with it (a quarter of the samples: 36 MB an hour
+    for 10 channels at 1 kHz, 0.65 GB for 18 hours); in a file, memory is the slice asked. Stored samples
+    first, so that a column slice is one contiguous read (no memory map, whose touched pages would stay
+    resident); the values are the float32 written, exactly.
+    """
+
+    ndim = 2
+    dtype = np.dtype(np.float32)
+
+    def __init__(self, n_channels: int):
+        import tempfile
+
+        self._file = tempfile.TemporaryFile(prefix="oma-decimated-")
+        self._n_ch = int(n_channels)
+        self._n = 0
+
+    def append(self, y: np.ndarray) -> None:
+        """Add columns ``y`` (n_channels, m) at the end."""
+        self._file.seek(0, os.SEEK_END)
+        self._file.write(np.ascontiguousarray(y.T, dtype=np.float32).tobytes())
+        self._n += y.shape[1]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self._n_ch, self._n)
+
+    def __len__(self) -> int:
+        return self._n_ch
+
+    def __getitem__(self, key) -> np.ndarray:
+        rows, cols = key if isinstance(key, tuple) and len(key) == 2 else (key, slice(None))
+        if not (isinstance(cols, slice) and cols.step in (None, 1)):
+            return np.asarray(self)[key]
+        a, b, _ = cols.indices(self._n)
+        b = max(a, b)
+        row_bytes = self._n_ch * 4
+        self._file.seek(a * row_bytes)
+        raw = self._file.read((b - a) * row_bytes)
+        block = np.frombuffer(raw, dtype=np.float32).reshape(b - a, self._n_ch).T
+        return np.ascontiguousarray(block[rows])
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        out = self[:, :]
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+
+def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.ndarray | _SpilledRecord:
+    """``data`` decimated by ``q`` (streamed anti-alias filter), float32, missing samples as NaN.
+
+    In memory, or, above :data:`SPILL_ABOVE_BYTES`, in a temporary file (:class:`_SpilledRecord`, which
+    :func:`oma.spectral.spectral_matrix` and this function read by column slices like an array).
+    """
     chunks, _ = _as_chunks(data, valid, 1 << 18)
+    n_ch, n = np.shape(data)
+    spill = n_ch * (-(-n // q)) * 4 > SPILL_ABOVE_BYTES
     dec = None
-    outs = []
+    outs: list[np.ndarray] = []
+    spilled = _SpilledRecord(n_ch) if spill else None
     for x, v in chunks:
         if dec is None:
             dec = _Decimator(q, x.shape[0])
         y, bad = dec(x, _bad_samples(x, v))
         y = y.astype(np.float32)
         y[:, bad] = np.nan
-        outs.append(y)
-    return np.concatenate(outs, axis=1)
+        if spilled is not None:
+            spilled.append(y)
+        else:
+            outs.append(y)
+    return spilled if spilled is not None else np.concatenate(outs, axis=1)
 
 
 #: a speed-explained line (``k V / L``) is forcing unless its spectral kurtosis is above this (random statistics)
