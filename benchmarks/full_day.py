@@ -283,9 +283,10 @@ def main() -> None:
             rows.append(r)
             extra = "".join(f", {k} {r[k]:.1f} s" for k in ("read_s", "align_s", "stream_s") if k in r)
             if s == "identify":
+                steps_s = ", ".join(f"{k} {v:.0f} s" for k, v in r["timings_s"].items())
                 print(f"{h:>4g} h  {s:<9} {r['s']:7.1f} s  peak RSS {r['peak_MB']:.0f} MB (the oma process), "
-                      f"CPU {r['cpu_s']:.0f} s; steps: " + ", ".join(f"{k} {v:.0f} s" for k, v in r["timings_s"].items())
-                      + f"; {len(r['battery_modes'])} battery modes {r['battery_modes']}", flush=True)
+                      f"CPU {r['cpu_s']:.0f} s; steps: {steps_s}; {r['transits']} transit intervals; "
+                      f"{len(r['battery_modes'])} battery modes {r['battery_modes']}", flush=True)
                 continue
             print(f"{h:>4g} h  {s:<9} {r['s']:7.1f} s  {r['MB_s']:6.0f} MB/s of {total / 1e9:.2f} GB of cards "
                   f"({100 * r['raw_share']:.0f} % of the raw read, {total / raw / 1e6:.0f} MB/s)  "

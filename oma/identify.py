@@ -241,7 +241,7 @@ class _SpilledRecord:
         return out if dtype is None else out.astype(dtype, copy=False)
 
 
-def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> np.ndarray | _SpilledRecord:
+def _decimate_record(data: np.ndarray, valid: np.ndarray | None, q: int) -> Any:
     """``data`` decimated by ``q`` (streamed anti-alias filter), float32, missing samples as NaN.
 
     In memory, or, above :data:`SPILL_ABOVE_BYTES`, in a temporary file (:class:`_SpilledRecord`, which
@@ -437,7 +437,7 @@ def _spectral_passes(data: np.ndarray, fs: float, valid: np.ndarray | None, S_a:
     level = 0
     D = int(low_frequency_decimate) if low_frequency_decimate else 0
     nseg_b = max(64, segment_length // 2)
-    low_data: tuple[np.ndarray, int] | None = None
+    low_data: tuple[Any, int] | None = None  # an ndarray or a _SpilledRecord
     while D > 1 and lo_b < f_split and level < 3:
         level += 1
         qb = q * D**level

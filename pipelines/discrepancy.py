@@ -54,6 +54,7 @@ from oma.averaging import (
     synchronous_average,
 )
 from oma.masks import runs
+from oma.spectral import Array2D
 
 __all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
            "EVENT_THRESHOLD"]
@@ -260,7 +261,7 @@ def _events(residual: np.ndarray, floor: np.ndarray, t: np.ndarray, fs: float, o
 
 
 def diagnose_transits(
-    data: np.ndarray,
+    data: Array2D,
     sample_rate_hz: float,
     transit_starts: Sequence[int],
     *,
@@ -277,8 +278,9 @@ def diagnose_transits(
 
     Parameters
     ----------
-    data : ndarray, shape (n_channels, n_samples)
-        Normal accelerations of the battery sensors (m/s^2), NaN where missing.
+    data : ndarray, shape (n_channels, n_samples), or an array-like read by column slices
+        Normal accelerations of the battery sensors (m/s^2), NaN where missing (a memory map or a lazy
+        array is read window by window, never whole).
     sample_rate_hz : float
     transit_starts : sequence of int
         First sample of each detected transit (e.g. the starts of
@@ -373,7 +375,7 @@ def diagnose_transits(
                              (int(used[0]) - before) / fs, *ex)
 
 
-def _excerpt(data: np.ndarray, entries: Sequence[int], start: int, length: int, crossing: np.ndarray,
+def _excerpt(data: Array2D, entries: Sequence[int], start: int, length: int, crossing: np.ndarray,
              opposite: np.ndarray | None, coupling: float, offset: int
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A stretch of the record with the model's crossing (and the extended model's other-battery response,
