@@ -1,13 +1,14 @@
 """Campaign-scale benchmark: dumps of 1, 3 and 6 hours with 14 loggers, on disk.
 
-    python benchmarks/full_day.py [--hours 1,3,6] [--data-dir bench-data] [--steps ingest,channels]
-                                  [--float-dtype float64] [--clean]
+    python benchmarks/full_day.py [--hours 1,3,6] [--data-dir bench-data] [--steps ingest,channels,identify]
+                                  [--float-dtype float64] [--window 10min] [--clean]
 
 For each record length it generates (or reuses) a dump under ``DATA_DIR/full-day-<h>h``: the
 paper's 14 loggers, each clock off by up to +-30 ppm, tilted by 0.5-3 deg, recording the
 normal acceleration of six damped modes (5.2-23.9 Hz, 2-5 %) driven by one common white
-excitation, plus noise; the cabin loggers see their own motion.  Not a structural simulation:
-realistic card bytes, with modes in them.  Then every step runs in a fresh subprocess (so that
+excitation, plus noise, with a cabin transit every 20.4 s (102 m at 5 m/s: for 1.5 s the
+excitation is 7 times stronger); the cabin loggers see their own motion.  Not a structural
+simulation: realistic card bytes, with modes and transits in them.  Then every step runs in a fresh subprocess (so that
 its peak RSS is its own) and is timed:
 
   raw       read every card byte once (``readinto`` a reused buffer): the bound
@@ -15,12 +16,14 @@ its peak RSS is its own) and is timed:
   channels  ``read_dump`` + ``align`` + lazy ``channels("acc", "normal")`` of every logger, streamed
             once over the record (per-channel mean and rms block by block): the reading pass the
             oma functions make
+  identify  the whole ``oma identify DUMP --quiet`` (both reports; ``--window`` if given) in a child
+            process: wall time, the child's own peak RSS (``RUSAGE_CHILDREN``), its steps' times
 
 It prints, per step and length, the wall time, MB/s of card bytes, the share of the raw-read
 bound and the peak RSS, then the growth from the shortest to the longest record and what it
-implies for 18 hours (time linear in the record, memory as measured).  Steps are entries of
-:data:`STEPS` (name -> function(dump, out_dir, args) -> dict with at least ``s``): add one to time
-another stage (e.g. ``oma identify``) on the same dumps.
+implies for 18 hours (time linear in the record, memory extrapolated linearly from the shortest and
+longest records).  Steps are entries of :data:`STEPS` (name -> function(dump, out_dir, args) -> dict
+with at least ``s``): add one to time another stage on the same dumps.
 
 Disk: 53 MB of cards per logger-hour, so 14 loggers x (1 + 3 + 6) h is 7.4 GB, plus the ingest
 output while it runs (deleted after each run); ``--clean`` deletes the generated dumps at the end.

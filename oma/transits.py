@@ -232,12 +232,22 @@ def _energy(data, fs: float, window_s: float, channels: list[int] | None,
     w = max(1, int(round(window_s * fs)))
     for a, b in ignore:
         lev[:, max(0, int(a) // w): -(-int(b) // w)] = np.nan
+    # channel by channel: the levels are windows x channels (0.1 s windows: 17 MB for 10 channels over 6 h), and
+    # whole-array squares, ratios and NaN masks held four copies; summed over the channels in their order, as
+    # np.nanmean over axis 0 sums them, so the numbers are the same
+    total = np.zeros(lev.shape[1])
+    count = np.zeros(lev.shape[1], dtype=np.intp)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-missing windows and channels
-        e = lev**2
-        med = np.nanmedian(e, axis=1)
-        r = e / np.where(med > 0, med, np.nan)[:, None]
-        return np.nanmean(r, axis=0)
+        for row in lev:
+            e = row**2
+            med = np.nanmedian(e)
+            r = e / (med if med > 0 else np.nan)
+            ok = ~np.isnan(r)
+            total += np.where(ok, r, 0.0)
+            count += ok
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return total / count
 
 
 def find_transits(

@@ -84,8 +84,15 @@ def identify_windows(outcome: IdentifyOutcome, window_s: float,
             bar("windows", k, n_win)
         progress(f"window {k + 1} of {n_win}")
         excl = [(max(s0, a) - a, min(s1, b) - a) for s0, s1 in bat.transits if s1 > a and s0 < b]
+        x = ok = None  # the previous window's arrays freed before this one's are read
+        x, ok = np.asarray(mc.data[:, a:b]), np.asarray(mc.valid[:, a:b])
+        # a lazy source keeps the window's decoded block for the next read: the copies above are ours, so the
+        # window is held once, not twice (measured: 518 MB peak on 30 minutes with 10-minute windows)
+        source = getattr(mc.data, "source", None)
+        if source is not None:
+            source.clear()
         try:
-            res = identify_modes(np.asarray(mc.data[:, a:b]), fs, valid=np.asarray(mc.valid[:, a:b]),
+            res = identify_modes(x, fs, valid=ok,
                                  channel_names=list(record.points), band=tuple(st["band"]), exclude=excl or None,
                                  exclude_transits=False, cable_speed_m_s=st.get("cable_speed_m_s"),
                                  cabin_spacing_m=st.get("cabin_spacing_m"),
