@@ -34,7 +34,7 @@ from oma.masks import runs
 from oma.spectral import Array2D, _array_like
 
 __all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
-           "mask_crossings", "merge_intervals", "TransitSearch"]
+           "mask_crossings", "merge_intervals", "column_nanmedian", "TransitSearch"]
 
 
 def merge_intervals(intervals) -> tuple[tuple[int, int], ...]:
@@ -220,6 +220,41 @@ class TransitSearch:
         return int(sum(self.confirmed))
 
 
+def column_nanmedian(x: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(x, axis=0)`` of a 2-D array, the same numbers, without its per-column Python loop.
+
+    numpy's nanmedian takes a masked-array path below 600 rows and calls a function per column above: the
+    period search runs it once per candidate period, and the candidates grow with the record (measured: 80 s
+    of 157 s on 3 hours, quadratic in the record; this takes half the time). Columns without NaN take
+    ``np.median``; the others are sorted (NaN last) and the middle valid value(s) averaged as both numpy
+    paths do, ``(low + high) / 2``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, m)
+
+    Returns
+    -------
+    ndarray, shape (m,): NaN for an all-NaN column.
+    """
+    x = np.asarray(x, dtype=float)
+    out = np.full(x.shape[1], np.nan)
+    nan = np.isnan(x)
+    some = nan.any(axis=0)
+    clean = ~some
+    if clean.any():
+        out[clean] = np.median(x[:, clean], axis=0)
+    if some.any():
+        s = np.sort(x[:, some], axis=0)
+        k = np.count_nonzero(~nan[:, some], axis=0)
+        cols = np.arange(s.shape[1])
+        lo, hi = np.maximum(k - 1, 0) // 2, k // 2
+        with np.errstate(invalid="ignore"):
+            med = (s[lo, cols] + s[np.minimum(hi, s.shape[0] - 1), cols]) / 2
+        out[some] = np.where(k > 0, med, np.nan)
+    return out
+
+
 def _energy(data, fs: float, window_s: float, channels: list[int] | None,
             band_hz: tuple[float, float] | None = None, ignore=()) -> np.ndarray:
     """Mean over the channels of each window's energy over the channel's median window energy.
@@ -353,9 +388,7 @@ def find_transits(
         phases = np.arange(0.0, P, window_s)
         idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
         vals = np.where(idx < M.size, Z[np.minimum(idx, M.size - 1)], np.nan)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            F = np.nanmedian(vals, axis=0)
+        F = column_nanmedian(vals)
         if not np.isfinite(F).any():
             continue
         b = int(np.nanargmax(F))

@@ -61,3 +61,21 @@ def test_without_a_period_only_the_level_detector_runs():
     res = find_transits(rec.data, FS)
     assert res.expected == 0 and res.entries == ()
     assert len(res.intervals) == len(STARTS) == res.level_events
+
+
+def test_column_nanmedian_gives_numpys_numbers():
+    """The period search's median over the periods: np.nanmedian's values exactly (both its paths: < and >= 600
+    rows), NaN where a column has no value."""
+    import warnings
+
+    from oma.transits import column_nanmedian
+
+    rng = np.random.default_rng(1)
+    for n, m, p_nan in ((5, 7, 0.0), (50, 30, 0.3), (51, 30, 0.05), (700, 12, 0.2), (4, 9, 0.9)):
+        x = np.round(rng.standard_normal((n, m)) * 3, 1)  # ties too
+        x[rng.random((n, m)) < p_nan] = np.nan
+        x[:, 0] = np.nan
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            want = np.nanmedian(x, axis=0)
+        np.testing.assert_array_equal(column_nanmedian(x), want)
