@@ -34,7 +34,7 @@ from oma.masks import runs
 from oma.spectral import Array2D, _array_like
 
 __all__ = ["detect_transits", "window_levels", "find_transits", "find_second_train", "find_cabin_transits",
-           "mask_crossings", "merge_intervals", "TransitSearch"]
+           "mask_crossings", "merge_intervals", "column_nanmedian", "TransitSearch"]
 
 
 def merge_intervals(intervals) -> tuple[tuple[int, int], ...]:
@@ -65,7 +65,10 @@ def window_levels(data: np.ndarray, sample_rate_hz: float, window_s: float = 2.0
     w = max(1, int(round(window_s * sample_rate_hz)))
     n_win = x.shape[1] // w
     out = np.full((x.shape[0], n_win), np.nan)
-    step = max(1, (1 << 22) // max(w * x.shape[0], 1))
+    # blocks of about 2**20 values (8 MB): the filter, the masks and a lazy array's decoded block each hold one
+    # (with 2**22, 0.2 GB were measured in this function on 10 channels); sosfilt carries its state across
+    # blocks, so their size does not change the levels
+    step = max(1, (1 << 20) // max(w * x.shape[0], 1))
     sos = zi = None
     if band_hz is not None:
         from scipy import signal
@@ -217,6 +220,41 @@ class TransitSearch:
         return int(sum(self.confirmed))
 
 
+def column_nanmedian(x: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(x, axis=0)`` of a 2-D array, the same numbers, without its per-column Python loop.
+
+    numpy's nanmedian takes a masked-array path below 600 rows and calls a function per column above: the
+    period search runs it once per candidate period, and the candidates grow with the record (measured: 80 s
+    of 157 s on 3 hours, quadratic in the record; this takes half the time). Columns without NaN take
+    ``np.median``; the others are sorted (NaN last) and the middle valid value(s) averaged as both numpy
+    paths do, ``(low + high) / 2``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, m)
+
+    Returns
+    -------
+    ndarray, shape (m,): NaN for an all-NaN column.
+    """
+    x = np.asarray(x, dtype=float)
+    out = np.full(x.shape[1], np.nan)
+    nan = np.isnan(x)
+    some = nan.any(axis=0)
+    clean = ~some
+    if clean.any():
+        out[clean] = np.median(x[:, clean], axis=0)
+    if some.any():
+        s = np.sort(x[:, some], axis=0)
+        k = np.count_nonzero(~nan[:, some], axis=0)
+        cols = np.arange(s.shape[1])
+        lo, hi = np.maximum(k - 1, 0) // 2, k // 2
+        with np.errstate(invalid="ignore"):
+            med = (s[lo, cols] + s[np.minimum(hi, s.shape[0] - 1), cols]) / 2
+        out[some] = np.where(k > 0, med, np.nan)
+    return out
+
+
 def _energy(data, fs: float, window_s: float, channels: list[int] | None,
             band_hz: tuple[float, float] | None = None, ignore=()) -> np.ndarray:
     """Mean over the channels of each window's energy over the channel's median window energy.
@@ -229,12 +267,22 @@ def _energy(data, fs: float, window_s: float, channels: list[int] | None,
     w = max(1, int(round(window_s * fs)))
     for a, b in ignore:
         lev[:, max(0, int(a) // w): -(-int(b) // w)] = np.nan
+    # channel by channel: the levels are windows x channels (0.1 s windows: 17 MB for 10 channels over 6 h), and
+    # whole-array squares, ratios and NaN masks held four copies; summed over the channels in their order, as
+    # np.nanmean over axis 0 sums them, so the numbers are the same
+    total = np.zeros(lev.shape[1])
+    count = np.zeros(lev.shape[1], dtype=np.intp)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-missing windows and channels
-        e = lev**2
-        med = np.nanmedian(e, axis=1)
-        r = e / np.where(med > 0, med, np.nan)[:, None]
-        return np.nanmean(r, axis=0)
+        for row in lev:
+            e = row**2
+            med = np.nanmedian(e)
+            r = e / (med if med > 0 else np.nan)
+            ok = ~np.isnan(r)
+            total += np.where(ok, r, 0.0)
+            count += ok
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return total / count
 
 
 def find_transits(
@@ -340,9 +388,7 @@ def find_transits(
         phases = np.arange(0.0, P, window_s)
         idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
         vals = np.where(idx < M.size, Z[np.minimum(idx, M.size - 1)], np.nan)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            F = np.nanmedian(vals, axis=0)
+        F = column_nanmedian(vals)
         if not np.isfinite(F).any():
             continue
         b = int(np.nanargmax(F))

@@ -62,15 +62,19 @@ AGREEMENT = 0.02
 
 
 def identify_cabin(dump: Dump, settings: IdentifySettings, params: ModelParameters,
-                   progress: Callable[[str], None]) -> CabinResult:
-    """The cabin's modes of ``dump`` (free decay or operational), or none with the reason in ``note``."""
+                   progress: Callable[[str], None], *,
+                   bar: Callable[[str, float, float], None] | None = None) -> CabinResult:
+    """The cabin's modes of ``dump`` (free decay or operational), or none with the reason in ``note``.
+
+    ``bar``: optional ``bar("cabin", loggers_done, loggers_total)`` (operational records).
+    """
     cabin_ids = [s for s in dump.sensor_ids if placement_of(dump, s).body == "cabin"
                  and dump.recordings[s].n_valid > 0]
     if not cabin_ids:
         return CabinResult("none", ModeSet((), (), "cabin"), note="no cabin sensor with data in this dump")
     if dump.manifest.acquisition.kind == "free-oscillation":
         return _free_decay(dump, cabin_ids, progress)
-    return _operational(dump, cabin_ids, settings, params, progress)
+    return _operational(dump, cabin_ids, settings, params, progress, bar)
 
 
 def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], None]) -> CabinResult:
@@ -98,7 +102,8 @@ def _free_decay(dump: Dump, cabin_ids: Sequence[int], progress: Callable[[str], 
 
 
 def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySettings, params: ModelParameters,
-                 progress: Callable[[str], None]) -> CabinResult:
+                 progress: Callable[[str], None],
+                 bar: Callable[[str, float, float], None] | None = None) -> CabinResult:
     acq = dump.manifest.acquisition
     # the cabin rides the cable: it feels its grip on the rollers (V / 2 d_A) and the wire pitch, not the other
     # cabins' spacing (whose 5th harmonic, 0.245 Hz, would take the 0.23 Hz pendulum for a line)
@@ -110,11 +115,14 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
     notes: list[str] = []
     rejected: list[str] = []
     single = len(cabin_ids) == 1
-    for sid in cabin_ids:
+    for i_logger, sid in enumerate(cabin_ids):
+        if bar is not None:
+            bar("cabin", i_logger, len(cabin_ids))
         name = f"S{sid:02d}"
-        acc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False)
+        # lazy: the record is decoded block by block on each pass, never held (memory flat in its length)
+        acc = dump.channels("acc", ("normal", "along"), sensors=[sid], align=False, lazy=True)
         fs = acc.sample_rate_hz
-        duration = float(np.sum(np.all(np.asarray(acc.valid), axis=0))) / fs
+        duration = _valid_samples(acc.valid) / fs
         if duration < MIN_BOUNCE_RECORD_S:
             notes.append(f"{name}: {duration:.0f} s of data, {MIN_BOUNCE_RECORD_S:.0f} s needed for the suspension "
                          f"and {MIN_PENDULUM_RECORD_S:.0f} s for the pendulum")
@@ -129,7 +137,8 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
         if duration >= MIN_PENDULUM_RECORD_S:
             # the sway (along acceleration) alone: the angular rate lags it by a quarter period, so the two make
             # no normal-mode shape (MPC 0.00-0.71 measured), and one channel needs none
-            pend = _evidenced(np.asarray(acc.data[1:2], float), fs, np.asarray(acc.valid[1:2]), acc.names[1:2],
+            sway = dump.channels("acc", "along", sensors=[sid], align=False, lazy=True)
+            pend = _evidenced(sway.data, fs, sway.valid, acc.names[1:2],
                               PENDULUM_BAND_HZ, decimate=int(max(1, fs // 5)), segment_s=200.0, settings=settings,
                               lines=lines, halves=single, rejected=rejected, logger=name)
             found += [replace(m, shape=np.zeros(0), label="pendulum band") for m in pend]
@@ -140,6 +149,8 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
                          f"operation (or a free-oscillation test)")
         used.append(name)
         per_logger.append(ModeSet(tuple(found), (), name))
+    if bar is not None:
+        bar("cabin", len(cabin_ids), len(cabin_ids))
     if not used:
         return CabinResult("none", ModeSet((), (), "cabin"),
                            note="; ".join(notes) + "; run a free-oscillation test for the pendulum's log decrement")
@@ -153,6 +164,12 @@ def _operational(dump: Dump, cabin_ids: Sequence[int], settings: IdentifySetting
     notes += rejected
     return CabinResult("fdd", ModeSet(modes, (), "cabin"), sample_rate_hz=dump.sample_rate_hz,
                        channel=", ".join(used), note="; ".join(notes))
+
+
+def _valid_samples(valid, chunk: int = 1 << 18) -> int:
+    """Samples (columns) where every row of ``valid`` (n_rows, n_samples; bool, lazy or not) is True, block by block."""
+    n = int(valid.shape[1])
+    return int(sum(np.count_nonzero(np.all(np.asarray(valid[:, a : a + chunk]), axis=0)) for a in range(0, n, chunk)))
 
 
 def _evidenced(data, fs: float, valid, names, band: tuple[float, float], *, decimate: int, segment_s: float,
