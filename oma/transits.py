@@ -285,6 +285,37 @@ def _energy(data, fs: float, window_s: float, channels: list[int] | None,
             return total / count
 
 
+#: the cabin period is searched over its whole tolerance on this much of the record (s), then refined on
+#: longer and longer parts of it (:func:`find_transits`); records up to this long are searched at once
+PERIOD_SEARCH_S = 1800.0
+
+
+def _period_scan(Z: np.ndarray, window_s: float, P_lo: float, P_hi: float, T_use: float,
+                 period_s: float) -> tuple[float, float, float]:
+    """(median matched-filter value, period s, phase s) of the best train in ``[P_lo, P_hi]`` on ``Z[:T_use]``.
+
+    ``Z`` is the robust z-score of the crossing-long mean energy, one value per window (``window_s``, s).
+    """
+    best = (-np.inf, float(period_s), 0.0)
+    n_use = min(Z.size, int(round(T_use / window_s)))
+    # the drift over the record of one step in period stays within half a window
+    step = window_s / (2.0 * max(T_use / period_s, 1.0))
+    for P in np.arange(P_lo, P_hi + step, step):
+        nj = int(T_use // P)
+        if nj < 2:
+            continue
+        phases = np.arange(0.0, P, window_s)
+        idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
+        vals = np.where(idx < n_use, Z[np.minimum(idx, n_use - 1)], np.nan)
+        F = column_nanmedian(vals)
+        if not np.isfinite(F).any():
+            continue
+        b = int(np.nanargmax(F))
+        if F[b] > best[0]:
+            best = (float(F[b]), float(P), float(phases[b]))
+    return best
+
+
 def find_transits(
     data: np.ndarray,
     sample_rate_hz: float,
@@ -378,22 +409,22 @@ def find_transits(
     mad = 1.4826 * float(np.median(np.abs(M[good] - med))) or 1e-12
     Z = (M - med) / mad
     T = M.size * window_s
-    best = (-np.inf, float(period_s), 0.0)
-    # the drift over the record of one step in period stays within half a window
-    step = window_s / (2.0 * max(T / period_s, 1.0))
-    for P in np.arange(period_s * (1 - period_tolerance), period_s * (1 + period_tolerance) + step, step):
-        nj = int(T // P)
-        if nj < 2:
-            continue
-        phases = np.arange(0.0, P, window_s)
-        idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
-        vals = np.where(idx < M.size, Z[np.minimum(idx, M.size - 1)], np.nan)
-        F = column_nanmedian(vals)
-        if not np.isfinite(F).any():
-            continue
-        b = int(np.nanargmax(F))
-        if F[b] > best[0]:
-            best = (float(F[b]), float(P), float(phases[b]))
+    # Each candidate period costs a median over the record, and the step that keeps one step's drift within
+    # half a window shrinks as the record grows: searched at once, hours cost the square of their length
+    # (80 of 157 s at 3 h). The whole range is searched on the first PERIOD_SEARCH_S; each further stage
+    # takes a record four times longer and searches around the previous stage's best as far as that stage
+    # could not tell periods apart: a period error drifting the train by one crossing over the shorter record
+    # (the matched filter is a crossing wide), plus a few steps.
+    P_lo, P_hi = period_s * (1 - period_tolerance), period_s * (1 + period_tolerance)
+    T_use = min(T, PERIOD_SEARCH_S)
+    while True:
+        best = _period_scan(Z, window_s, P_lo, P_hi, T_use, period_s)
+        if T_use >= T or not np.isfinite(best[0]):
+            break
+        step = window_s / (2.0 * max(T_use / period_s, 1.0))
+        half = float(crossing_s) * best[1] / T_use + 4 * step
+        P_lo, P_hi = max(P_lo, best[1] - half), min(P_hi, best[1] + half)
+        T_use = min(T, 4 * T_use)
     train_snr, P, phase = best
     if not train_snr >= train_threshold:
         return TransitSearch(tuple(level), expected=int(round(expected_all)), train_snr=train_snr,

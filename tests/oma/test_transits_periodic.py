@@ -79,3 +79,20 @@ def test_column_nanmedian_gives_numpys_numbers():
             warnings.simplefilter("ignore", RuntimeWarning)
             want = np.nanmedian(x, axis=0)
         np.testing.assert_array_equal(column_nanmedian(x), want)
+
+
+@pytest.mark.parametrize("period_factor", [1.0, 1.02])
+def test_the_staged_period_search_finds_the_same_train(monkeypatch, period_factor):
+    """Records longer than PERIOD_SEARCH_S are searched in stages (the whole range on a first part, then
+    around the best on parts four times longer): on 300 s staged from 60 s (60, 240, 300 s), the same train
+    as the search at once, the manifest's speed right or 2 % off."""
+    import oma.transits as tr
+
+    rec = _record(1.6)
+    whole = find_transits(rec.data, FS, period_s=PERIOD_S * period_factor, crossing_s=CROSSING_S)
+    monkeypatch.setattr(tr, "PERIOD_SEARCH_S", 60.0)
+    staged = find_transits(rec.data, FS, period_s=PERIOD_S * period_factor, crossing_s=CROSSING_S)
+    assert staged.found == whole.found >= len(STARTS) - 1
+    assert staged.period_s == pytest.approx(whole.period_s, rel=1e-3)
+    assert len(staged.entries) == len(whole.entries)
+    assert max(abs(a - b) for a, b in zip(staged.entries, whole.entries)) <= 100  # samples: one window
