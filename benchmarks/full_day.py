@@ -1,7 +1,7 @@
 """Campaign-scale benchmark: dumps of 1, 3 and 6 hours with 14 loggers, on disk.
 
     python benchmarks/full_day.py [--hours 1,3,6] [--data-dir bench-data] [--steps ingest,channels,identify]
-                                  [--float-dtype float64] [--window 10min] [--clean]
+                                  [--float-dtype float32] [--window 10min] [--clean]
 
 For each record length it generates (or reuses) a dump under ``DATA_DIR/full-day-<h>h``: the
 paper's 14 loggers, each clock off by up to +-30 ppm, tilted by 0.5-3 deg, recording the
@@ -233,7 +233,7 @@ def main() -> None:
     ap.add_argument("--loggers", type=int, default=14)
     ap.add_argument("--data-dir", type=Path, default=Path("bench-data"))
     ap.add_argument("--steps", default="ingest,channels", help=f"among {', '.join(s for s in STEPS if s != 'raw')}")
-    ap.add_argument("--float-dtype", default="float64", choices=("float64", "float32"), help="ingest's signal columns")
+    ap.add_argument("--float-dtype", default="float32", choices=("float64", "float32"), help="ingest's signal columns")
     ap.add_argument("--window", default=None, help="the identify step with --window (e.g. 10min)")
     ap.add_argument("--regen", action="store_true", help="regenerate the dumps even if present")
     ap.add_argument("--clean", action="store_true", help="delete the generated dumps at the end")
