@@ -144,14 +144,10 @@ def generate(dump: Path, hours: float, n_loggers: int = 14, seed: int = 0, rate:
 
 
 def step_raw(dump: Path, out: Path, args) -> dict:
-    files = _files(dump)
-    buf = bytearray(max(f.stat().st_size for f in files))
-    mv = memoryview(buf)
-    t = time.perf_counter()
-    for f in files:
-        with open(f, "rb", buffering=0) as fh:
-            fh.readinto(mv)
-    return {"s": time.perf_counter() - t}
+    sys.path.insert(0, str(HERE.parent))
+    from ingest import read_files_s  # benchmarks/ingest.py: the same raw read
+
+    return {"s": read_files_s(_files(dump))}
 
 
 def step_ingest(dump: Path, out: Path, args) -> dict:

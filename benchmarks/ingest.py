@@ -60,18 +60,22 @@ def generate(dump: Path, size_gb: float, n_sensors: int = 14, seed: int = 0) -> 
     (dump / "campaign.toml").write_text(manifest_text(pls, name="bench"), encoding="utf-8")
 
 
+def read_files_s(files: list[Path]) -> float:
+    """Seconds to read every byte of ``files`` (readinto one reusable buffer, unbuffered): the raw read."""
+    mv = memoryview(bytearray(max(f.stat().st_size for f in files)))
+    t = time.perf_counter()
+    for f in files:
+        with open(f, "rb", buffering=0) as fh:
+            fh.readinto(mv)
+    return time.perf_counter() - t
+
+
 def stage_raw(dump: Path) -> dict:
     files = _files(dump)
     total = sum(f.stat().st_size for f in files)
-    buf = bytearray(max(f.stat().st_size for f in files))
-    mv = memoryview(buf)
     out = {"bytes": total}
     for k in (1, 2):
-        t = time.perf_counter()
-        for f in files:
-            with open(f, "rb", buffering=0) as fh:
-                fh.readinto(mv)
-        dt = time.perf_counter() - t
+        dt = read_files_s(files)
         out[f"pass{k}_s"] = dt
         out[f"pass{k}_MB_s"] = total / dt / 1e6
     return out
@@ -97,13 +101,7 @@ def stage_cold(dump: Path, threads: int) -> dict:
     if not drop_caches():
         return {"bytes": total,
                 "error": "cannot drop the page cache (needs root and a writable /proc/sys/vm/drop_caches)"}
-    buf = bytearray(max(f.stat().st_size for f in files))
-    mv = memoryview(buf)
-    t = time.perf_counter()
-    for f in files:
-        with open(f, "rb", buffering=0) as fh:
-            fh.readinto(mv)
-    out["raw_cold_MB_s"] = total / (time.perf_counter() - t) / 1e6
+    out["raw_cold_MB_s"] = total / read_files_s(files) / 1e6
     drop_caches()
     t = time.perf_counter()
     with warnings.catch_warnings():

@@ -104,9 +104,10 @@ def ingest_dump(
     compression : Parquet compression codec.
     float_dtype : ``"float32"`` (default) or ``"float64"`` for the signal columns.  The signals
         are computed in that precision.  The counts are int16: float32 holds them times their
-        scale (and rotated) to 6e-8 relative, 500 times below one count of a full-scale signal,
-        in half the bytes (measured on 0.6 GB of cards: 1.1 GB of Parquet written in 11 s of CPU
-        against 2.0 GB in 15 s with float64).
+        scale, rotated into the body frame, to about 1e-6 relative (measured on the foreign
+        example's cards: at most 7.8e-6 m/s^2 from float64, 1/600 of one 4.8e-3 m/s^2 count), in
+        half the bytes (0.6 GB of cards: 1.1 GB of Parquet written in 11 s of CPU against 2.0 GB
+        in 15 s with float64).
     chunk_rows : rows decoded and written per Parquet row group.
     workers : loggers written concurrently.
     processes : write them in forked worker processes (Linux; elsewhere, or False: threads).

@@ -48,7 +48,7 @@ def ingest(
                                             show_default="the lowest sensor id with data",
                                             help="Reference sensor id for the clock alignment."),
     float64: bool = typer.Option(False, "--float64", help="Write the signal columns as float64 (twice the size; "
-                                 "the default float32 holds the int16 counts times their scale to 6e-8 relative)."),
+                                 "float32 holds the rotated counts to about 1e-6 relative, far below one count)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
 ) -> None:
     """Decode a dump: faults located, channels in the body frame, clocks aligned."""

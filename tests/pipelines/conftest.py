@@ -65,3 +65,19 @@ def operational_cli_run(operational_dump, tmp_path_factory):
         result = CliRunner().invoke(app, ["identify", str(operational_dump.path), "--out", str(out), "--json",
                                           "--report", "none"])
     return result, list(caught), out
+
+
+@pytest.fixture
+def chromium():
+    """The headless Chromium the reports print with: the test skips without one, or fails where CI sets
+    OMA_REQUIRE_BROWSER=1 (a missing browser must not pass as a skip there)."""
+    import os
+
+    from pipelines.report import find_chromium
+
+    path = find_chromium()
+    if path is None:
+        if os.environ.get("OMA_REQUIRE_BROWSER") == "1":
+            pytest.fail("chromium is required in CI")
+        pytest.skip("chromium not installed")
+    return path

@@ -147,19 +147,11 @@ def test_auto_segment_length():
     assert auto_segment_length(600, 1000.0) == 256
 
 
-def test_report_renders_in_a_browser_and_pdf_parses(identified, check_html):
-    import os
+def test_report_renders_in_a_browser_and_pdf_parses(identified, check_html, chromium):
     import shutil
     import subprocess
 
-    from pipelines.report import find_chromium
-
     truth, outcome, files = identified
-    require = os.environ.get("OMA_REQUIRE_BROWSER") == "1"
-    if find_chromium() is None:
-        if require:
-            pytest.fail("chromium is required in CI")
-        pytest.skip("chromium not installed")
     check = check_html(files["report_html"])
     assert check.ok, check
     assert check.n_images >= 4  # spectra, errors, MAC, shapes

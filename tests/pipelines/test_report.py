@@ -60,12 +60,8 @@ def test_pdf_pages(tmp_path, engine):
 
 
 @pytest.mark.browser
-def test_chromium_prints_to_a_relative_path(tmp_path, monkeypatch):
+def test_chromium_prints_to_a_relative_path(tmp_path, monkeypatch, chromium):
     """The README's command writes DUMP/oma-results, a relative path: Chromium needs a file:// URI (it raised)."""
-    if find_chromium() is None:
-        if _REQUIRE:
-            pytest.fail("chromium is required in CI")
-        pytest.skip("chromium not installed")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "out").mkdir()
     path = _report().save_pdf("out/r.pdf", engine="chromium")
@@ -127,11 +123,7 @@ def test_auto_falls_back_to_matplotlib_when_chromium_fails(tmp_path, monkeypatch
 
 
 @pytest.mark.browser
-def test_html_renders_in_chromium(tmp_path, check_html):
-    if find_chromium() is None:
-        if _REQUIRE:
-            pytest.fail("chromium is required in CI")
-        pytest.skip("chromium not installed")
+def test_html_renders_in_chromium(tmp_path, check_html, chromium):
     path = _report().save_html(tmp_path / "r.html")
     check = check_html(path)
     assert check.n_images == 1
@@ -139,9 +131,7 @@ def test_html_renders_in_chromium(tmp_path, check_html):
 
 
 @pytest.mark.browser
-def test_browser_check_detects_broken_image_and_console_error(tmp_path, check_html):
-    if find_chromium() is None:
-        pytest.skip("chromium not installed")
+def test_browser_check_detects_broken_image_and_console_error(tmp_path, check_html, chromium):
     page = tmp_path / "bad.html"
     page.write_text(
         '<!DOCTYPE html><html><head></head><body><img src="data:image/png;base64,AAAA">'
@@ -178,12 +168,8 @@ def _pdf_text(path: Path) -> str:
 
 
 @pytest.mark.browser
-def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path):
+def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path, chromium):
     """start_pdf_engine's DevTools print gives the command line print's pages (same page count, text, size)."""
-    if find_chromium() is None:
-        if _REQUIRE:
-            pytest.fail("chromium is required in CI")
-        pytest.skip("chromium not installed")
     if shutil.which("pdftotext") is None:
         pytest.skip("pdftotext not installed")
     ahead = _report(n_rows=120)
@@ -204,11 +190,9 @@ def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path):
 
 
 @pytest.mark.browser
-def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path):
+def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path, chromium):
     import signal
 
-    if find_chromium() is None:
-        pytest.skip("chromium not installed")
     rep = _report()
     rep.start_pdf_engine()
     session = rep._chromium
