@@ -175,12 +175,24 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
     from sensors.ingest import ingest_dump
 
     total = sum(f.stat().st_size for f in _files(dump))
+    first: dict[str, float] = {}  # stage -> wall clock of its first progress call
+    last: dict[str, float] = {}  # ... and of its last
+
+    def progress(stage: str, done: float, n: float) -> None:
+        first.setdefault(stage, time.perf_counter())
+        last[stage] = time.perf_counter()
+
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ingest_dump(dump, out_dir, float_dtype=float_dtype)
-    dt = time.perf_counter() - t
-    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6,
+        ingest_dump(dump, out_dir, float_dtype=float_dtype, progress=progress)
+    end = time.perf_counter()
+    dt = end - t
+    # the stages follow one another: read (the cards' block tables, up to the last "read" call),
+    # orient (up to the first "align" call), align, write (decode, convert, resample, Parquet)
+    marks = [t, last.get("read", t), first.get("align", t), first.get("write", end), end]
+    split = dict(zip(("read_s", "orient_s", "align_s", "write_s"), np.diff(marks).tolist()))
+    return {"float_dtype": float_dtype, "s": dt, "MB_s": total / dt / 1e6, **split,
             "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
             "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s(),
             # the loggers are written in forked worker processes: the largest of them
@@ -281,7 +293,8 @@ def main() -> None:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
             print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, "
-                  f"{pq_['MB_s']:.0f} MB/s of card bytes, "
+                  f"{pq_['MB_s']:.0f} MB/s of card bytes (read {pq_['read_s']:.2f} s, orient "
+                  f"{pq_['orient_s']:.2f} s, align {pq_['align_s']:.2f} s, write {pq_['write_s']:.2f} s), "
                   f"CPU {pq_['cpu_s']:.1f} s, output {pq_['out_MB']:.0f} MB, ru_maxrss {pq_['ru_maxrss_MB']:.0f} MB "
                   f"+ 2 workers of at most {pq_['worker_maxrss_MB']:.0f} MB "
                   f"({pq_['ru_maxrss_MB'] / (total / 1e6):.2f} x the dump)")

@@ -40,6 +40,8 @@ ORIENTATION_SAMPLES = 500_000
 #: worst-case relative rate between two loggers (each +-30 ppm), for the predicted walk
 PREDICT_PPM = 60.0
 QUANTITIES = ("acc", "gyro", "temperature")
+#: ``map_fn(fn, items)``: yields ``fn(item)`` for every item, in order (the built-in ``map``, or in processes)
+MapFn = Callable[[Callable[[int], object], Sequence[int]], Iterable]
 UNITS = {"acc": "m/s^2", "gyro": "rad/s", "temperature": "degC"}
 
 
@@ -223,7 +225,8 @@ class Dump:
     def align(self, reference: Optional[int] = None, *, walk_threshold_samples: float = 0.1, force: bool = False,
               n_windows: int = 16, max_ppm: float = MAX_PPM, ppm: Optional[Mapping[int, float]] = None,
               method: str = "xspectral", block_s: Optional[float] = None, max_ppm_std: float = 5.0,
-              hub: bool = True, progress: Optional[Callable[[str, float, float], None]] = None) -> Alignment:
+              hub: bool = True, progress: Optional[Callable[[str, float, float], None]] = None,
+              map_fn: Optional[MapFn] = None) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
@@ -246,6 +249,9 @@ class Dump:
         (with the reason in ``estimates[id].refused``) and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
         ``progress``: optional ``progress("align", loggers_done, loggers_total)``.
+        ``map_fn``: optional ``map_fn(fn, ids)`` that yields ``fn(id)`` for every id, in order (e.g.
+        in forked processes, :func:`sensors.ingest.fork_map`): the loggers' estimates are independent
+        of one another, so they may run concurrently; the values are those of the plain loop.
 
         Time and memory do not grow with the record: each estimate reads at most 64 blocks
         (``max_blocks`` of :func:`sensors.alignment.estimate_drift_spectral`), decoded from the
@@ -299,22 +305,24 @@ class Dump:
             second = estimate(2.0)
             return second if second.accepted else first
 
+        def direct(s: int) -> Optional[DriftEstimate]:
+            r = self.recordings[s]
+            if not r.n_valid:
+                return None
+            if method == "xcorr":
+                return estimate_drift(x_mag, _magnitude(r), first_reference=rr.first_sample,
+                                      first_other=r.first_sample, n_windows=n_windows, max_ppm=max_ppm)
+            return spectral(ref, x_normal, s, self._normal_acc(s))
+
+        run = map if map_fn is None else map_fn
         others = [s for s in self.sensor_ids if s != ref]
         if progress is not None:
             progress("align", 0, len(others))
-        for i_s, s in enumerate(others):
-            r = self.recordings[s]
-            if progress is not None and i_s:
-                progress("align", i_s, len(others))
-            if not r.n_valid:
-                e = None
-            elif method == "xcorr":
-                e = estimate_drift(x_mag, _magnitude(r), first_reference=rr.first_sample, first_other=r.first_sample,
-                                   n_windows=n_windows, max_ppm=max_ppm)
-            else:
-                e = spectral(ref, x_normal, s, self._normal_acc(s))
+        for i_s, (s, e) in enumerate(zip(others, run(direct, others))):
             if e is not None:
                 est[s] = e
+            if progress is not None and i_s + 1 < len(others):
+                progress("align", i_s + 1, len(others))
         if progress is not None:
             progress("align", len(others), len(others))
         if method == "xspectral" and hub:
@@ -326,12 +334,10 @@ class Dump:
                 h = min(good, key=lambda s: est[s].ppm_std)
                 eh = est[h]
                 x_h = self._normal_acc(h)
-                for s in list(est):
-                    if s == h or not self.recordings[s].n_valid:
-                        continue
-                    if est[s].accepted and est[s].ppm_std <= 2 * eh.ppm_std:
-                        continue  # routing cannot do much better
-                    ek = spectral(h, x_h, s, self._normal_acc(s))
+                # routing cannot do much better for a logger seen about as well as the hub
+                routed = [s for s in est if s != h and self.recordings[s].n_valid
+                          and not (est[s].accepted and est[s].ppm_std <= 2 * eh.ppm_std)]
+                for s, ek in zip(routed, run(lambda s: spectral(h, x_h, s, self._normal_acc(s)), routed)):
                     if not ek.accepted:
                         continue
                     ppm_c = ((1 + ek.ppm * 1e-6) * (1 + eh.ppm * 1e-6) - 1) * 1e6

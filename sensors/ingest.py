@@ -37,36 +37,98 @@ from __future__ import annotations
 import json
 import os
 import threading
+import warnings
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Mapping, Optional, Union
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from sensors.dump import Dump, read_dump
-from sensors.faults import FAULT_KINDS
+from sensors.alignment import Alignment
+from sensors.dump import Dump, MapFn, read_dump
+from sensors.faults import FAULT_KINDS, DumpWarning
 from sensors.format import card_dir_name
-from sensors.orientation import COMPONENTS
+from sensors.orientation import COMPONENTS, Orientation
 
 if TYPE_CHECKING:
     from multiprocessing.queues import Queue
 
 REPORT_NAME = "ingest_report.json"
+#: Parquet codec of the ingested files
+DEFAULT_COMPRESSION = "snappy"
 
 
 @dataclass(frozen=True)
 class IngestResult:
-    """What :func:`ingest_dump` wrote."""
+    """What :func:`ingest_dump` wrote.
+
+    ``dump``: the :class:`Dump` read by this process (None when the loggers were ingested on a
+    Dask cluster, :func:`pipelines.ingest.run_ingest`).
+    """
 
     out_dir: Path
     report_path: Path
     parquet_files: dict[int, Path]
     report: dict
-    dump: Dump
+    dump: Optional[Dump]
+
+
+@dataclass(frozen=True)
+class IngestPlan:
+    """Everything a logger's ingestion task needs, from the dump-wide stage (read, orient, align).
+
+    Small and picklable (no sample data): :func:`ingest_logger` with it writes one logger's
+    Parquet file on any machine that sees ``dump_path`` and ``out_dir``, and
+    :func:`finish_ingest` writes ``ingest_report.json`` from it and the tasks' results.
+
+    Attributes
+    ----------
+    dump_path, out_dir : str, the dump folder and the output folder.
+    align : resample onto the reference clock.
+    float_dtype, compression, chunk_rows : as :func:`ingest_dump`.
+    inclination_deg : body kind -> nominal inclination (deg) used for the orientation.
+    sample_rate_hz : the dump's nominal rate (Hz); start_beacon_us : its beacon (UTC us).
+    alignment : the clocks (rates in ppm) the loggers are resampled with.
+    orientations : sensor id -> Orientation, every logger with data.
+    spans : sensor id -> (first, stop) reference samples written (stop exclusive), every logger with data.
+    report : ``ingest_report.json`` without each sensor's ``rows`` and ``parquet`` (set by :func:`finish_ingest`).
+    """
+
+    dump_path: str
+    out_dir: str
+    align: bool
+    float_dtype: str
+    compression: str
+    chunk_rows: int
+    inclination_deg: Mapping[str, float]
+    sample_rate_hz: float
+    start_beacon_us: int
+    alignment: Alignment
+    orientations: Mapping[int, Orientation]
+    spans: Mapping[int, tuple[int, int]]
+    report: Mapping
+
+    @property
+    def loggers(self) -> tuple[int, ...]:
+        """Sensor ids with data: one task (one Parquet file) each."""
+        return tuple(self.spans)
+
+    @property
+    def total_rows(self) -> int:
+        return sum(hi - lo for lo, hi in self.spans.values())
+
+
+@dataclass(frozen=True)
+class LoggerFile:
+    """What :func:`ingest_logger` wrote: ``rows`` rows of sensor ``sensor_id`` into ``path``."""
+
+    sensor_id: int
+    path: str
+    rows: int
 
 
 #: a progress callback: ``progress(stage, done, total)`` (``stage`` a short name such as "read",
@@ -81,7 +143,7 @@ def ingest_dump(
     inclination_deg: Optional[Mapping[str, float]] = None,
     align: bool = True,
     reference: Optional[int] = None,
-    compression: str = "snappy",
+    compression: str = DEFAULT_COMPRESSION,
     float_dtype: str = "float32",
     chunk_rows: int = 1 << 19,
     workers: int = 2,
@@ -90,9 +152,13 @@ def ingest_dump(
 ) -> IngestResult:
     """Decode a dump and write one Parquet file per sensor plus ``ingest_report.json``.
 
-    One pass over each card: decoded, oriented and resampled onto the reference clock
+    Two stages: :func:`plan_ingest` (read the cards' block tables, orient and align every logger:
+    the dump-wide part), then one :func:`ingest_logger` task per logger (decode, convert,
+    resample and write its Parquet file), then :func:`finish_ingest` (the report).  A logger's
+    task makes one pass over its card: decoded, oriented and resampled onto the reference clock
     ``chunk_rows`` rows at a time, each chunk a Parquet row group; memory is
-    O(``workers`` x ``chunk_rows``), not O(record).
+    O(``workers`` x ``chunk_rows``), not O(record).  The same tasks run on a Dask cluster with
+    :func:`pipelines.ingest.run_ingest`.
 
     Parameters
     ----------
@@ -101,18 +167,18 @@ def ingest_dump(
     inclination_deg : body kind -> nominal inclination (e.g. ``{"battery": phi_R}``), default 0.
     align : estimate clock drift and resample onto the reference logger's index.
     reference : reference sensor id (default: lowest id with data).
-    compression : Parquet compression codec.
+    compression : Parquet compression codec of every column (default ``"snappy"``).
     float_dtype : ``"float32"`` (default) or ``"float64"`` for the signal columns.  The signals
         are computed in that precision.  The counts are int16: float32 holds them times their
         scale, rotated into the body frame, to about 1e-6 relative (measured on the foreign
         example's cards: at most 7.8e-6 m/s^2 from float64, 1/600 of one 4.8e-3 m/s^2 count), in
-        half the bytes (0.6 GB of cards: 1.1 GB of Parquet written in 11 s of CPU against 2.0 GB
-        in 15 s with float64).
+        half the bytes.
     chunk_rows : rows decoded and written per Parquet row group.
-    workers : loggers written concurrently.
-    processes : write them in forked worker processes (Linux; elsewhere, or False: threads).
-        The decoding runs as many short numpy calls, so threads share one core through the GIL
-        (measured on 0.6 GB: 6.7 s with 2 threads against 7.6 s with one); processes use both.
+    workers : loggers oriented, aligned and written concurrently.
+    processes : in forked worker processes (Linux; elsewhere, or False: threads for the writing,
+        one after the other for the orientation and alignment).  The decoding runs as many short
+        numpy calls, so threads share one core through the GIL (measured on 0.6 GB: 6.7 s with 2
+        threads against 7.6 s with one); processes use both.
     progress : optional callback, see :data:`Progress`; stages ``"read"`` (bytes of card files,
         when ``dump`` is a folder), ``"align"`` (loggers) and ``"write"`` (rows).
 
@@ -124,28 +190,93 @@ def ingest_dump(
     ------
     DumpError (ManifestError, CardFormatError) if the dump cannot be read.
     """
+    plan, d = plan_ingest(dump, out_dir, inclination_deg=inclination_deg, align=align, reference=reference,
+                          compression=compression, float_dtype=float_dtype, chunk_rows=chunk_rows,
+                          workers=workers, processes=processes, progress=progress)
+    total_rows = plan.total_rows
+    done = [0]
+    lock = threading.Lock()
+
+    def rows_written(k: int) -> None:
+        with lock:
+            done[0] += k
+            if progress is not None:
+                progress("write", done[0], total_rows)
+
+    def write_one(s: int, on_rows: Callable[[int], None] = rows_written) -> LoggerFile:
+        return ingest_logger(plan, s, dump=d, on_rows=on_rows)
+
+    if progress is not None:
+        progress("write", 0, total_rows)
+    ids = list(plan.loggers)
+    ctx = _fork_context() if processes else None
+    results: list[LoggerFile]
+    if workers > 1 and len(ids) > 1 and ctx is not None:
+        results = _write_in_processes(ctx, workers, ids, write_one, rows_written)
+    elif workers > 1 and len(ids) > 1:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            results = list(ex.map(write_one, ids))
+    else:
+        results = [write_one(s) for s in ids]
+    return finish_ingest(plan, results, dump=d)
+
+
+def plan_ingest(
+    dump: Union[str, os.PathLike, Dump],
+    out_dir: Union[str, os.PathLike],
+    *,
+    inclination_deg: Optional[Mapping[str, float]] = None,
+    align: bool = True,
+    reference: Optional[int] = None,
+    compression: str = DEFAULT_COMPRESSION,
+    float_dtype: str = "float32",
+    chunk_rows: int = 1 << 19,
+    workers: int = 2,
+    processes: bool = True,
+    progress: Optional[Progress] = None,
+) -> tuple[IngestPlan, Dump]:
+    """The dump-wide stage of :func:`ingest_dump`: read the dump, orient and align every logger.
+
+    Parameters are those of :func:`ingest_dump`; ``workers`` loggers are oriented and aligned at
+    a time, in forked processes when ``processes`` (the estimates are those of one process).
+    ``out_dir`` is created.
+
+    Returns
+    -------
+    (IngestPlan, the Dump read)
+    """
     if float_dtype not in ("float64", "float32"):
         raise ValueError(f"float_dtype must be 'float64' or 'float32', got {float_dtype!r}")
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
     d = dump if isinstance(dump, Dump) else read_dump(dump, inclination_deg=inclination_deg, progress=progress)
     if isinstance(dump, Dump) and inclination_deg is not None:
         d.inclination_deg = dict(inclination_deg)
         d._orient.clear()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    ctx = _fork_context() if processes else None
+    mapper: Optional[MapFn] = None
+    if ctx is not None and workers > 1:
+        def mapper(fn, items):  # type: ignore[no-redef]
+            return fork_map(fn, items, workers)
+    with_data = [s for s in d.sensor_ids if d.recordings[s].n_valid]
+    # orientations first, all of them: the alignment's forked estimates then inherit them
+    todo = [s for s in with_data if s not in d._orient]
+    for s, o in zip(todo, (mapper or map)(d.orientation, todo)):
+        d._orient[s] = o
     if align:
         have = d._alignment
         # a Dump already aligned (by the caller, on the same reference) is not estimated again
         if have is not None and have.method != "none" and (reference is None or have.reference == int(reference)):
             al = have
         else:
-            al = d.align(reference, progress=progress)
+            al = d.align(reference, progress=progress, map_fn=mapper)
     else:
-        from sensors.alignment import Alignment
-
         al = Alignment(reference or d.sensor_ids[0], "none", {s: 0.0 for s in d.sensor_ids}, 0.0,
                        sample_rate_hz=d.sample_rate_hz)
         d._alignment = al
-    entries: dict[int, dict] = {}
+    entries: list[dict] = []
     spans: dict[int, tuple[int, int]] = {}
     for s in d.sensor_ids:
         r = d.recordings[s]
@@ -164,39 +295,7 @@ def ingest_dump(
                          gravity_cosines=np.asarray(o.gravity_cosines).tolist(), rotation=np.asarray(o.rotation).tolist(),
                          orientation_method=o.method)
             spans[s] = d._span([s], align, "union")
-        entries[s] = entry
-    total_rows = sum(hi - lo for lo, hi in spans.values())
-    done = [0]
-    lock = threading.Lock()
-
-    def rows_written(k: int) -> None:
-        with lock:
-            done[0] += k
-            if progress is not None:
-                progress("write", done[0], total_rows)
-
-    def write_one(s: int, on_rows: Callable[[int], None] = rows_written) -> tuple[int, Path, int]:
-        p = out / f"{card_dir_name(s)}.parquet"
-        rows = _write_sensor(d, s, p, spans[s], align, float_dtype, compression, chunk_rows, entries[s], on_rows)
-        return s, p, rows
-
-    if progress is not None:
-        progress("write", 0, total_rows)
-    files: dict[int, Path] = {}
-    ids = list(spans)
-    ctx = _fork_context() if processes else None
-    if workers > 1 and len(ids) > 1 and ctx is not None:
-        results = _write_in_processes(ctx, workers, ids, write_one, rows_written)
-    elif workers > 1 and len(ids) > 1:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            results = list(ex.map(write_one, ids))
-    else:
-        results = [write_one(s) for s in ids]
-    for s, p, rows in results:
-        files[s] = p
-        entries[s]["rows"] = rows
-        entries[s]["parquet"] = p.name
-    sensors = [entries[s] for s in d.sensor_ids]
+        entries.append(entry)
     counts = Counter(f.kind for f in d.faults)
     report = {
         "dump": str(d.path),
@@ -206,52 +305,130 @@ def ingest_dump(
         "sample_rate_hz": d.sample_rate_hz,
         "inclination_deg": d.inclination_deg,
         "alignment": al.to_dict(),
-        "sensors": sensors,
+        "sensors": entries,
         "faults": [f.to_dict() for f in d.faults],
         "fault_counts": {k: counts[k] for k in FAULT_KINDS if counts[k]},
     }
+    plan = IngestPlan(str(d.path), str(out), bool(align), float_dtype, compression, int(chunk_rows),
+                      dict(d.inclination_deg), float(d.sample_rate_hz), int(d.start_beacon_us), al,
+                      {s: d.orientation(s) for s in spans}, spans, report)
+    return plan, d
+
+
+def ingest_logger(plan: IngestPlan, sensor_id: int, *, dump: Optional[Dump] = None,
+                  on_rows: Optional[Callable[[int], None]] = None) -> LoggerFile:
+    """One logger's task: decode, convert, orient, resample and write ``Sxx.parquet`` into ``plan.out_dir``.
+
+    Parameters
+    ----------
+    plan : from :func:`plan_ingest`.
+    sensor_id : one of ``plan.loggers``.
+    dump : the Dump the plan was made from (in this process or inherited by a fork); None (on a
+        cluster's worker): the logger's card alone is read again from ``plan.dump_path`` (its
+        block table: no sample is decoded twice) and given the plan's orientation and clock, so
+        that the file is the one the local path writes.
+    on_rows : optional ``on_rows(k)`` after each row group of ``k`` rows.
+
+    Returns
+    -------
+    LoggerFile
+    """
+    s = int(sensor_id)
+    if s not in plan.spans:
+        raise KeyError(f"sensor {s} has no data to ingest (the plan's loggers: {list(plan.loggers)})")
+    d = dump if dump is not None else _logger_dump(plan, s)
+    p = Path(plan.out_dir) / f"{card_dir_name(s)}.parquet"
+    rows = _write_sensor(d, s, p, plan.spans[s], plan.align, plan.float_dtype, plan.compression, plan.chunk_rows,
+                         float(plan.alignment.ppm.get(s, 0.0)), on_rows or (lambda k: None))
+    return LoggerFile(s, str(p), rows)
+
+
+def _logger_dump(plan: IngestPlan, s: int) -> Dump:
+    """A Dump of the logger's card alone, with the plan's orientation, clocks, beacon and rate."""
+    with warnings.catch_warnings():
+        # the card's faults were reported by the plan's reading of the whole dump
+        warnings.simplefilter("ignore", DumpWarning)
+        d = read_dump(plan.dump_path, sensors=[s], inclination_deg=plan.inclination_deg, warn=False, threads=1)
+    d.sample_rate_hz, d.start_beacon_us = plan.sample_rate_hz, plan.start_beacon_us
+    d._orient[s] = plan.orientations[s]
+    d._alignment = plan.alignment
+    return d
+
+
+def finish_ingest(plan: IngestPlan, files: Iterable[LoggerFile], *, dump: Optional[Dump] = None) -> IngestResult:
+    """Write ``ingest_report.json`` into ``plan.out_dir`` from the plan and its loggers' :class:`LoggerFile`.
+
+    ``dump``: the Dump read, kept in the result (None on a cluster).
+    """
+    report = json.loads(json.dumps(plan.report, default=_json_default))  # a copy: the plan stays as it was
+    by_id = {f.sensor_id: f for f in files}
+    missing = sorted(set(plan.loggers) - set(by_id))
+    if missing:
+        raise ValueError(f"no Parquet file for sensor(s) {missing} of the plan")
+    for entry in report["sensors"]:
+        f = by_id.get(entry["id"])
+        if f is not None:
+            entry["rows"] = f.rows
+            entry["parquet"] = Path(f.path).name
+    out = Path(plan.out_dir)
     rp = out / REPORT_NAME
     rp.write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
-    return IngestResult(out, rp, files, report, d)
+    files_by_id = {s: Path(by_id[s].path) for s in plan.loggers}
+    return IngestResult(out, rp, files_by_id, report, dump)
+
+
+def parquet_options(schema: pa.Schema, compression: str = DEFAULT_COMPRESSION) -> dict:
+    """The ``pyarrow.parquet.ParquetWriter`` options of an ingested logger's file.
+
+    Dictionary encoding only costs time on high-cardinality float columns.  The integer
+    ``sample`` column is delta-encoded: a uniform grid is a constant delta, a few bytes per page
+    instead of 4 per row (after snappy) plain.  The float columns byte-stream-split: their
+    sign/exponent bytes then compress and the mantissa bytes are skipped quickly.  Statistics
+    only where a reader filters row groups (the time axis): on the signals they cost 10-20 % of
+    the write and serve nobody.
+    """
+    enc = {}
+    for f in schema:
+        if pa.types.is_integer(f.type):
+            enc[f.name] = "DELTA_BINARY_PACKED"
+        elif pa.types.is_floating(f.type):
+            enc[f.name] = "BYTE_STREAM_SPLIT"
+    return dict(compression=compression, use_dictionary=False, column_encoding=enc,
+                write_statistics=[n for n in ("sample", "time_s") if n in schema.names])
 
 
 def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: bool, float_dtype: str,
-                  compression: str, chunk_rows: int, entry: dict, on_rows: Callable[[int], None]) -> int:
+                  compression: str, chunk_rows: int, ppm: float, on_rows: Callable[[int], None]) -> int:
     """One logger's Parquet file, ``chunk_rows`` rows (one row group) at a time; returns the rows written."""
     o = d.orientation(s)
     pl = d._placement(s)
     meta = {"sensor_id": str(s), "body": pl.body, "at": json.dumps(list(pl.at)), "fraction": repr(pl.fraction),
-            "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(entry["ppm"]),
+            "rotation": json.dumps(np.asarray(o.rotation).tolist()), "ppm": repr(ppm),
             "start_beacon_us": str(d.start_beacon_us), "sample_rate_hz": repr(d.sample_rate_hz)}
+    schema = parquet_schema(float_dtype).with_metadata(meta)
     lo, hi = span
     rows = 0
-    writer = None
+    writer = pq.ParquetWriter(path, schema, **parquet_options(schema, compression))
     try:
         for c0 in range(lo, max(hi, lo + 1), chunk_rows):
             c1 = min(hi, c0 + chunk_rows)
             sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0, dtype=float_dtype)
-            table = pa.table(_columns(sig, d.sample_rate_hz, float_dtype)).replace_schema_metadata(meta)
-            if writer is None:
-                # Dictionary encoding only costs time on high-cardinality float columns.  Statistics
-                # only where a reader filters row groups (the time axis): on the signals they cost
-                # 10-20 % of the write and serve nobody.  The float columns byte-stream-split: their
-                # sign/exponent bytes then compress and the mantissa bytes are skipped quickly
-                # (measured on 1M rows of float64: 51 MB in 132 ms against 59 MB in 221 ms plain).
-                floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-                writer = pq.ParquetWriter(path, table.schema, compression=compression, use_dictionary=False,
-                                          write_statistics=["sample", "time_s"], use_byte_stream_split=floats)
+            table = _table(sig, d.sample_rate_hz, schema)
             writer.write_table(table)
             rows += table.num_rows
             on_rows(table.num_rows)
             del sig, table
     finally:
-        if writer is not None:
-            writer.close()
+        writer.close()
     return rows
 
 
+# -- forked worker processes ---------------------------------------------------------------------
+
 #: (write function, row queue) of the ingest in progress, inherited by the forked workers
-_FORKED: Optional[tuple[Callable[[int, Callable[[int], None]], tuple[int, Path, int]], Queue[int]]] = None
+_FORKED: Optional[tuple[Callable[[int, Callable[[int], None]], LoggerFile], Queue[int]]] = None
+#: the function of the fork_map in progress, inherited by its forked workers
+_FORK_FN: Optional[Callable[[int], object]] = None
 
 
 def _fork_context():
@@ -262,7 +439,44 @@ def _fork_context():
     return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
-def _forked_write(s: int) -> tuple[int, Path, int]:
+def _call_forked(item: int) -> tuple[object, list[Warning]]:
+    if _FORK_FN is None:
+        raise RuntimeError("_call_forked runs only in a worker forked by fork_map")
+    # a worker's warnings (a logger's orientation far from the manifest's axes, ...) are the caller's
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = _FORK_FN(item)
+    return out, [w.message for w in caught if isinstance(w.message, Warning)]
+
+
+def fork_map(fn: Callable[[int], object], items: Sequence[int], workers: int = 2) -> Iterator[object]:
+    """Yield ``fn(item)`` for every item, in order, computed in ``workers`` forked processes.
+
+    The workers inherit this process's memory at the first item (the read Dump, its cached
+    orientations): ``fn`` need not be picklable, its results must be.  Their warnings are issued
+    again here.  One item, or no "fork" start method: computed here, one after the other.
+    """
+    global _FORK_FN
+    ctx = _fork_context()
+    items = list(items)
+    if ctx is None or workers < 2 or len(items) < 2:
+        yield from map(fn, items)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    before = _FORK_FN
+    _FORK_FN = fn
+    try:
+        with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as ex:
+            for out, caught in ex.map(_call_forked, items):
+                for w in caught:
+                    warnings.warn(w, stacklevel=2)
+                yield out
+    finally:
+        _FORK_FN = before
+
+
+def _forked_write(s: int) -> LoggerFile:
     if _FORKED is None:
         raise RuntimeError("_forked_write runs only in a worker forked by _write_in_processes")
     write_one, queue = _FORKED
@@ -304,17 +518,32 @@ def _finite(v: float) -> Optional[float]:
     return float(v) if np.isfinite(v) else None
 
 
-def _columns(sig: dict, rate: float, float_dtype: str) -> dict:
+def parquet_schema(float_dtype: str = "float32") -> pa.Schema:
+    """The columns of an ingested logger's file (see the module docstring), without the metadata.
+
+    Every column is *required* (not nullable): nothing is ever null (a missing sample is NaN
+    with ``valid`` False), and required columns need no definition levels, which took a sixth of
+    the encoding time (measured: 0.152 s against 0.182 s for 2.9 M rows).
+    """
+    f = pa.float32() if float_dtype == "float32" else pa.float64()
+    fields = [("sample", pa.int64()), ("time_s", pa.float64())]
+    fields += [(f"{q}_{c}", f) for q in ("acc", "gyro") for c in COMPONENTS] + [("temperature", f)]
+    fields += [(b, pa.bool_()) for b in ("valid", "saturated", "acc_saturated", "gyro_saturated")]
+    return pa.schema([pa.field(n, t, nullable=False) for n, t in fields])
+
+
+def _table(sig: dict, rate: float, schema: pa.Schema) -> pa.Table:
+    dt = schema.field("acc_normal").type.to_pandas_dtype()
     cols = {"sample": sig["sample"], "time_s": sig["sample"] / rate}
     for q in ("acc", "gyro"):
         for i, c in enumerate(COMPONENTS):
-            cols[f"{q}_{c}"] = sig[q][i].astype(float_dtype, copy=False)
-    cols["temperature"] = sig["temperature"].astype(float_dtype, copy=False)
+            cols[f"{q}_{c}"] = sig[q][i].astype(dt, copy=False)
+    cols["temperature"] = sig["temperature"].astype(dt, copy=False)
     cols["valid"] = sig["valid"]
     cols["saturated"] = sig["acc_saturated"] | sig["gyro_saturated"]
     cols["acc_saturated"] = sig["acc_saturated"]
     cols["gyro_saturated"] = sig["gyro_saturated"]
-    return cols
+    return pa.table(cols, schema=schema)
 
 
 def _clock_status(al, s: int) -> str:
