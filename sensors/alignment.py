@@ -391,7 +391,10 @@ class _SegmentSpectra:
         """Segments starting at columns ``i``: (finite (J,), mean-removed (c, J, L))."""
         L = self.nperseg
         i0 = int(i.min())
-        seg = np.asarray(x[:, i0 : int(i.max()) + L])[:, (i - i0)[:, None] + self.ar]  # (c, J, L)
+        # the segments as rows of a sliding-window view of one contiguous slice: one gather of whole
+        # rows instead of an index array of J x L columns (the same values)
+        span = np.asarray(x[:, i0 : int(i.max()) + L])
+        seg = np.lib.stride_tricks.sliding_window_view(span, L, axis=-1)[:, i - i0]  # (c, J, L)
         fin = np.isfinite(seg).all(axis=(0, 2))
         return fin, seg - seg.mean(axis=-1, keepdims=True)
 
@@ -498,6 +501,24 @@ def _phase_delay(G: np.ndarray, R: np.ndarray, w: np.ndarray, f: np.ndarray) -> 
     if not sxx > 0:
         return float("nan"), float("inf")
     return float(-np.sum(w * x * psi) / sxx), 1.0 / sxx
+
+
+def _phase_delays(G: np.ndarray, R: np.ndarray, w: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_phase_delay` of every block at once: ``G``, ``R``, ``w`` (K, c, F); returns (rho (K,), var (K,)).
+
+    The same arithmetic, element by element and block by block (each block's sums run over its
+    own c x F values, in the same order), in a few array operations instead of a few per block.
+    """
+    K = G.shape[0]
+    psi = np.angle(G * np.conj(R))
+    x = 2 * np.pi * f[None, :]
+    sxx = np.sum((w * x * x).reshape(K, -1), axis=1)
+    sxp = np.sum((w * x * psi).reshape(K, -1), axis=1)
+    ok = sxx > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(ok, -sxp / np.where(ok, sxx, 1.0), np.nan)
+        var = np.where(ok, 1.0 / np.where(ok, sxx, 1.0), np.inf)
+    return rho, var
 
 
 def _wls_line(x: np.ndarray, y: np.ndarray, var: np.ndarray, clip: float = 4.0):
@@ -719,12 +740,9 @@ def estimate_drift_spectral(
                 return refuse(f"only {n_freq} frequency bin(s) with squared coherence >= {min_coherence} "
                               f"(the two loggers do not see a common motion)", n_windows=len(blocks),
                               n_frequencies=n_freq, coherence=float(np.mean(coh_all)))
-            var = np.full(len(blocks), np.inf)
-            new = np.empty(len(blocks))
-            for i in range(len(blocks)):
-                # the block's own phase noise dominates: its segment count and the global coherence
-                w = _weights(coh_all, nseg[i], min_coherence)
-                new[i], var[i] = _phase_delay(G_all[i], Rsum - A[i], w, f)
+            # the block's own phase noise dominates: its segment count and the global coherence
+            new, var = _phase_delays(G_all, Rsum[None] - A, _weights(coh_all[None], nseg[:, None, None],
+                                                                     min_coherence), f)
             rho = np.where(np.isfinite(new), new, rho)
         tau = tp + rho
         slope, icpt, se, chi2, rms, keep = _wls_line(cen, tau, var)
@@ -778,10 +796,19 @@ def _constant_delay(S: np.ndarray, use: np.ndarray, f: np.ndarray, max_delay: fl
             out[i : i + g.size] = np.abs(np.exp(4j * np.pi * g[:, None] * ff[None, :]) @ z)
         return out
 
+    def score_uniform(g0: float, step: float, n: int, split: int = 32) -> np.ndarray:
+        # score(g0 + step (split a + b)): exp(4 pi i g f) as a product of three exponentials, two
+        # small tables of (n / split + split) x F instead of n x F (the exponentials were the cost;
+        # the product differs from one exponential by an ulp or two)
+        n_a = -(-n // split)
+        ea = np.exp(4j * np.pi * (g0 + step * split * np.arange(n_a))[:, None] * ff[None, :])
+        eb = np.exp(4j * np.pi * (step * np.arange(split))[:, None] * ff[None, :])
+        return np.abs((ea * z[None, :]) @ eb.T).reshape(-1)[:n]
+
     # coarse grid at a tenth of the shortest half-period of the doubled phase, then 0.02 samples
     coarse = max(0.02, min(0.5, 0.1 / (2 * float(ff.max())))) if ff.size else 0.5
     grid = np.arange(-max_delay, max_delay + 1e-9, coarse)
-    c = float(grid[int(np.argmax(score(grid)))])
+    c = float(grid[int(np.argmax(score_uniform(-max_delay, coarse, grid.size)))])
     grid = np.arange(c - coarse, c + coarse + 1e-9, 0.02)
     sc = score(grid)
     k = int(np.argmax(sc))
@@ -794,7 +821,7 @@ def _constant_delay(S: np.ndarray, use: np.ndarray, f: np.ndarray, max_delay: fl
     return c
 
 
-def _weights(coh: np.ndarray, nseg: float, min_coherence: float) -> np.ndarray:
+def _weights(coh: np.ndarray, nseg: Union[float, np.ndarray], min_coherence: float) -> np.ndarray:
     """Inverse phase variance of a Welch cross-spectrum of ``nseg`` segments, 0 below ``min_coherence``."""
     c = np.clip(coh, 0.0, 0.999)
     return np.where(coh >= min_coherence, 2.0 * nseg * c / (1.0 - c), 0.0)
