@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 from pathlib import Path
@@ -49,15 +50,23 @@ def ingest(
                                             help="Reference sensor id for the clock alignment."),
     float64: bool = typer.Option(False, "--float64", help="Write the signal columns as float64 (twice the size; "
                                  "float32 holds the rotated counts to about 1e-6 relative, far below one count)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS",
+                                            show_default="local worker processes",
+                                            help="Run on an existing Dask distributed cluster (e.g. tcp://host:8786; "
+                                                 "pip install 'ropeway-oma[dask]'): the clock alignment as one task, "
+                                                 "then one task per logger. Its workers must see DUMP and --out at "
+                                                 "the same paths."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
 ) -> None:
     """Decode a dump: faults located, channels in the body frame, clocks aligned."""
     require_dump("ingest", dump)
     writable_folder("ingest", out)
+    if scheduler is not None and importlib.util.find_spec("distributed") is None:
+        fail("ingest", "--scheduler needs Dask's distributed scheduler: pip install 'ropeway-oma[dask]'")
 
+    from pipelines.ingest import SchedulerError, run_ingest
     from pipelines.progress import progress_bars
     from sensors.faults import DumpError, DumpWarning
-    from sensors.ingest import ingest_dump
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
@@ -65,10 +74,12 @@ def ingest(
             if battery_inclination_deg is None:
                 battery_inclination_deg = _model_inclination_deg(dump)
             with progress_bars(not quiet) as progress:
-                res = ingest_dump(dump, out, inclination_deg={"battery": battery_inclination_deg}, align=align,
-                                  reference=reference, float_dtype="float64" if float64 else "float32",
-                                  progress=progress)
+                res = run_ingest(dump, out, scheduler=scheduler, inclination_deg={"battery": battery_inclination_deg},
+                                 align=align, reference=reference, float_dtype="float64" if float64 else "float32",
+                                 progress=progress)
         except DumpError as exc:
+            fail("ingest", str(exc), EXIT_BAD_INPUT)
+        except SchedulerError as exc:
             fail("ingest", str(exc), EXIT_BAD_INPUT)
         except KeyError as exc:  # a --reference that is not in the dump
             fail("ingest", f"--reference: {exc.args[0] if exc.args else exc}", EXIT_BAD_INPUT)

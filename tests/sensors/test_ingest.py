@@ -145,3 +145,67 @@ def test_ingest_processes_threads_and_serial_write_the_same(small_dump, tmp_path
             for c in COLUMNS:
                 x, y = t[c].to_numpy(), ref[c].to_numpy()
                 assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, s, c)
+
+
+def _same_tables(a, b):
+    """Two Parquet files with the same columns, values (NaN where NaN) and schema metadata."""
+    ta, tb = pq.read_table(a), pq.read_table(b)
+    assert ta.schema == tb.schema and ta.schema.metadata == tb.schema.metadata
+    for c in ta.column_names:
+        x, y = ta[c].to_numpy(), tb[c].to_numpy()
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), c
+
+
+@pytest.fixture(scope="module")
+def drifting_dump(tmp_path_factory):
+    """90 s (four alignment blocks of 20.4 s) of four battery loggers of the structural model, with card
+    faults and clock errors."""
+    from sensors import paper_layout
+    from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
+
+    battery = tuple(p for p in paper_layout() if p.body == "battery")[:4]
+    root = tmp_path_factory.mktemp("drift") / "dump"
+    truth = make_synthetic_dump(root, SyntheticDumpSettings(duration_s=90, placements=battery, faults=True, seed=3))
+    return root, truth
+
+
+def test_a_logger_task_that_reads_its_own_card_writes_the_local_file(drifting_dump, tmp_path):
+    """The task of a cluster's worker (no Dump at hand: the card read again, the plan's orientation
+    and clock) writes the file of the local path, value for value."""
+    from sensors.ingest import finish_ingest, ingest_logger, plan_ingest
+
+    dump, _ = drifting_dump
+    with pytest.warns(Warning):
+        local = ingest_dump(dump, tmp_path / "local", workers=2)
+    assert local.report["alignment"]["method"] == "xspectral"
+    assert any(abs(s["ppm"]) > 1 for s in local.report["sensors"])  # the clocks were corrected
+    with pytest.warns(Warning):
+        plan, _ = plan_ingest(dump, tmp_path / "tasks", workers=1, processes=False)
+    import pickle
+
+    plan = pickle.loads(pickle.dumps(plan))  # what a cluster sends its workers
+    files = [ingest_logger(plan, s) for s in reversed(plan.loggers)]
+    res = finish_ingest(plan, files)
+    assert res.dump is None and sorted(res.parquet_files) == sorted(local.parquet_files)
+    for s, p in local.parquet_files.items():
+        _same_tables(p, res.parquet_files[s])
+    assert json.loads(res.report_path.read_text()) == json.loads(local.report_path.read_text())
+    with pytest.raises(KeyError, match="no data to ingest"):
+        ingest_logger(plan, 99)
+    with pytest.raises(ValueError, match="no Parquet file for sensor"):
+        finish_ingest(plan, files[1:])
+
+
+def test_forked_estimates_are_the_serial_ones(drifting_dump):
+    """Dump.align(map_fn=fork_map): the loggers' estimates in two forked processes, the same values."""
+    from sensors import read_dump
+    from sensors.ingest import fork_map
+
+    dump, truth = drifting_dump
+    with pytest.warns(Warning):
+        d1, d2 = read_dump(dump), read_dump(dump)
+    serial = d1.align()
+    forked = d2.align(map_fn=lambda fn, ids: fork_map(fn, ids, 2))
+    assert not serial.failed and len(serial.estimates) == 3
+    assert serial.to_dict() == forked.to_dict()
+    assert list(fork_map(lambda x: x * x, [3, 1, 2], 2)) == [9, 1, 4]
