@@ -12,7 +12,9 @@ Stages (each in a fresh subprocess, so peak RSS is per stage):
            decoded later, on request): MB/s of card bytes, tracemalloc peak and ru_maxrss
   channels Dump.channels("acc", "normal") for all sensors (orientation + alignment, then the lazy
            channels streamed once over the record, 2**18 columns at a time, as the oma functions read them)
-  parquet  sensors.ingest.ingest_dump -> Parquet + report (optional, --parquet)
+  parquet  sensors.ingest.ingest_dump -> Parquet + report (optional, --parquet), float64 then float32,
+           each into a new folder ``out-<size>GB.<random>`` of the data dir (removed after it is
+           timed), with the wall time of each stage (read, orient, align, write)
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 import warnings
@@ -182,6 +186,10 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
         first.setdefault(stage, time.perf_counter())
         last[stage] = time.perf_counter()
 
+    # into a new folder: replacing the files of a previous run would time the kernel's writeback of
+    # those (a file under writeback cannot be dropped at once), not this ingest
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(tempfile.mkdtemp(prefix=out_dir.name + ".", dir=out_dir.parent))
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -196,7 +204,8 @@ def stage_parquet(dump: Path, out_dir: Path, float_dtype: str = "float64") -> di
             "out_MB": sum(p.stat().st_size for p in out_dir.glob("*.parquet")) / 1e6,
             "ru_maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "cpu_s": _cpu_s(),
             # the loggers are written in forked worker processes: the largest of them
-            "worker_maxrss_MB": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3}
+            "worker_maxrss_MB": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3,
+            "out_dir": str(out_dir)}
 
 
 def _cpu_s() -> float:
@@ -292,6 +301,8 @@ def main() -> None:
     if args.parquet:
         for st in ("parquet", "parquet32"):
             pq_ = _sub(st, args)
+            # this run's files only (a folder the stage made), after the timing
+            shutil.rmtree(pq_["out_dir"], ignore_errors=True)
             print(f"ingest_dump to Parquet ({pq_['float_dtype']}): {pq_['s']:.1f} s, "
                   f"{pq_['MB_s']:.0f} MB/s of card bytes (read {pq_['read_s']:.2f} s, orient "
                   f"{pq_['orient_s']:.2f} s, align {pq_['align_s']:.2f} s, write {pq_['write_s']:.2f} s), "

@@ -408,18 +408,27 @@ def _write_sensor(d: Dump, s: int, path: Path, span: tuple[int, int], align: boo
     schema = parquet_schema(float_dtype).with_metadata(meta)
     lo, hi = span
     rows = 0
-    writer = pq.ParquetWriter(path, schema, **parquet_options(schema, compression))
+    # written under a temporary name, then renamed: a file of this name is always a whole one, and
+    # a previous run's file is replaced, not truncated (truncating a file whose pages the kernel is
+    # still writing back waits for the disk: 130-150 MB/s measured instead of 400)
+    part = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    writer = pq.ParquetWriter(part, schema, **parquet_options(schema, compression))
     try:
-        for c0 in range(lo, max(hi, lo + 1), chunk_rows):
-            c1 = min(hi, c0 + chunk_rows)
-            sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0, dtype=float_dtype)
-            table = _table(sig, d.sample_rate_hz, schema)
-            writer.write_table(table)
-            rows += table.num_rows
-            on_rows(table.num_rows)
-            del sig, table
-    finally:
-        writer.close()
+        try:
+            for c0 in range(lo, max(hi, lo + 1), chunk_rows):
+                c1 = min(hi, c0 + chunk_rows)
+                sig = d.body_signals(s, align=align, first_sample=c0, n_samples=c1 - c0, dtype=float_dtype)
+                table = _table(sig, d.sample_rate_hz, schema)
+                writer.write_table(table)
+                rows += table.num_rows
+                on_rows(table.num_rows)
+                del sig, table
+        finally:
+            writer.close()
+        os.replace(part, path)
+    except BaseException:
+        part.unlink(missing_ok=True)
+        raise
     return rows
 
 
