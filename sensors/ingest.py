@@ -2,7 +2,9 @@
 
 Output (``out_dir``)
 --------------------
-``Sxx.parquet``, one per sensor with data, columns:
+``Sxx.parquet``, one per sensor with data, one row per sample of the reference logger's clock,
+``chunk_rows`` rows per row group; every column required (never null: a missing sample is NaN
+with ``valid`` False):
 
 =============== ======= ===================================================
 sample          int64   sample index on the reference logger's clock
@@ -20,8 +22,15 @@ acc_saturated   bool
 gyro_saturated  bool
 =============== ======= ===================================================
 
+Storage (what any Parquet reader undoes; ``pandas.read_parquet`` gives the columns above):
+``sample`` delta-encoded (DELTA_BINARY_PACKED: the uniform grid costs almost nothing), the
+float columns byte-stream-split, no dictionary; snappy on every column but the five zero-mean
+components (:data:`UNCOMPRESSED_COLUMNS`, stored uncompressed); statistics on ``sample`` and
+``time_s`` only (row-group filtering on the time axis).  On the 0.6 GB benchmark dump: 23.9
+bytes per row (float32), 0.98 GB in all, where the plain layout was 26.9.
+
 The schema metadata holds ``sensor_id``, ``body``, ``at``, ``fraction``,
-``rotation`` (JSON), ``ppm`` and ``start_beacon_us``.
+``rotation`` (JSON), ``ppm``, ``start_beacon_us`` and ``sample_rate_hz``.
 
 ``ingest_report.json``: ``sensors`` (id, name, body, at, fraction, samples =
 valid samples, first_sample/last_sample = first/last valid sample on the
@@ -30,6 +39,13 @@ rotation, orientation_method, orientation_note (why a logger has no tilt), ppm,
 clock = reference|estimated|failed|skipped|given|none, parquet), ``faults`` (Fault.to_dict: sensor,
 file, offset, kind, first_sample, last_sample, message), ``fault_counts``,
 ``alignment``, ``acquisition``, ``start_beacon_us``, ``sample_rate_hz``.
+
+Stages
+------
+:func:`plan_ingest` (read the cards' block tables, orient and align every logger: the dump-wide
+part, a small picklable :class:`IngestPlan`), one :func:`ingest_logger` task per logger (its
+Parquet file), :func:`finish_ingest` (the report).  :func:`ingest_dump` runs them here, the
+loggers in forked processes; :func:`pipelines.ingest.run_ingest` also on a Dask cluster.
 """
 
 from __future__ import annotations
@@ -58,8 +74,12 @@ if TYPE_CHECKING:
     from multiprocessing.queues import Queue
 
 REPORT_NAME = "ingest_report.json"
-#: Parquet codec of the ingested files
+#: Parquet codec of the ingested files' columns, but :data:`UNCOMPRESSED_COLUMNS`
 DEFAULT_COMPRESSION = "snappy"
+#: the zero-mean components: their exponent bytes vary as the signal crosses zero, so snappy won
+#: only 4-7 % of their size for a third of the encoding time (measured on 2.9 M rows of the
+#: benchmark dump: 23.9 against 22.9 bytes per row for the file, 0.10 against 0.16 s of CPU)
+UNCOMPRESSED_COLUMNS = ("acc_along", "acc_lateral", "gyro_normal", "gyro_along", "gyro_lateral")
 
 
 @dataclass(frozen=True)
@@ -167,7 +187,8 @@ def ingest_dump(
     inclination_deg : body kind -> nominal inclination (e.g. ``{"battery": phi_R}``), default 0.
     align : estimate clock drift and resample onto the reference logger's index.
     reference : reference sensor id (default: lowest id with data).
-    compression : Parquet compression codec of every column (default ``"snappy"``).
+    compression : Parquet compression codec of every column but the five zero-mean components
+        (:data:`UNCOMPRESSED_COLUMNS`, stored byte-stream-split, uncompressed); default ``"snappy"``.
     float_dtype : ``"float32"`` (default) or ``"float64"`` for the signal columns.  The signals
         are computed in that precision.  The counts are int16: float32 holds them times their
         scale, rotated into the body frame, to about 1e-6 relative (measured on the foreign
@@ -380,12 +401,12 @@ def finish_ingest(plan: IngestPlan, files: Iterable[LoggerFile], *, dump: Option
 def parquet_options(schema: pa.Schema, compression: str = DEFAULT_COMPRESSION) -> dict:
     """The ``pyarrow.parquet.ParquetWriter`` options of an ingested logger's file.
 
-    Dictionary encoding only costs time on high-cardinality float columns.  The integer
-    ``sample`` column is delta-encoded: a uniform grid is a constant delta, a few bytes per page
-    instead of 4 per row (after snappy) plain.  The float columns byte-stream-split: their
-    sign/exponent bytes then compress and the mantissa bytes are skipped quickly.  Statistics
-    only where a reader filters row groups (the time axis): on the signals they cost 10-20 % of
-    the write and serve nobody.
+    ``compression`` is the codec of every column but :data:`UNCOMPRESSED_COLUMNS`.  Dictionary
+    encoding only costs time on high-cardinality float columns.  The integer ``sample`` column is
+    delta-encoded: a uniform grid is a constant delta, a few bytes per page instead of 4 per row
+    (after snappy) plain.  The float columns byte-stream-split: their sign/exponent bytes then
+    compress and the mantissa bytes are skipped quickly.  Statistics only where a reader filters
+    row groups (the time axis): on the signals they cost 10-20 % of the write and serve nobody.
     """
     enc = {}
     for f in schema:
@@ -393,7 +414,8 @@ def parquet_options(schema: pa.Schema, compression: str = DEFAULT_COMPRESSION) -
             enc[f.name] = "DELTA_BINARY_PACKED"
         elif pa.types.is_floating(f.type):
             enc[f.name] = "BYTE_STREAM_SPLIT"
-    return dict(compression=compression, use_dictionary=False, column_encoding=enc,
+    codecs = {f.name: ("none" if f.name in UNCOMPRESSED_COLUMNS else compression) for f in schema}
+    return dict(compression=codecs, use_dictionary=False, column_encoding=enc,
                 write_statistics=[n for n in ("sample", "time_s") if n in schema.names])
 
 
