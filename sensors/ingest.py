@@ -58,7 +58,7 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterable, Iterator, Mapping, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator, Mapping, Optional, Sequence, TypeVar, Union
 
 import numpy as np
 import pyarrow as pa
@@ -74,6 +74,7 @@ if TYPE_CHECKING:
     from multiprocessing.queues import Queue
 
 REPORT_NAME = "ingest_report.json"
+T = TypeVar("T")
 #: Parquet codec of the ingested files' columns, but :data:`UNCOMPRESSED_COLUMNS`
 DEFAULT_COMPRESSION = "snappy"
 #: the zero-mean components: their exponent bytes vary as the signal crosses zero, so snappy won
@@ -280,12 +281,12 @@ def plan_ingest(
     mapper: Optional[MapFn] = None
     if ctx is not None and workers > 1:
         def mapper(fn, items):  # type: ignore[no-redef]
-            return fork_map(fn, items, workers)
-    with_data = [s for s in d.sensor_ids if d.recordings[s].n_valid]
-    # orientations first, all of them: the alignment's forked estimates then inherit them
-    todo = [s for s in with_data if s not in d._orient]
-    for s, o in zip(todo, (mapper or map)(d.orientation, todo)):
-        d._orient[s] = o
+            # a logger's estimate orients it first (in the worker): its orientation comes back with
+            # the estimate and is kept here, so that the orientations cost no pass of their own
+            for s, (out, o) in zip(items, fork_map(lambda s: (fn(s), d._orient.get(s)), items, workers)):
+                if o is not None:
+                    d._orient.setdefault(s, o)
+                yield out
     if align:
         have = d._alignment
         # a Dump already aligned (by the caller, on the same reference) is not estimated again
@@ -297,6 +298,10 @@ def plan_ingest(
         al = Alignment(reference or d.sensor_ids[0], "none", {s: 0.0 for s in d.sensor_ids}, 0.0,
                        sample_rate_hz=d.sample_rate_hz)
         d._alignment = al
+    # the loggers no estimate oriented (all of them when the clocks were not estimated)
+    todo = [s for s in d.sensor_ids if d.recordings[s].n_valid and s not in d._orient]
+    for s, o in zip(todo, (fork_map if mapper is not None else _serial_map)(d.orientation, todo, workers)):
+        d._orient[s] = o
     entries: list[dict] = []
     spans: dict[int, tuple[int, int]] = {}
     for s in d.sensor_ids:
@@ -480,7 +485,7 @@ def _call_forked(item: int) -> tuple[object, list[Warning]]:
     return out, [w.message for w in caught if isinstance(w.message, Warning)]
 
 
-def fork_map(fn: Callable[[int], object], items: Sequence[int], workers: int = 2) -> Iterator[object]:
+def fork_map(fn: Callable[[int], T], items: Sequence[int], workers: int = 2) -> Iterator[T]:
     """Yield ``fn(item)`` for every item, in order, computed in ``workers`` forked processes.
 
     The workers inherit this process's memory at the first item (the read Dump, its cached
@@ -502,9 +507,13 @@ def fork_map(fn: Callable[[int], object], items: Sequence[int], workers: int = 2
             for out, caught in ex.map(_call_forked, items):
                 for w in caught:
                     warnings.warn(w, stacklevel=2)
-                yield out
+                yield out  # type: ignore[misc]  # fn's result, through the pool
     finally:
         _FORK_FN = before
+
+
+def _serial_map(fn: Callable[[int], T], items: Sequence[int], workers: int = 1) -> Iterator[T]:
+    return map(fn, items)
 
 
 def _forked_write(s: int) -> LoggerFile:
