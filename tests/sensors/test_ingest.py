@@ -209,3 +209,27 @@ def test_forked_estimates_are_the_serial_ones(drifting_dump):
     assert not serial.failed and len(serial.estimates) == 3
     assert serial.to_dict() == forked.to_dict()
     assert list(fork_map(lambda x: x * x, [3, 1, 2], 2)) == [9, 1, 4]
+
+
+def test_the_files_are_stored_as_documented(small_dump, tmp_path):
+    """Required columns, ``sample`` delta-encoded, floats byte-stream-split, the zero-mean components
+    uncompressed; ``pandas.read_parquet`` gives the documented columns with a float64 time axis."""
+    import pandas as pd
+
+    from sensors.ingest import UNCOMPRESSED_COLUMNS
+
+    with pytest.warns(Warning):
+        r = ingest_dump(small_dump, tmp_path / "o")
+    p = r.parquet_files[2]
+    pf = pq.ParquetFile(p)
+    assert all(pf.schema_arrow.field(c).nullable is False for c in COLUMNS)
+    rg = pf.metadata.row_group(0)
+    col = {rg.column(j).path_in_schema: rg.column(j) for j in range(rg.num_columns)}
+    assert "DELTA_BINARY_PACKED" in col["sample"].encodings
+    assert all("BYTE_STREAM_SPLIT" in col[c].encodings for c in COLUMNS[1:9])
+    assert {c for c in COLUMNS if col[c].compression == "UNCOMPRESSED"} == set(UNCOMPRESSED_COLUMNS)
+    assert {col[c].compression for c in COLUMNS if c not in UNCOMPRESSED_COLUMNS} == {"SNAPPY"}
+    df = pd.read_parquet(p)
+    assert list(df.columns) == COLUMNS and df["time_s"].dtype == np.float64
+    assert np.allclose(np.diff(df["time_s"]), 1e-3) and df["sample"].is_monotonic_increasing
+    assert not any(p.name.endswith(".partial") for p in (tmp_path / "o").iterdir())  # renamed when whole
