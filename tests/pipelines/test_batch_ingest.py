@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from pipelines.cli import app
 from pipelines.ingest import SchedulerError, run_ingest
-from sensors import paper_layout
+from sensors import DumpError, paper_layout
 from synthetic.dump import SyntheticDumpSettings, make_synthetic_dump
 
 runner = CliRunner()
@@ -61,6 +61,10 @@ def test_one_task_per_logger_on_a_cluster_gives_the_local_files(dump, tmp_path):
                                  progress=lambda *a: calls.append(a))
         cli = runner.invoke(app, ["ingest", str(dump), "--out", str(tmp_path / "cli"), "--quiet",
                                   "--battery-inclination-deg", "0", "--scheduler", cluster.scheduler_address])
+        # a dump the plan's task cannot read: its error, as the local path raises it
+        (tmp_path / "not-a-dump").mkdir()
+        with pytest.raises(DumpError, match="campaign.toml"):
+            run_ingest(tmp_path / "not-a-dump", tmp_path / "bad", scheduler=cluster.scheduler_address)
     keys = sorted(str(t["key"]) for t in ts.data)
     assert res.dump is None and sorted(res.parquet_files) == sorted(local.parquet_files)
     report = _same_files(tmp_path / "local", tmp_path / "cluster")
