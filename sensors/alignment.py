@@ -351,7 +351,7 @@ class _SegmentSpectra:
 
     def __init__(self, ref: Rows, oth: Rows, first_ref: int, first_oth: int, nperseg: int, bins: np.ndarray,
                  gate: Optional[float] = None, level_spans: Optional[Sequence[tuple[int, int]]] = None,
-                 ref_cache: Optional[dict] = None):
+                 ref_cache: Optional[dict] = None, oth_cache: Optional[dict] = None):
         self.ref, self.oth = ref, oth
         # bursts (cabin transits) excite the structure with another spatial distribution than the
         # ambient, so the cross-spectral phase between modes differs: segments louder than
@@ -377,8 +377,10 @@ class _SegmentSpectra:
         self.ref_cache = ref_cache if ref_cache is not None else {}
         self._cache_key = (id(ref), int(first_ref), int(nperseg), bins.tobytes())
         # the other record's unrotated segment spectra, by segment starts: the regathering pass asks for the
-        # same segments again (the rotation by the fractional delay is applied afterwards)
-        self.oth_cache: dict = {}
+        # same segments again (the rotation by the fractional delay is applied afterwards), and so may a
+        # second estimate of the same pair (``oth_cache``, e.g. with loud segments gated out)
+        self.oth_cache = oth_cache if oth_cache is not None else {}
+        self._oth_key = (id(oth), int(first_oth), int(nperseg), bins.tobytes())
         # exp(2 pi i frac bins / L) as exp(2 pi i frac hi S / L) exp(2 pi i frac lo / L), bins = hi S + lo:
         # two small tables of complex exponentials and a product instead of one exponential per bin
         # (the exponential was a third of the time; the product differs from it by an ulp or two)
@@ -414,7 +416,7 @@ class _SegmentSpectra:
         return got
 
     def _oth_spectra(self, io: np.ndarray):
-        key = io.tobytes()
+        key = (self._oth_key, io.tobytes())
         got = self.oth_cache.get(key)
         if got is None:
             got = self._spectra(self.oth, io)
@@ -575,6 +577,7 @@ def estimate_drift_spectral(
     regather: int = 1,
     max_blocks: Optional[int] = 64,
     ref_cache: Optional[dict] = None,
+    oth_cache: Optional[dict] = None,
 ) -> DriftEstimate:
     """Relative rate of ``other`` w.r.t. ``reference`` from the slope of the cross-spectral phase.
 
@@ -616,6 +619,8 @@ def estimate_drift_spectral(
         there), the others spread evenly over the rest of the span.  None: every block.
     ref_cache : a dict shared by the estimates against one reference record: its segment spectra
         are computed once (memory: about 50 kB per block used).
+    oth_cache : likewise for the other record, shared by estimates of the same pair (a second
+        estimate with ``gate``): the segments both ask for are transformed once.
 
     Returns
     -------
@@ -650,7 +655,7 @@ def estimate_drift_spectral(
         rest = np.unique(np.round(np.linspace(dense, n_blocks - 1, int(max_blocks) - dense)).astype(np.int64))
         chosen = np.concatenate((np.arange(dense), rest))
     spans = None if len(chosen) == n_blocks else [(lo + int(b) * B, lo + (int(b) + 1) * B) for b in chosen]
-    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate, spans, ref_cache)
+    seg = _SegmentSpectra(ref, oth, first_reference, first_other, L, bins, gate, spans, ref_cache, oth_cache)
     f = seg.f
     step = L // 2
     offs = np.arange(0, B - L + 1, step)

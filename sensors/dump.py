@@ -290,12 +290,15 @@ class Dump:
         ref_spectra: dict[int, dict] = {}  # reference id -> its segment spectra, computed once
 
         def spectral(a: int, xa: LazyArray, b: int, xb: LazyArray) -> DriftEstimate:
+            oth_spectra: dict = {}  # the other's segment spectra, shared by the two attempts
+
             def estimate(gate: Optional[float]) -> DriftEstimate:
                 return estimate_drift_spectral(
                     xa, xb,
                     first_reference=self.recordings[a].first_sample, first_other=self.recordings[b].first_sample,
                     sample_rate_hz=self.sample_rate_hz, block_s=spectral_block_s, max_ppm=max_ppm,
                     max_ppm_std=max_ppm_std, gate=gate, ref_cache=ref_spectra.setdefault(a, {}),
+                    oth_cache=oth_spectra,
                 )
 
             # every segment, then loud segments (transits) left out: the accepted one with the smaller error
