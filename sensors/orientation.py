@@ -145,26 +145,45 @@ class Orientation:
         }
 
 
-def find_rest_window(acc: np.ndarray, sample_rate_hz: float, window_s: float = 2.0) -> tuple[int, int]:
+def _magnitude(acc: np.ndarray) -> np.ndarray:
+    """|a| (n,) of (3, n) vectors, NaN where a component is: the row sum in the order ``np.sum(acc**2, axis=0)``
+    adds them (the same values), without its (3, n) temporary."""
+    sq = acc[0] * acc[0]
+    sq += acc[1] * acc[1]
+    sq += acc[2] * acc[2]
+    return np.sqrt(sq, out=sq)
+
+
+def find_rest_window(acc: np.ndarray, sample_rate_hz: float, window_s: float = 2.0, *,
+                     magnitude: np.ndarray | None = None) -> tuple[int, int]:
     """Window (start, stop) of ``window_s`` seconds where |a| varies least (at least 90 % valid samples).
 
     Parameters
     ----------
     acc : (3, n) m/s^2, NaN where missing.
+    magnitude : (n,) m/s^2, optional
+        ``|a|`` of ``acc`` when the caller has it already (NaN where missing).
     """
     n = acc.shape[1]
     w = max(1, int(round(window_s * sample_rate_hz)))
     if n <= w:
         return 0, n
-    mag = np.sqrt(np.sum(acc * acc, axis=0))
+    mag = _magnitude(acc) if magnitude is None else magnitude
     k = n // w
     m = mag[: k * w].reshape(k, w)
     ok = np.isfinite(m)
     cnt = ok.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mz = np.where(ok, m, 0.0)
-        mean = mz.sum(axis=1) / cnt
-        var = (np.where(ok, (m - mean[:, None]) ** 2, 0.0)).sum(axis=1) / cnt
+        if cnt.min() == w:
+            # every sample valid (the usual record): the masked sums below without their masks, the same values
+            mean = m.sum(axis=1) / cnt
+            d = m - mean[:, None]
+            d *= d
+            var = d.sum(axis=1) / cnt
+        else:
+            mz = np.where(ok, m, 0.0)
+            mean = mz.sum(axis=1) / cnt
+            var = (np.where(ok, (m - mean[:, None]) ** 2, 0.0)).sum(axis=1) / cnt
     var[cnt < 0.9 * w] = np.inf
     if not np.isfinite(var).any():
         return 0, n
@@ -206,6 +225,7 @@ def estimate_orientation(
     up = body_up(inclination_deg)
     n = acc.shape[1]
     finite = np.isfinite(acc).all(axis=0)
+    all_finite = bool(finite.all())
     if not finite.any():
         # no gravity measured: the nominal rotation is the best guess, but a tilt computed from
         # it would only restate the manifest and read as a measurement
@@ -219,13 +239,18 @@ def estimate_orientation(
         method = "window"
     elif rest in ("auto", "mean", "rest"):
         method = rest
+        # |a| once, for the quasi-static test and the rest window (the record is 14 MB at 10 minutes)
+        mag = _magnitude(acc) if rest != "mean" else None
         if rest == "auto":
-            mag = np.sqrt(np.sum(acc[:, finite] ** 2, axis=0))
-            method = "mean" if float(np.std(mag)) < quasi_static_m_s2 else "rest"
-        a, b = (0, n) if method == "mean" else find_rest_window(acc, sample_rate_hz, window_s)
+            method = "mean" if float(np.std(mag if all_finite else mag[finite])) < quasi_static_m_s2 else "rest"
+        a, b = (0, n) if method == "mean" else find_rest_window(acc, sample_rate_hz, window_s, magnitude=mag)
     else:
         raise ValueError(f"rest must be 'auto', 'mean', 'rest' or (start, stop), got {rest!r}")
-    mean = np.nanmean(acc[:, a:b], axis=1) if np.isfinite(acc[:, a:b]).any() else np.nanmean(acc, axis=1)
+    if all_finite:
+        # nanmean's sums without its copy and masks: the same values when nothing is missing
+        mean = np.mean(acc[:, a:b], axis=1)
+    else:
+        mean = np.nanmean(acc[:, a:b], axis=1) if np.isfinite(acc[:, a:b]).any() else np.nanmean(acc, axis=1)
     mag = float(np.linalg.norm(mean))
     if not mag > 0:
         raise ValueError("mean acceleration is zero: cannot find gravity")

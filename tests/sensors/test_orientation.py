@@ -78,6 +78,18 @@ def test_quiet_window_is_found():
     assert o.method == "rest" and 10_000 <= o.window[0] and o.window[1] <= 14_000
 
 
+def test_quiet_window_is_found_with_gaps():
+    """The masked path (a logger with gaps) finds the quiet window the unmasked one finds, and skips a gap."""
+    R = nominal_rotation("+x", "+y")
+    acc, _, _ = logger_signals(30_000, rotation=R, vib=2.0, seed=1)
+    acc[:, 10_000:14_000] = (R.T @ np.array([G, 0, 0]))[:, None]
+    acc[:, 20_000:26_000] = np.nan  # a gap: no variance at all, but not valid
+    acc[1, 500] = np.nan
+    o = estimate_orientation(acc, "+x", "+y", rest="rest")
+    assert o.method == "rest" and 10_000 <= o.window[0] and o.window[1] <= 14_000
+    assert o.misalignment_deg < 1e-6
+
+
 def test_missing_samples_ignored():
     R = tilted_rotation("+x", "+y", 2.0)
     acc, _, _ = logger_signals(10_000, rotation=R, noise=0.01, vib=0.0)
