@@ -213,8 +213,8 @@ def plot_mode_shapes(
             moved = xy + amp[:, None] * nrm[None, :]
             ax.plot(xy[order, 0], xy[order, 1], "o", color="0.6", ms=3)
             ax.plot(moved[order, 0], moved[order, 1], "-o", color="0.0", ms=4, lw=1)
-            for (x0, y0), (x1, y1) in zip(xy, moved):
-                ax.plot([x0, x1], [y0, y1], color="0.3", lw=0.6)
+            # every sensor's displacement in one line broken by NaN (one artist: the same strokes, drawn at once)
+            ax.plot(*_segments(xy, moved), color="0.3", lw=0.6)
             ax.set_title(t, fontsize=8)
     for ax in axes.ravel():
         ax.set_aspect("equal", adjustable="datalim")
@@ -229,18 +229,29 @@ def plot_mode_shapes(
     return fig
 
 
+def _segments(start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and y (3 m,) of the segments ``start[i] -> end[i]`` ((m, 2) each) as one polyline broken by NaN."""
+    pts = np.full((len(start), 3, 2), np.nan)
+    pts[:, 0], pts[:, 1] = start, end
+    return pts[..., 0].ravel(), pts[..., 1].ravel()
+
+
 def _draw_battery(ax, geometry: Mapping[str, tuple[float, float]]) -> None:
     g = {k: np.asarray(v, float) for k, v in geometry.items()}
     links = [("C", "B1"), ("C", "B2"), ("B1", "A1"), ("B1", "A2"), ("B2", "A3"), ("B2", "A4")]
     links += [(f"A{(i + 1) // 2}", f"P{i}") for i in range(1, 9)]
-    for a, b in links:
-        if a in g and b in g:
-            ax.plot([g[a][0], g[b][0]], [g[a][1], g[b][1]], color="0.8", lw=1.5, zorder=0)
-    for k, p in g.items():
-        if k.startswith("P"):
-            ax.plot(*p, "o", mfc="white", mec="0.6", ms=6, zorder=1)
-        else:
-            ax.plot(*p, "^", color="0.7", ms=4, zorder=1)
+    links = [(a, b) for a, b in links if a in g and b in g]
+    # one artist per style (the links, the rollers, the hinges): what one artist per link and per point drew,
+    # a tenth of the artists to lay out and draw (a mode-shape figure holds six of these outlines)
+    if links:
+        ax.plot(*_segments(np.array([g[a] for a, _ in links]), np.array([g[b] for _, b in links])),
+                color="0.8", lw=1.5, zorder=0)
+    rollers = np.array([p for k, p in g.items() if k.startswith("P")]).reshape(-1, 2)
+    hinges = np.array([p for k, p in g.items() if not k.startswith("P")]).reshape(-1, 2)
+    if len(rollers):
+        ax.plot(rollers[:, 0], rollers[:, 1], "o", ls="none", mfc="white", mec="0.6", ms=6, zorder=1)
+    if len(hinges):
+        ax.plot(hinges[:, 0], hinges[:, 1], "^", ls="none", color="0.7", ms=4, zorder=1)
 
 
 def plot_decay_fit(time_s: np.ndarray, signal: np.ndarray, peak_times_s: np.ndarray, peak_values: np.ndarray,
