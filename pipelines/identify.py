@@ -25,9 +25,11 @@ The steps, each a library call that tests call too:
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -360,6 +362,18 @@ def _jsonable(v) -> bool:
     return isinstance(v, (int, float, str, bool, type(None), list, tuple))
 
 
+@contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off inside (as it was before, after): reference counting still frees."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
                   progress: Callable[[str], None] | None = None, *, diagnosis=None,
                   bar: ProgressCallback | None = None) -> dict[str, Path]:
@@ -396,20 +410,23 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
             n_parts = 1 + len(outcome.settings.report_formats)
             if bar:
                 bar("report", 0, n_parts)
-            rep = build_identify_report(outcome, diagnosis=diagnosis)
-            done = 1
-            if bar:
-                bar("report", done, n_parts)
-            try:
-                for fmt in ("html", "pdf"):
-                    if fmt in outcome.settings.report_formats:
-                        getattr(rep, f"save_{fmt}")(tmp / f"report.{fmt}")
-                        names[f"report_{fmt}"] = f"report.{fmt}"
-                        done += 1
-                        if bar:
-                            bar("report", done, n_parts)
-            finally:
-                rep.close_figures()
+            # the figures' artists are tens of thousands of objects that live until close_figures: the collector's
+            # full passes over them found nothing to free and took 0.2-0.5 s of the report (10-minute dump)
+            with _collector_paused():
+                rep = build_identify_report(outcome, diagnosis=diagnosis)
+                done = 1
+                if bar:
+                    bar("report", done, n_parts)
+                try:
+                    for fmt in ("html", "pdf"):
+                        if fmt in outcome.settings.report_formats:
+                            getattr(rep, f"save_{fmt}")(tmp / f"report.{fmt}")
+                            names[f"report_{fmt}"] = f"report.{fmt}"
+                            done += 1
+                            if bar:
+                                bar("report", done, n_parts)
+                finally:
+                    rep.close_figures()
             outcome.timings_s["report"] = time.perf_counter() - t0
         if outcome.settings.align:
             outcome.dump.alignment.to_frame(outcome.dump.sample_rate_hz).to_csv(tmp / "clock.csv", index=False)

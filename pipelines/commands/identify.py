@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import gc
 import json
 import math
 from pathlib import Path
@@ -118,6 +119,10 @@ def identify(
     out_dir = writable_folder("identify", out if out is not None else dump / "oma-results")
 
     from pipelines.identify import AnalysisError, IdentifySettings, dump_error_types, run_identify
+
+    # what the imports made lives as long as the command: out of the collector's full passes (each of which
+    # walked them all, 0.05-0.2 s apiece)
+    gc.freeze()
 
     if params is not None:
         check_parameters("identify", params)
