@@ -180,13 +180,15 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
 @single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None,
-                 bar: ProgressCallback | None = None) -> IdentifyOutcome:
+                 bar: ProgressCallback | None = None, pdf_ahead: bool = False) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
 
     ``progress(message)`` is told each step; ``bar(stage, done, total)`` (e.g.
     :func:`pipelines.progress.progress_bars`) how far the long ones are: ``read`` (card bytes), ``align``
     (loggers), ``transits`` and ``battery`` (record columns read), ``diagnosis`` (periods), ``cabin``
-    (loggers), ``windows`` (windows).
+    (loggers), ``windows`` (windows). With ``pdf_ahead`` (and ``"pdf"`` in ``settings.report_formats``)
+    the PDF report's browser is started when the battery's identification begins
+    (:func:`pipelines.report.start_pdf_engine_ahead`), for the report written next.
 
     Raises
     ------
@@ -219,6 +221,11 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
+    if pdf_ahead and "pdf" in settings.report_formats:
+        # the side jobs ran beside the alignment; the other core is free while the battery is identified
+        from pipelines.report import start_pdf_engine_ahead
+
+        start_pdf_engine_ahead()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress, bar)
     names = tuple(loc.name for loc in locations)
     if battery is None:
@@ -448,7 +455,7 @@ def run_identify(dump_path: str | Path, out_dir: str | Path | None = None,
 
     ``out_dir`` defaults to ``DUMP/oma-results``; ``progress`` and ``bar`` as in :func:`analyse_dump`.
     """
-    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar)
+    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar, pdf_ahead=True)
     files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress, bar=bar)
     return outcome, files
 

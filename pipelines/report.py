@@ -83,7 +83,7 @@ from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 from matplotlib.transforms import Bbox
 
-__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession"]
+__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession", "start_pdf_engine_ahead"]
 
 #: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
 PDF_ENGINES = ("auto", "chromium", "matplotlib")
@@ -400,6 +400,12 @@ class Report:
         """
         if self._chromium is not None:
             return
+        ahead = _AHEAD.pop() if _AHEAD else None
+        if ahead is not None and ahead.running:
+            self._chromium = ahead
+            return
+        if ahead is not None:
+            ahead.close()
         exe = find_chromium()
         if exe is None:
             return
@@ -419,6 +425,32 @@ class Report:
 
     def _footer(self) -> str:
         return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
+
+
+#: the browser started by :func:`start_pdf_engine_ahead`, taken by the next :meth:`Report.start_pdf_engine`
+_AHEAD: list["ChromiumSession"] = []
+
+
+def start_pdf_engine_ahead() -> None:
+    """Start the next report's Chromium now, before the report is built (:meth:`Report.start_pdf_engine` takes it).
+
+    For a caller that knows a PDF will be printed and has a core to spare now: ``oma identify`` starts it when
+    the battery's identification begins, once its side jobs are done, so that the browser is ready when the
+    figures are (a browser started with the figures was not yet, under load: its first print took 0.8-1.4 s,
+    0.5-0.6 s once started). Nothing happens when no Chromium is installed, it cannot be started or one is
+    waiting already; an unused browser ends with the process.
+    """
+    if _AHEAD and _AHEAD[0].running:
+        return
+    while _AHEAD:
+        _AHEAD.pop().close()
+    exe = find_chromium()
+    if exe is None:
+        return
+    try:
+        _AHEAD.append(ChromiumSession(exe))
+    except OSError:
+        pass
 
 
 def _render_png(fig: Figure, dpi: int) -> bytes:
@@ -631,6 +663,11 @@ class ChromiumSession:
             raise RuntimeError("chromium returned no PDF")
         path.write_bytes(data)
         return path
+
+    @property
+    def running(self) -> bool:
+        """True while the browser runs and its pipe is open."""
+        return bool(self._fds) and self._proc.poll() is None
 
     def close(self) -> None:
         """End the browser (the PDF is already written: no orderly shutdown is waited for)."""

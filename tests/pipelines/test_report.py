@@ -190,6 +190,34 @@ def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path, c
 
 
 @pytest.mark.browser
+def test_the_browser_started_before_the_report_is_the_one_it_prints_with(tmp_path, chromium):
+    """start_pdf_engine_ahead's browser is taken by the next report (once); a dead one is replaced."""
+    import signal
+
+    from pipelines import report as report_module
+
+    report_module.start_pdf_engine_ahead()
+    (session,) = report_module._AHEAD
+    report_module.start_pdf_engine_ahead()  # one waiting already: kept
+    assert report_module._AHEAD == [session]
+    rep = _report()
+    rep.start_pdf_engine()
+    assert rep._chromium is session and not report_module._AHEAD
+    path = rep.save_pdf(tmp_path / "r.pdf", engine="chromium")
+    assert rep.pdf_engine == "chromium" and path.read_bytes()[:5] == b"%PDF-"
+    assert not session.running  # used once, then ended
+    rep.close_figures()
+    report_module.start_pdf_engine_ahead()
+    (dead,) = report_module._AHEAD
+    os.killpg(dead._proc.pid, signal.SIGKILL)
+    dead._proc.wait(10)
+    other = _report()
+    other.start_pdf_engine()
+    assert other._chromium is not dead and other._chromium.running and not os.path.exists(dead._profile)
+    other.close_figures()
+
+
+@pytest.mark.browser
 def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path, chromium):
     import signal
 
