@@ -4,13 +4,14 @@ The first page summarises the result (:func:`add_summary`): the battery modes
 with their damping and their agreement with the model, the card faults, what
 the diagnosis found and the forcing lines; the sections after it give the
 evidence. Every figure built here is shown (none is computed for nothing),
-and each is rendered once for both the HTML and the PDF
-(:meth:`pipelines.report.Report.add_figure`).
+and each is rendered once for both the HTML and the PDF, in a forked process
+while the report goes on (:meth:`pipelines.report.Report.add_figure_later`).
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from functools import partial
 from typing import Sequence
 
 import numpy as np
@@ -320,10 +321,10 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
         + (f" Transits: {bat.transit_search.note}." if bat.transit_search is not None else "")
     )
     fs = dump.sample_rate_hz
-    fig = plot_singular_values(sp.frequencies_hz, sp.values, bands_hz=paper_bands_hz(tc, fs / 2),
-                               mode_frequencies_hz=list(bat.modes.frequencies_hz),
-                               forcing=[(f.frequency_hz, f.source) for f in bat.forcing], time_scale_s=tc)
-    rep.add_figure(fig, caption="First singular values of the spectral matrix in the paper's two bands "
+    fig = partial(plot_singular_values, sp.frequencies_hz, sp.values, bands_hz=paper_bands_hz(tc, fs / 2),
+                  mode_frequencies_hz=list(bat.modes.frequencies_hz),
+                  forcing=[(f.frequency_hz, f.source) for f in bat.forcing], time_scale_s=tc)
+    rep.add_figure_later(fig, caption="First singular values of the spectral matrix in the paper's two bands "
                                 "(Fig. 9): identified modes numbered, forcing lines marked by source")
 
     # -- modes ---------------------------------------------------------------------------
@@ -355,11 +356,11 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
             + ". The others keep their EFDD estimates.")
         hi = float(max(bat.modes.frequencies_hz.max() * 1.15, 1.0)) if len(bat.modes) else P.sample_rate_hz * 0.4
         lo = float(bat.modes.frequencies_hz.min() * 0.7) if len(bat.modes) else 0.0
-        fig = plot_stabilisation(P.order, P.damped_frequency_hz, P.stable,
-                                 band_hz=(lo, min(hi, 0.4 * P.sample_rate_hz)),
-                                 mode_frequencies_hz=list(bat.modes.frequencies_hz),
-                                 spectrum=(sp.frequencies_hz, sp.values[:, 0]))
-        rep.add_figure(fig, caption="SSI-cov stabilisation diagram: poles by model order, stable ones black, "
+        fig = partial(plot_stabilisation, P.order, P.damped_frequency_hz, P.stable,
+                      band_hz=(lo, min(hi, 0.4 * P.sample_rate_hz)),
+                      mode_frequencies_hz=list(bat.modes.frequencies_hz),
+                      spectrum=(sp.frequencies_hz, sp.values[:, 0]))
+        rep.add_figure_later(fig, caption="SSI-cov stabilisation diagram: poles by model order, stable ones black, "
                                     "reported modes dashed and numbered; first singular value behind")
     if outcome.above_band:
         f_max = outcome.settings.max_mode_frequency_nd / tc
@@ -380,12 +381,12 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
                  "to one with the identified modes on frequency and MAC.")
     if len(comp):
         rep.add_table(comp, caption="Paired modes: nondimensional frequencies, model error, MAC")
-        rep.add_figure(plot_frequency_errors(comp), caption="Model frequency error per paired mode")
+        rep.add_figure_later(partial(plot_frequency_errors, comp), caption="Model frequency error per paired mode")
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
-        rep.add_figure(plot_mac_matrix(macs, [str(i) for i, _ in numbered],
-                                       [str(j) for j in range(1, len(mm) + 1)]),
-                       caption=f"MAC between identified and model modes on {len(common)} sensors")
+        rep.add_figure_later(partial(plot_mac_matrix, macs, [str(i) for i, _ in numbered],
+                                     [str(j) for j in range(1, len(mm) + 1)]),
+                             caption=f"MAC between identified and model modes on {len(common)} sensors")
     if len(bat.modes):
         geometry, positions = sensor_positions(outcome)
         by_mode = {int(r["mode"]): int(r["model_mode"]) for _, r in comp.iterrows()}
@@ -400,9 +401,10 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
         for k in range(0, len(ident), MODES_PER_FIGURE):
             last = min(k + MODES_PER_FIGURE, len(ident))
             which = f"mode {k + 1}" if last == k + 1 else f"modes {k + 1}-{last}"
-            rep.add_figure(plot_mode_shapes(geometry, positions, ident[k:last], model[k:last]),
-                           caption=f"Mode shapes, {which} (normal component) on the battery geometry, identified "
-                                   "beside the paired model mode; grey circles rollers, triangles hinges")
+            rep.add_figure_later(partial(plot_mode_shapes, geometry, positions, ident[k:last], model[k:last]),
+                                 caption=f"Mode shapes, {which} (normal component) on the battery geometry, "
+                                         "identified beside the paired model mode; grey circles rollers, triangles "
+                                         "hinges")
 
 
 
@@ -419,9 +421,9 @@ def _cabin_section(rep: Report, outcome: IdentifyOutcome) -> None:
                      f"(f t_c = {d.frequency_hz * tc:.5f}), damping {100 * d.damping_ratio:.2f} ± "
                      f"{100 * d.damping_std:.2f} %.")
         t = np.arange(cab.decay_signal.size) / cab.sample_rate_hz
-        rep.add_figure(plot_decay_fit(t, _band(cab.decay_signal, cab.sample_rate_hz, d.band_hz), d.peak_times_s,
-                                      d.peak_amplitudes, d.frequency_hz, d.damping_ratio),
-                       caption="Cabin free decay, successive peaks and the fitted envelope")
+        rep.add_figure_later(partial(plot_decay_fit, t, _band(cab.decay_signal, cab.sample_rate_hz, d.band_hz),
+                                     d.peak_times_s, d.peak_amplitudes, d.frequency_hz, d.damping_ratio),
+                             caption="Cabin free decay, successive peaks and the fitted envelope")
     elif cab.method == "fdd" and len(cab.modes):
         rep.add_table(pd.DataFrame([{"mode": i, "f [Hz]": m.frequency_hz,
                                      "damping [%]": _fmt_pct(m.damping_ratio), "MPC": m.mpc,
@@ -487,19 +489,19 @@ def _transit_section(rep: Report, outcome: IdentifyOutcome) -> None:
         k = int(np.argmax(np.abs(e0.signature)))
     env_m = residual_envelope(d.measured - d.model, d.noise_floor, d.sample_rate_hz)
     env_x = None if d.extended is None else residual_envelope(d.measured - d.extended, d.noise_floor, d.sample_rate_hz)
-    rep.add_figure(plot_transit_diagnosis(d.time_s, d.measured[k], d.model[k],
-                                          None if d.extended is None else d.extended[k], env_m, env_x,
-                                          channel=d.channel_names[k],
-                                          events=[(e.start_s, e.stop_s, e.cause) for e in d.events],
-                                          threshold=EVENT_THRESHOLD),
-                   caption="Cabin-synchronous average against the model (top) and the residual over all battery "
+    rep.add_figure_later(partial(plot_transit_diagnosis, d.time_s, d.measured[k], d.model[k],
+                                 None if d.extended is None else d.extended[k], env_m, env_x,
+                                 channel=d.channel_names[k],
+                                 events=[(e.start_s, e.stop_s, e.cause) for e in d.events],
+                                 threshold=EVENT_THRESHOLD),
+                         caption="Cabin-synchronous average against the model (top) and the residual over all battery "
                            "channels in noise-floor standard deviations (bottom); events shaded")
     if d.excerpt_measured is not None and d.excerpt_model is not None:
         t_ex = d.excerpt_start_s + np.arange(d.excerpt_measured.shape[1]) / d.sample_rate_hz
-        rep.add_figure(plot_transit_excerpt(t_ex, d.excerpt_measured[k], d.excerpt_model[k],
-                                            None if d.excerpt_extended is None else d.excerpt_extended[k],
-                                            channel=d.channel_names[k]),
-                       caption="Successive cabins as recorded against the model and the extended model, each "
+        rep.add_figure_later(partial(plot_transit_excerpt, t_ex, d.excerpt_measured[k], d.excerpt_model[k],
+                                     None if d.excerpt_extended is None else d.excerpt_extended[k],
+                                     channel=d.channel_names[k]),
+                             caption="Successive cabins as recorded against the model and the extended model, each "
                                "placed at its cabin's own grip entry (as the paper's Fig. 21)")
 
 
@@ -517,7 +519,7 @@ def _windows_section(rep: Report, outcome: IdentifyOutcome) -> None:
     rep.add_text(f"{n_win} windows of {span:.0f} s, each identified as the whole record was, its modes paired with "
                  f"the record's (frequency within 5 % and MAC); the battery loggers' mean temperature beside them.")
     if len(w):
-        rep.add_figure(plot_modes_by_window(w), caption="Tracked modes window by window (left, with the "
+        rep.add_figure_later(partial(plot_modes_by_window, w), caption="Tracked modes window by window (left, with the "
                                                         "temperature dashed) and against the temperature (right)")
         law = temperature_law(w)
         if len(law):

@@ -70,7 +70,7 @@ import weakref
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import matplotlib
 import matplotlib.image
@@ -226,6 +226,8 @@ class Report:
     pdf_engine: str = field(default="", compare=False)
     #: a browser started ahead by :meth:`start_pdf_engine`, used by the next Chromium print
     _chromium: "ChromiumSession | None" = field(default=None, init=False, repr=False, compare=False)
+    #: figures of :meth:`add_figure_later` still rendering in their processes: (block, job, make)
+    _jobs: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     @property
     def running_header(self) -> str:
@@ -262,6 +264,39 @@ class Report:
         _set_png(block, _render_png(fig, dpi))
         self.blocks.append(block)
 
+    def add_figure_later(self, make: Callable[[], Figure], caption: str = "", dpi: int = 110) -> None:
+        """Add the figure ``make()`` returns, made and rendered to PNG in a forked process while the report goes on.
+
+        The report's figures are independent of each other: on two cores, two of them are drawn at once
+        while this process adds the rest (the PNG is the one :meth:`add_figure` would give). At most one
+        process per usable core runs at a time; the PNGs are collected before the report is written.
+        Where a process should not be forked (:func:`_may_fork`), or when it fails, ``make`` runs here as
+        :meth:`add_figure` would run it. The figure itself stays in its process: the block keeps the PNG only.
+        """
+        block = _Block("figure", title=caption, dpi=dpi)
+        self.blocks.append(block)
+        job = _FigureJob.start(make, dpi) if _may_fork() else None
+        if job is None:
+            block.figure = make()
+            _set_png(block, _render_png(block.figure, dpi))
+            return
+        self._jobs.append((block, job, make))
+        while len(self._jobs) >= _usable_cores():
+            self._collect_figure(0)
+
+    def _collect_figure(self, k: int) -> None:
+        block, job, make = self._jobs.pop(k)
+        png = job.result()
+        if png is None:  # the process failed: made here instead
+            block.figure = make()
+            png = _render_png(block.figure, block.dpi)
+        _set_png(block, png)
+
+    def _collect_figures(self) -> None:
+        """Wait for the figures of :meth:`add_figure_later` still rendering."""
+        while self._jobs:
+            self._collect_figure(0)
+
     def add_items(self, items: Sequence[tuple[str, str]]) -> None:
         """Add a list of (title, text) items, e.g. the findings of a summary."""
         self.blocks.append(_Block("items", items=tuple((str(t), str(x)) for t, x in items)))
@@ -274,6 +309,7 @@ class Report:
 
     def to_html(self) -> str:
         """The whole report as one self-contained HTML document (with its print style sheet)."""
+        self._collect_figures()
         print_css = _PRINT_CSS % {
             "mt": _MARGIN_MM[0], "mr": _MARGIN_MM[1], "mb": _MARGIN_MM[2], "ml": _MARGIN_MM[3],
             "header": _css_string(self.running_header), "title": _css_string(self.title),
@@ -361,6 +397,7 @@ class Report:
         """
         if engine not in PDF_ENGINES:
             raise ValueError(f"save_pdf: engine {engine!r} is not one of {PDF_ENGINES}")
+        self._collect_figures()
         path = Path(path)
         if engine in ("auto", "chromium"):
             exe = find_chromium()
@@ -416,6 +453,8 @@ class Report:
 
     def close_figures(self) -> None:
         """Close every matplotlib figure held by the report (frees memory) and a browser started ahead."""
+        while self._jobs:
+            self._jobs.pop()[1].cancel()
         for b in self.blocks:
             if b.figure is not None:
                 _close(b.figure)
@@ -486,6 +525,87 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     return buf.getvalue()
+
+
+def _may_fork() -> bool:
+    """Whether figures may be rendered in forked processes here: not in a pool's worker (``oma batch`` runs one
+    dump per core already), not beside other threads (a fork copies their locks as they are), not on one core."""
+    import multiprocessing
+    import threading
+
+    return (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1
+            and _usable_cores() > 1)
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+class _FigureJob:
+    """``_render_png(make(), dpi)`` in a forked process, its PNG read back through a pipe."""
+
+    def __init__(self, pid: int, fd: int) -> None:
+        self._pid, self._fd = pid, fd
+
+    @classmethod
+    def start(cls, make: Callable[[], Figure], dpi: int) -> "_FigureJob | None":
+        """The job, or None when the process cannot be forked."""
+        try:
+            r, w = os.pipe()
+        except OSError:
+            return None
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(r)
+            os.close(w)
+            return None
+        if pid == 0:  # the child: draw, write, and leave without the parent's exit handlers (its browser...)
+            code = 1
+            try:
+                os.close(r)
+                data = memoryview(_render_png(make(), dpi))
+                while data:
+                    data = data[os.write(w, data):]
+                code = 0
+            except BaseException:
+                pass
+            finally:
+                os._exit(code)
+        os.close(w)
+        return cls(pid, r)
+
+    def result(self) -> bytes | None:
+        """The PNG, or None if the process failed."""
+        chunks = []
+        try:
+            while chunk := os.read(self._fd, 1 << 20):
+                chunks.append(chunk)
+        except OSError:
+            chunks = []
+        finally:
+            os.close(self._fd)
+        try:
+            _, status = os.waitpid(self._pid, 0)
+        except ChildProcessError:
+            status = 1
+        png = b"".join(chunks)
+        return png if status == 0 and png[:8] == b"\x89PNG\r\n\x1a\n" else None
+
+    def cancel(self) -> None:
+        """Stop waiting: the pipe closed (a child still writing ends), the process reaped."""
+        os.close(self._fd)
+        try:
+            os.kill(self._pid, signal.SIGKILL)
+        except OSError:
+            pass
+        try:
+            os.waitpid(self._pid, 0)
+        except ChildProcessError:
+            pass
 
 
 def _set_png(block: _Block, png: bytes) -> None:

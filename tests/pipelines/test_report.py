@@ -269,3 +269,54 @@ def test_a_figure_drawn_once_is_the_tight_savefig(outside):
     assert float(np.mean(diff > 0.3)) < 0.05
     if outside:
         assert diff.max() == 0.0
+
+
+def _sine_figure(title: str = "sine"):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4, 2.5))
+    ax = fig.subplots()
+    ax.plot(np.linspace(0, 10, 200), np.sin(np.linspace(0, 10, 200)), color="k")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path):
+    """add_figure_later's PNG (forked) is add_figure's, in the report's order; a process that fails is redone
+    here; a report closed with figures still rendering reaps their processes."""
+    from pipelines.report import Report, _may_fork
+
+    here = Report("here")
+    later = Report("later")
+    parent = os.getpid()
+
+    def fails_elsewhere():
+        if os.getpid() != parent:
+            raise RuntimeError("only in the forked process")
+        return _sine_figure("redone")
+
+    for k in range(3):
+        here.add_figure(_sine_figure(f"figure {k}"), caption=f"figure {k}")
+        later.add_figure_later(lambda k=k: _sine_figure(f"figure {k}"), caption=f"figure {k}")
+    here.add_figure(_sine_figure("redone"), caption="redone")
+    later.add_figure_later(fails_elsewhere, caption="redone")
+    assert len(later._jobs) <= max(1, len(os.sched_getaffinity(0))) or not _may_fork()
+    later._collect_figures()
+    a = [b for b in here.blocks if b.kind == "figure"]
+    b = [b for b in later.blocks if b.kind == "figure"]
+    assert [x.title for x in a] == [x.title for x in b]
+    for x, y in zip(a, b):
+        assert x.png == y.png and x.size_in == y.size_in
+    assert b[-1].figure is not None  # the failed one was made here
+    assert later.to_html().count("data:image/png;base64,") == 4
+    closed = Report("closed")
+    closed.add_figure_later(lambda: _sine_figure("never collected"))
+    jobs = [j for _, j, _ in closed._jobs]
+    closed.close_figures()
+    assert not closed._jobs
+    for j in jobs:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(j._pid, os.WNOHANG)
+    here.close_figures()
+    later.close_figures()
