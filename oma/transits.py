@@ -24,7 +24,9 @@ transits. Two detectors:
 
 from __future__ import annotations
 
+import threading
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
@@ -255,6 +257,34 @@ def column_nanmedian(x: np.ndarray) -> np.ndarray:
     return out
 
 
+_SHARED = threading.local()
+
+
+@contextmanager
+def _levels_shared():
+    """Inside, :func:`_energy` computes the levels of one record, window and band once (a copy each time)."""
+    outer = getattr(_SHARED, "memo", None)
+    _SHARED.memo = {} if outer is None else outer
+    try:
+        yield
+    finally:
+        _SHARED.memo = outer
+
+
+def _shared_window_levels(x, fs: float, window_s: float, band_hz: tuple[float, float] | None) -> np.ndarray:
+    """:func:`window_levels`, computed once per (record, window, band) inside :func:`_levels_shared`: the
+    second train's search reads the levels of the first's (the ignored windows are masked after), and the
+    band-passed pass over the record was a sixth of the battery's identification (10 minutes, 10 channels)."""
+    memo = getattr(_SHARED, "memo", None)
+    if memo is None:
+        return window_levels(x, fs, window_s, band_hz)
+    key = (id(x), float(fs), float(window_s), None if band_hz is None else tuple(float(v) for v in band_hz))
+    hit = memo.get(key)
+    if hit is None or hit[0] is not x:  # the record itself is kept with its levels: its id is not reused
+        hit = memo[key] = (x, window_levels(x, fs, window_s, band_hz))
+    return hit[1].copy()
+
+
 def _energy(data, fs: float, window_s: float, channels: list[int] | None,
             band_hz: tuple[float, float] | None = None, ignore=()) -> np.ndarray:
     """Mean over the channels of each window's energy over the channel's median window energy.
@@ -263,7 +293,7 @@ def _energy(data, fs: float, window_s: float, channels: list[int] | None,
     Windows overlapping an ``ignore`` interval (samples) are NaN.
     """
     x = data if channels is None else np.asarray(data)[channels]
-    lev = window_levels(x, fs, window_s, band_hz)
+    lev = _shared_window_levels(x, fs, window_s, band_hz)
     w = max(1, int(round(window_s * fs)))
     for a, b in ignore:
         lev[:, max(0, int(a) // w): -(-int(b) // w)] = np.nan
@@ -532,13 +562,14 @@ def find_cabin_transits(data: Array2D, sample_rate_hz: float, *, period_s: float
     other battery) is kept when most of its events are confirmed one by one;
     its intervals join ``intervals`` and ``second_train`` holds its onsets.
     """
-    search = find_transits(data, sample_rate_hz, period_s=period_s, crossing_s=crossing_s,
-                           level_options=level_options, band_hz=band_hz)
-    if not (search.entries and period_s and crossing_s):
-        return search
-    post_s = 3.0
-    second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s,
-                               band_hz=band_hz, post_s=post_s)
+    with _levels_shared():
+        search = find_transits(data, sample_rate_hz, period_s=period_s, crossing_s=crossing_s,
+                               level_options=level_options, band_hz=band_hz)
+        if not (search.entries and period_s and crossing_s):
+            return search
+        post_s = 3.0
+        second = find_second_train(data, sample_rate_hz, search, period_s=period_s, crossing_s=crossing_s,
+                                   band_hz=band_hz, post_s=post_s)
     if second.found < max(3, len(second.entries) // 2) or _is_tail(search, second, sample_rate_hz, crossing_s,
                                                                     post_s):
         return search

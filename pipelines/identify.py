@@ -100,9 +100,9 @@ def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParame
 
 
 #: columns each step reads, in records (for its bar's total; measured with CountedReads on the sample dump and
-#: on 10 minutes of 14 loggers): the transit search's three streamed passes (levels, the period's envelope,
-#: the second train's); the battery's spectra, decimated low-frequency pass and SSI correlations
-TRANSIT_PASSES = 3
+#: on 10 minutes of 14 loggers): the transit search's two streamed passes (levels, the period's envelope, which
+#: the second train's search shares); the battery's spectra, decimated low-frequency pass and SSI correlations
+TRANSIT_PASSES = 2
 BATTERY_PASSES = 3
 
 

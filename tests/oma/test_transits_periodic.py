@@ -96,3 +96,26 @@ def test_the_staged_period_search_finds_the_same_train(monkeypatch, period_facto
     assert staged.period_s == pytest.approx(whole.period_s, rel=1e-3)
     assert len(staged.entries) == len(whole.entries)
     assert max(abs(a - b) for a, b in zip(staged.entries, whole.entries)) <= 100  # samples: one window
+
+
+def test_the_second_train_search_reads_the_record_once_less(monkeypatch):
+    """find_cabin_transits computes the band-passed levels of the period search once for both trains: the
+    same search as without the sharing, one pass over the record fewer."""
+    import oma.transits as tr
+
+    fs, n = 200.0, 200 * 240
+    rng = np.random.default_rng(3)
+    x = rng.normal(0, 0.01, (3, n))
+    for t0 in np.arange(5.0, 235.0, 12.0):  # a train every 12 s, 1.5 s crossings
+        a = int(t0 * fs)
+        x[:, a:a + 300] += rng.normal(0, 0.2, (3, 300))
+    calls = []
+    real = tr.window_levels
+    monkeypatch.setattr(tr, "window_levels", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
+    shared = tr.find_cabin_transits(x, fs, period_s=12.0, crossing_s=1.5, band_hz=(2.0, 40.0))
+    n_shared = len(calls)
+    calls.clear()
+    monkeypatch.setattr(tr, "_shared_window_levels", lambda x, fs, w, b: tr.window_levels(x, fs, w, b))
+    alone = tr.find_cabin_transits(x, fs, period_s=12.0, crossing_s=1.5, band_hz=(2.0, 40.0))
+    assert shared == alone and shared.found >= 15
+    assert n_shared == len(calls) - 1
