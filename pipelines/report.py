@@ -466,6 +466,10 @@ class Report:
         return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
 
 
+#: zlib level of the figures' PNG (measured on the identify report's nine figures, RGB: level 3 0.14 s and 559 kB,
+#: level 6 0.23 s and 595 kB, level 1 0.12 s and 582 kB)
+PNG_COMPRESS_LEVEL = 3
+
 #: the browser started by :func:`start_pdf_engine_ahead`, taken by the next :meth:`Report.start_pdf_engine`
 _AHEAD: list["ChromiumSession"] = []
 
@@ -515,10 +519,11 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
             height = pixels.shape[0]
             c0, r0 = int(np.floor(box.x0 * dpi)), int(np.floor(height - box.y1 * dpi))
             c1, r1 = min(pixels.shape[1], c0 + int(box.width * dpi)), min(height, r0 + int(box.height * dpi))
-            buf = io.BytesIO()
-            matplotlib.image.imsave(buf, np.ascontiguousarray(pixels[max(r0, 0):r1, max(c0, 0):c1]),
-                                    format="png", dpi=dpi)
-            return buf.getvalue()
+            crop = pixels[max(r0, 0):r1, max(c0, 0):c1]
+            if crop.size and crop[..., 3].min() == 255:
+                # opaque (the figures' white face): the same pixels as RGB, a quarter fewer bytes to compress
+                crop = crop[..., :3]
+            return _png_bytes(np.ascontiguousarray(crop), dpi)
     finally:
         fig.dpi = old_dpi
         fig.set_canvas(canvas)
@@ -606,6 +611,18 @@ class _FigureJob:
             os.waitpid(self._pid, 0)
         except ChildProcessError:
             pass
+
+
+def _png_bytes(pixels: np.ndarray, dpi: int) -> bytes:
+    """(h, w, 3 or 4) uint8 pixels as PNG (with matplotlib.image.imsave's metadata; imsave itself writes RGBA
+    only), at zlib level :data:`PNG_COMPRESS_LEVEL`."""
+    from PIL import Image, PngImagePlugin
+
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    buf = io.BytesIO()
+    Image.fromarray(pixels).save(buf, format="png", dpi=(dpi, dpi), pnginfo=info, compress_level=PNG_COMPRESS_LEVEL)
+    return buf.getvalue()
 
 
 def _set_png(block: _Block, png: bytes) -> None:

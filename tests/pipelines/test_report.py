@@ -262,6 +262,10 @@ def test_a_figure_drawn_once_is_the_tight_savefig(outside):
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     ref = _png_pixels(buf.getvalue())
     got = _png_pixels(_render_png(fig, 110))
+    if not outside:
+        # opaque: written as RGB, the same colours
+        assert got.shape == ref.shape[:2] + (3,) and ref[..., 3].min() == 1.0
+        ref = ref[..., :3]
     assert got.shape == ref.shape
     assert fig.dpi == 100 and fig.canvas is not None  # the figure is left as it was
     diff = np.abs(got - ref)
