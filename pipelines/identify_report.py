@@ -5,7 +5,7 @@ with their damping and their agreement with the model, the card faults, what
 the diagnosis found and the forcing lines; the sections after it give the
 evidence. Every figure built here is shown (none is computed for nothing),
 and each is rendered once for both the HTML and the PDF, in a forked process
-while the report goes on (:meth:`pipelines.report.Report.add_figure_later`).
+while the report goes on when a core is free (:meth:`pipelines.report.Report.add_figure_later`).
 """
 
 from __future__ import annotations

@@ -267,7 +267,7 @@ class Report:
     def add_figure_later(self, make: Callable[[], Figure], caption: str = "", dpi: int = 110) -> None:
         """Add the figure ``make()`` returns, made and rendered to PNG in a forked process while the report goes on.
 
-        The report's figures are independent of each other: on two cores, two of them are drawn at once
+        The report's figures are independent of each other: on two free cores, two of them are drawn at once
         while this process adds the rest (the PNG is the one :meth:`add_figure` would give). At most one
         process per usable core runs at a time; the PNGs are collected before the report is written.
         Where a process should not be forked (:func:`_may_fork`), or when it fails, ``make`` runs here as
@@ -532,14 +532,27 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
     return buf.getvalue()
 
 
+#: figures are rendered in other processes only while the 1-minute load average leaves this much of a core free
+FORK_FREE_CORES = 0.5
+
+
 def _may_fork() -> bool:
     """Whether figures may be rendered in forked processes here: not in a pool's worker (``oma batch`` runs one
-    dump per core already), not beside other threads (a fork copies their locks as they are), not on one core."""
+    dump per core already), not beside other threads (a fork copies their locks as they are), not on one core,
+    and not when the machine's cores are busy already: a forked figure starts with cold caches and costs 20-30 %
+    more CPU than one drawn after the others in this process, which only a free core repays (measured at a load
+    of 4.5 on two cores: the nine figures 4.5-6.5 s forked against 3.1-5.2 s here)."""
     import multiprocessing
     import threading
 
-    return (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1
-            and _usable_cores() > 1)
+    if not (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1):
+        return False
+    cores = _usable_cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return cores > 1 and cores - load >= FORK_FREE_CORES
 
 
 def _usable_cores() -> int:

@@ -286,10 +286,12 @@ def _sine_figure(title: str = "sine"):
     return fig
 
 
-def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path):
+def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeypatch):
     """add_figure_later's PNG (forked) is add_figure's, in the report's order; a process that fails is redone
     here; a report closed with figures still rendering reaps their processes."""
     from pipelines.report import Report, _may_fork
+
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))  # an idle machine: the figures are forked
 
     here = Report("here")
     later = Report("later")
@@ -306,6 +308,7 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path):
     here.add_figure(_sine_figure("redone"), caption="redone")
     later.add_figure_later(fails_elsewhere, caption="redone")
     assert len(later._jobs) <= max(1, len(os.sched_getaffinity(0))) or not _may_fork()
+    forked = len(later._jobs)
     later._collect_figures()
     a = [b for b in here.blocks if b.kind == "figure"]
     b = [b for b in later.blocks if b.kind == "figure"]
@@ -313,7 +316,15 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path):
     for x, y in zip(a, b):
         assert x.png == y.png and x.size_in == y.size_in
     assert b[-1].figure is not None  # the failed one was made here
+    if _may_fork():
+        assert forked >= 1 and all(x.figure is None for x in b[:-1])
     assert later.to_html().count("data:image/png;base64,") == 4
+    monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))  # busy cores: made here
+    busy = Report("busy")
+    busy.add_figure_later(lambda: _sine_figure("figure 0"), caption="figure 0")
+    assert not busy._jobs and busy.blocks[0].png == a[0].png
+    busy.close_figures()
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     closed = Report("closed")
     closed.add_figure_later(lambda: _sine_figure("never collected"))
     jobs = [j for _, j, _ in closed._jobs]
