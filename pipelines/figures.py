@@ -225,8 +225,26 @@ def plot_mode_shapes(
         ax.set_ylabel("normal y/L_b [-]", fontsize=7)
     axes[0, 0].annotate("identified", xy=(0.02, 1.25), xycoords="axes fraction", fontsize=9, weight="bold")
     axes[0, 1].annotate("model", xy=(0.02, 1.25), xycoords="axes fraction", fontsize=9, weight="bold")
-    fig.tight_layout()
+    _mode_shape_layout(fig, n)
     return fig
+
+
+#: the margins (inches) tight_layout gives the mode-shape panels, the same to 0.01 in on the sample dumps and on
+#: 10 minutes of 14 loggers (their lettering and tick formats do not change with the shapes): left, right,
+#: bottom, top (one row / more), the gap between rows, the gap between the columns (fraction of a panel's width)
+MODE_SHAPE_MARGINS_IN = {"left": 0.61, "right": 0.15, "bottom": 0.53, "top": (0.62, 0.58), "row_gap": 0.50,
+                         "wspace": 0.115}
+
+
+def _mode_shape_layout(fig: Figure, n_rows: int) -> None:
+    """Place the panels with :data:`MODE_SHAPE_MARGINS_IN`: what tight_layout found, without the third of the
+    figure's time it took to find it again for every figure."""
+    m = MODE_SHAPE_MARGINS_IN
+    w, h = fig.get_size_inches()
+    top = m["top"][0] if n_rows == 1 else m["top"][1]
+    panel_h = (h - m["bottom"] - top - (n_rows - 1) * m["row_gap"]) / n_rows
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, bottom=m["bottom"] / h, top=1 - top / h,
+                        wspace=m["wspace"], hspace=m["row_gap"] / panel_h if panel_h > 0 else 0.2)
 
 
 def _segments(start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
