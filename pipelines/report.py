@@ -76,7 +76,6 @@ import matplotlib
 import matplotlib.image
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
@@ -1175,6 +1174,10 @@ class _FlowLayout:
     # -- drawing --------------------------------------------------------------------------
 
     def save(self, path: Path) -> None:
+        # imported here: only this fallback writes PDF with matplotlib (its import, fontTools with it, was 0.14 s
+        # of every report's start)
+        from matplotlib.backends.backend_pdf import PdfPages
+
         self.paginate()
         n = len(self.pages)
         rep = self.report
