@@ -118,11 +118,16 @@ def identify(
     require_dump("identify", dump)
     out_dir = writable_folder("identify", out if out is not None else dump / "oma-results")
 
-    from pipelines.identify import AnalysisError, IdentifySettings, dump_error_types, run_identify
-
-    # what the imports made lives as long as the command: out of the collector's full passes (each of which
-    # walked them all, 0.05-0.2 s apiece)
-    gc.freeze()
+    # what the imports make lives as long as the command: no collection while they run (two full passes over
+    # the growing heap found nothing, 0.16 s), then out of the collector's passes (each walked them all)
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        from pipelines.identify import AnalysisError, IdentifySettings, dump_error_types, run_identify
+    finally:
+        gc.freeze()
+        if gc_was_enabled:
+            gc.enable()
 
     if params is not None:
         check_parameters("identify", params)
