@@ -25,9 +25,11 @@ The steps, each a library call that tests call too:
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -98,9 +100,9 @@ def _model_parameters(settings: IdentifySettings, direction: str) -> ModelParame
 
 
 #: columns each step reads, in records (for its bar's total; measured with CountedReads on the sample dump and
-#: on 10 minutes of 14 loggers): the transit search's three streamed passes (levels, the period's envelope,
-#: the second train's); the battery's spectra, decimated low-frequency pass and SSI correlations
-TRANSIT_PASSES = 3
+#: on 10 minutes of 14 loggers): the transit search's two streamed passes (levels, the period's envelope, which
+#: the second train's search shares); the battery's spectra, decimated low-frequency pass and SSI correlations
+TRANSIT_PASSES = 2
 BATTERY_PASSES = 3
 
 
@@ -178,13 +180,15 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
 @single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None,
-                 bar: ProgressCallback | None = None) -> IdentifyOutcome:
+                 bar: ProgressCallback | None = None, pdf_ahead: bool = False) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
 
     ``progress(message)`` is told each step; ``bar(stage, done, total)`` (e.g.
     :func:`pipelines.progress.progress_bars`) how far the long ones are: ``read`` (card bytes), ``align``
     (loggers), ``transits`` and ``battery`` (record columns read), ``diagnosis`` (periods), ``cabin``
-    (loggers), ``windows`` (windows).
+    (loggers), ``windows`` (windows). With ``pdf_ahead`` (and ``"pdf"`` in ``settings.report_formats``)
+    the PDF report's browser is started when the battery's identification begins
+    (:func:`pipelines.report.start_pdf_engine_ahead`), for the report written next.
 
     Raises
     ------
@@ -217,6 +221,11 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
                     for s in dump.sensor_ids)
     t1 = time.perf_counter()
+    if pdf_ahead and "pdf" in settings.report_formats:
+        # the side jobs ran beside the alignment; the other core is free while the battery is identified
+        from pipelines.report import start_pdf_engine_ahead
+
+        start_pdf_engine_ahead()
     battery, locations, above, channels = _identify_battery(dump, params, settings, progress, bar)
     names = tuple(loc.name for loc in locations)
     if battery is None:
@@ -360,6 +369,18 @@ def _jsonable(v) -> bool:
     return isinstance(v, (int, float, str, bool, type(None), list, tuple))
 
 
+@contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off inside (as it was before, after): reference counting still frees."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
                   progress: Callable[[str], None] | None = None, *, diagnosis=None,
                   bar: ProgressCallback | None = None) -> dict[str, Path]:
@@ -396,20 +417,23 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
             n_parts = 1 + len(outcome.settings.report_formats)
             if bar:
                 bar("report", 0, n_parts)
-            rep = build_identify_report(outcome, diagnosis=diagnosis)
-            done = 1
-            if bar:
-                bar("report", done, n_parts)
-            try:
-                for fmt in ("html", "pdf"):
-                    if fmt in outcome.settings.report_formats:
-                        getattr(rep, f"save_{fmt}")(tmp / f"report.{fmt}")
-                        names[f"report_{fmt}"] = f"report.{fmt}"
-                        done += 1
-                        if bar:
-                            bar("report", done, n_parts)
-            finally:
-                rep.close_figures()
+            # the figures' artists are tens of thousands of objects that live until close_figures: the collector's
+            # full passes over them found nothing to free and took 0.2-0.5 s of the report (10-minute dump)
+            with _collector_paused():
+                rep = build_identify_report(outcome, diagnosis=diagnosis)
+                done = 1
+                if bar:
+                    bar("report", done, n_parts)
+                try:
+                    for fmt in ("html", "pdf"):
+                        if fmt in outcome.settings.report_formats:
+                            getattr(rep, f"save_{fmt}")(tmp / f"report.{fmt}")
+                            names[f"report_{fmt}"] = f"report.{fmt}"
+                            done += 1
+                            if bar:
+                                bar("report", done, n_parts)
+                finally:
+                    rep.close_figures()
             outcome.timings_s["report"] = time.perf_counter() - t0
         if outcome.settings.align:
             outcome.dump.alignment.to_frame(outcome.dump.sample_rate_hz).to_csv(tmp / "clock.csv", index=False)
@@ -431,7 +455,7 @@ def run_identify(dump_path: str | Path, out_dir: str | Path | None = None,
 
     ``out_dir`` defaults to ``DUMP/oma-results``; ``progress`` and ``bar`` as in :func:`analyse_dump`.
     """
-    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar)
+    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar, pdf_ahead=True)
     files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress, bar=bar)
     return outcome, files
 

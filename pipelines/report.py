@@ -70,20 +70,19 @@ import weakref
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import matplotlib
 import matplotlib.image
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 from matplotlib.transforms import Bbox
 
-__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession"]
+__all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession", "start_pdf_engine_ahead"]
 
 #: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
 PDF_ENGINES = ("auto", "chromium", "matplotlib")
@@ -226,6 +225,8 @@ class Report:
     pdf_engine: str = field(default="", compare=False)
     #: a browser started ahead by :meth:`start_pdf_engine`, used by the next Chromium print
     _chromium: "ChromiumSession | None" = field(default=None, init=False, repr=False, compare=False)
+    #: figures of :meth:`add_figure_later` still rendering in their processes: (block, job, make)
+    _jobs: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     @property
     def running_header(self) -> str:
@@ -262,6 +263,39 @@ class Report:
         _set_png(block, _render_png(fig, dpi))
         self.blocks.append(block)
 
+    def add_figure_later(self, make: Callable[[], Figure], caption: str = "", dpi: int = 110) -> None:
+        """Add the figure ``make()`` returns, made and rendered to PNG in a forked process while the report goes on.
+
+        The report's figures are independent of each other: on two free cores, two of them are drawn at once
+        while this process adds the rest (the PNG is the one :meth:`add_figure` would give). At most one
+        process per usable core runs at a time; the PNGs are collected before the report is written.
+        Where a process should not be forked (:func:`_may_fork`), or when it fails, ``make`` runs here as
+        :meth:`add_figure` would run it. The figure itself stays in its process: the block keeps the PNG only.
+        """
+        block = _Block("figure", title=caption, dpi=dpi)
+        self.blocks.append(block)
+        job = _FigureJob.start(make, dpi) if _may_fork() else None
+        if job is None:
+            block.figure = make()
+            _set_png(block, _render_png(block.figure, dpi))
+            return
+        self._jobs.append((block, job, make))
+        while len(self._jobs) >= _usable_cores():
+            self._collect_figure(0)
+
+    def _collect_figure(self, k: int) -> None:
+        block, job, make = self._jobs.pop(k)
+        png = job.result()
+        if png is None:  # the process failed: made here instead
+            block.figure = make()
+            png = _render_png(block.figure, block.dpi)
+        _set_png(block, png)
+
+    def _collect_figures(self) -> None:
+        """Wait for the figures of :meth:`add_figure_later` still rendering."""
+        while self._jobs:
+            self._collect_figure(0)
+
     def add_items(self, items: Sequence[tuple[str, str]]) -> None:
         """Add a list of (title, text) items, e.g. the findings of a summary."""
         self.blocks.append(_Block("items", items=tuple((str(t), str(x)) for t, x in items)))
@@ -274,6 +308,7 @@ class Report:
 
     def to_html(self) -> str:
         """The whole report as one self-contained HTML document (with its print style sheet)."""
+        self._collect_figures()
         print_css = _PRINT_CSS % {
             "mt": _MARGIN_MM[0], "mr": _MARGIN_MM[1], "mb": _MARGIN_MM[2], "ml": _MARGIN_MM[3],
             "header": _css_string(self.running_header), "title": _css_string(self.title),
@@ -361,6 +396,7 @@ class Report:
         """
         if engine not in PDF_ENGINES:
             raise ValueError(f"save_pdf: engine {engine!r} is not one of {PDF_ENGINES}")
+        self._collect_figures()
         path = Path(path)
         if engine in ("auto", "chromium"):
             exe = find_chromium()
@@ -400,6 +436,12 @@ class Report:
         """
         if self._chromium is not None:
             return
+        ahead = _AHEAD.pop() if _AHEAD else None
+        if ahead is not None and ahead.running:
+            self._chromium = ahead
+            return
+        if ahead is not None:
+            ahead.close()
         exe = find_chromium()
         if exe is None:
             return
@@ -410,6 +452,8 @@ class Report:
 
     def close_figures(self) -> None:
         """Close every matplotlib figure held by the report (frees memory) and a browser started ahead."""
+        while self._jobs:
+            self._jobs.pop()[1].cancel()
         for b in self.blocks:
             if b.figure is not None:
                 _close(b.figure)
@@ -419,6 +463,36 @@ class Report:
 
     def _footer(self) -> str:
         return f"ropeway-oma, {self.created:%Y-%m-%d %H:%M} UTC"
+
+
+#: zlib level of the figures' PNG (measured on the identify report's nine figures, RGB: level 3 0.14 s and 559 kB,
+#: level 6 0.23 s and 595 kB, level 1 0.12 s and 582 kB)
+PNG_COMPRESS_LEVEL = 3
+
+#: the browser started by :func:`start_pdf_engine_ahead`, taken by the next :meth:`Report.start_pdf_engine`
+_AHEAD: list["ChromiumSession"] = []
+
+
+def start_pdf_engine_ahead() -> None:
+    """Start the next report's Chromium now, before the report is built (:meth:`Report.start_pdf_engine` takes it).
+
+    For a caller that knows a PDF will be printed and has a core to spare now: ``oma identify`` starts it when
+    the battery's identification begins, once its side jobs are done, so that the browser is ready when the
+    figures are (a browser started with the figures was not yet, under load: its first print took 0.8-1.4 s,
+    0.5-0.6 s once started). Nothing happens when no Chromium is installed, it cannot be started or one is
+    waiting already; an unused browser ends with the process.
+    """
+    if _AHEAD and _AHEAD[0].running:
+        return
+    while _AHEAD:
+        _AHEAD.pop().close()
+    exe = find_chromium()
+    if exe is None:
+        return
+    try:
+        _AHEAD.append(ChromiumSession(exe))
+    except OSError:
+        pass
 
 
 def _render_png(fig: Figure, dpi: int) -> bytes:
@@ -444,15 +518,122 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
             height = pixels.shape[0]
             c0, r0 = int(np.floor(box.x0 * dpi)), int(np.floor(height - box.y1 * dpi))
             c1, r1 = min(pixels.shape[1], c0 + int(box.width * dpi)), min(height, r0 + int(box.height * dpi))
-            buf = io.BytesIO()
-            matplotlib.image.imsave(buf, np.ascontiguousarray(pixels[max(r0, 0):r1, max(c0, 0):c1]),
-                                    format="png", dpi=dpi)
-            return buf.getvalue()
+            crop = pixels[max(r0, 0):r1, max(c0, 0):c1]
+            if crop.size and crop[..., 3].min() == 255:
+                # opaque (the figures' white face): the same pixels as RGB, a quarter fewer bytes to compress
+                crop = crop[..., :3]
+            return _png_bytes(np.ascontiguousarray(crop), dpi)
     finally:
         fig.dpi = old_dpi
         fig.set_canvas(canvas)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return buf.getvalue()
+
+
+#: figures are rendered in other processes only while the 1-minute load average leaves this much of a core free
+FORK_FREE_CORES = 0.5
+
+
+def _may_fork() -> bool:
+    """Whether figures may be rendered in forked processes here: not in a pool's worker (``oma batch`` runs one
+    dump per core already), not beside other threads (a fork copies their locks as they are), not on one core,
+    and not when the machine's cores are busy already: a forked figure starts with cold caches and costs 20-30 %
+    more CPU than one drawn after the others in this process, which only a free core repays (measured at a load
+    of 4.5 on two cores: the nine figures 4.5-6.5 s forked against 3.1-5.2 s here)."""
+    import multiprocessing
+    import threading
+
+    if not (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1):
+        return False
+    cores = _usable_cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return cores > 1 and cores - load >= FORK_FREE_CORES
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+class _FigureJob:
+    """``_render_png(make(), dpi)`` in a forked process, its PNG read back through a pipe."""
+
+    def __init__(self, pid: int, fd: int) -> None:
+        self._pid, self._fd = pid, fd
+
+    @classmethod
+    def start(cls, make: Callable[[], Figure], dpi: int) -> "_FigureJob | None":
+        """The job, or None when the process cannot be forked."""
+        try:
+            r, w = os.pipe()
+        except OSError:
+            return None
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(r)
+            os.close(w)
+            return None
+        if pid == 0:  # the child: draw, write, and leave without the parent's exit handlers (its browser...)
+            code = 1
+            try:
+                os.close(r)
+                data = memoryview(_render_png(make(), dpi))
+                while data:
+                    data = data[os.write(w, data):]
+                code = 0
+            except BaseException:
+                pass
+            finally:
+                os._exit(code)
+        os.close(w)
+        return cls(pid, r)
+
+    def result(self) -> bytes | None:
+        """The PNG, or None if the process failed."""
+        chunks = []
+        try:
+            while chunk := os.read(self._fd, 1 << 20):
+                chunks.append(chunk)
+        except OSError:
+            chunks = []
+        finally:
+            os.close(self._fd)
+        try:
+            _, status = os.waitpid(self._pid, 0)
+        except ChildProcessError:
+            status = 1
+        png = b"".join(chunks)
+        return png if status == 0 and png[:8] == b"\x89PNG\r\n\x1a\n" else None
+
+    def cancel(self) -> None:
+        """Stop waiting: the pipe closed (a child still writing ends), the process reaped."""
+        os.close(self._fd)
+        try:
+            os.kill(self._pid, signal.SIGKILL)
+        except OSError:
+            pass
+        try:
+            os.waitpid(self._pid, 0)
+        except ChildProcessError:
+            pass
+
+
+def _png_bytes(pixels: np.ndarray, dpi: int) -> bytes:
+    """(h, w, 3 or 4) uint8 pixels as PNG (with matplotlib.image.imsave's metadata; imsave itself writes RGBA
+    only), at zlib level :data:`PNG_COMPRESS_LEVEL`."""
+    from PIL import Image, PngImagePlugin
+
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    buf = io.BytesIO()
+    Image.fromarray(pixels).save(buf, format="png", dpi=(dpi, dpi), pnginfo=info, compress_level=PNG_COMPRESS_LEVEL)
     return buf.getvalue()
 
 
@@ -631,6 +812,11 @@ class ChromiumSession:
             raise RuntimeError("chromium returned no PDF")
         path.write_bytes(data)
         return path
+
+    @property
+    def running(self) -> bool:
+        """True while the browser runs and its pipe is open."""
+        return bool(self._fds) and self._proc.poll() is None
 
     def close(self) -> None:
         """End the browser (the PDF is already written: no orderly shutdown is waited for)."""
@@ -988,6 +1174,10 @@ class _FlowLayout:
     # -- drawing --------------------------------------------------------------------------
 
     def save(self, path: Path) -> None:
+        # imported here: only this fallback writes PDF with matplotlib (its import, fontTools with it, was 0.14 s
+        # of every report's start)
+        from matplotlib.backends.backend_pdf import PdfPages
+
         self.paginate()
         n = len(self.pages)
         rep = self.report

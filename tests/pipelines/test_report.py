@@ -190,6 +190,34 @@ def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path, c
 
 
 @pytest.mark.browser
+def test_the_browser_started_before_the_report_is_the_one_it_prints_with(tmp_path, chromium):
+    """start_pdf_engine_ahead's browser is taken by the next report (once); a dead one is replaced."""
+    import signal
+
+    from pipelines import report as report_module
+
+    report_module.start_pdf_engine_ahead()
+    (session,) = report_module._AHEAD
+    report_module.start_pdf_engine_ahead()  # one waiting already: kept
+    assert report_module._AHEAD == [session]
+    rep = _report()
+    rep.start_pdf_engine()
+    assert rep._chromium is session and not report_module._AHEAD
+    path = rep.save_pdf(tmp_path / "r.pdf", engine="chromium")
+    assert rep.pdf_engine == "chromium" and path.read_bytes()[:5] == b"%PDF-"
+    assert not session.running  # used once, then ended
+    rep.close_figures()
+    report_module.start_pdf_engine_ahead()
+    (dead,) = report_module._AHEAD
+    os.killpg(dead._proc.pid, signal.SIGKILL)
+    dead._proc.wait(10)
+    other = _report()
+    other.start_pdf_engine()
+    assert other._chromium is not dead and other._chromium.running and not os.path.exists(dead._profile)
+    other.close_figures()
+
+
+@pytest.mark.browser
 def test_a_browser_started_ahead_that_died_falls_back_to_the_command_line(tmp_path, chromium):
     import signal
 
@@ -234,6 +262,10 @@ def test_a_figure_drawn_once_is_the_tight_savefig(outside):
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     ref = _png_pixels(buf.getvalue())
     got = _png_pixels(_render_png(fig, 110))
+    if not outside:
+        # opaque: written as RGB, the same colours
+        assert got.shape == ref.shape[:2] + (3,) and ref[..., 3].min() == 1.0
+        ref = ref[..., :3]
     assert got.shape == ref.shape
     assert fig.dpi == 100 and fig.canvas is not None  # the figure is left as it was
     diff = np.abs(got - ref)
@@ -241,3 +273,65 @@ def test_a_figure_drawn_once_is_the_tight_savefig(outside):
     assert float(np.mean(diff > 0.3)) < 0.05
     if outside:
         assert diff.max() == 0.0
+
+
+def _sine_figure(title: str = "sine"):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4, 2.5))
+    ax = fig.subplots()
+    ax.plot(np.linspace(0, 10, 200), np.sin(np.linspace(0, 10, 200)), color="k")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeypatch):
+    """add_figure_later's PNG (forked) is add_figure's, in the report's order; a process that fails is redone
+    here; a report closed with figures still rendering reaps their processes."""
+    from pipelines.report import Report, _may_fork
+
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))  # an idle machine: the figures are forked
+
+    here = Report("here")
+    later = Report("later")
+    parent = os.getpid()
+
+    def fails_elsewhere():
+        if os.getpid() != parent:
+            raise RuntimeError("only in the forked process")
+        return _sine_figure("redone")
+
+    for k in range(3):
+        here.add_figure(_sine_figure(f"figure {k}"), caption=f"figure {k}")
+        later.add_figure_later(lambda k=k: _sine_figure(f"figure {k}"), caption=f"figure {k}")
+    here.add_figure(_sine_figure("redone"), caption="redone")
+    later.add_figure_later(fails_elsewhere, caption="redone")
+    assert len(later._jobs) <= max(1, len(os.sched_getaffinity(0))) or not _may_fork()
+    forked = len(later._jobs)
+    later._collect_figures()
+    a = [b for b in here.blocks if b.kind == "figure"]
+    b = [b for b in later.blocks if b.kind == "figure"]
+    assert [x.title for x in a] == [x.title for x in b]
+    for x, y in zip(a, b):
+        assert x.png == y.png and x.size_in == y.size_in
+    assert b[-1].figure is not None  # the failed one was made here
+    if _may_fork():
+        assert forked >= 1 and all(x.figure is None for x in b[:-1])
+    assert later.to_html().count("data:image/png;base64,") == 4
+    monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))  # busy cores: made here
+    busy = Report("busy")
+    busy.add_figure_later(lambda: _sine_figure("figure 0"), caption="figure 0")
+    assert not busy._jobs and busy.blocks[0].png == a[0].png
+    busy.close_figures()
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    closed = Report("closed")
+    closed.add_figure_later(lambda: _sine_figure("never collected"))
+    jobs = [j for _, j, _ in closed._jobs]
+    closed.close_figures()
+    assert not closed._jobs
+    for j in jobs:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(j._pid, os.WNOHANG)
+    here.close_figures()
+    later.close_figures()
