@@ -54,6 +54,7 @@ from pipelines.discrepancy import (
     input_signatures,
     prefetch_crossing,
 )
+from pipelines.heap import release_free_heap
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.placement import placement_of, sensor_locations
 from pipelines.progress import CountedReads, ProgressCallback, StageCounter
@@ -126,6 +127,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
                                  period_s=period_s if acq.kind == "operational" else None,
                                  crossing_s=crossing_s, level_options=TRANSIT_DEFAULTS, band_hz=mode_band)
     counter.finish()
+    release_free_heap()
     # two trains of transits (the other battery's cabins too) leave half the period between them: segments
     # that fit there, placed stretch by stretch (measured on 200 s with both: 2 modes with one grid of 4096-sample
     # segments, 6 with 2048 samples placed per stretch)
@@ -209,12 +211,14 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
         dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)}, progress=bar)
+        release_free_heap()  # each stage starts from the same floor (pipelines.heap); before the forks too
         # the model's crossing needs no record: simulated in another process while the clocks are aligned
         crossing = prefetch_crossing(dump, params) if settings.diagnose else None
         # the cabin loggers are analysed on their own clocks: in another process too
         cabin_job = Prefetch.start(identify_cabin, dump, settings, params, lambda msg: None)
         if settings.align:
             dump.align(progress=bar)  # estimated here, so that its warnings are recorded with the others
+            release_free_heap()
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
@@ -232,6 +236,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
         if not has_cabin:
             raise AnalysisError(f"{dump.path}: no battery or cabin sensor with data: nothing to identify")
         notes.append("no battery sensor with data: the battery part of the analysis is left out")
+    release_free_heap()
     timings["identify_battery"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -242,6 +247,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     if crossing is not None:
         crossing.close()
     del channels
+    release_free_heap()
     timings["diagnosis"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
