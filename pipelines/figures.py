@@ -8,6 +8,7 @@ interactive session (Jupyter, an IDE) alone.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import partial
 from typing import Any, Mapping, Sequence
 
@@ -229,11 +230,23 @@ def plot_mode_shapes(
     return fig
 
 
-#: the margins (inches) tight_layout gives the mode-shape panels, the same to 0.01 in on the sample dumps and on
-#: 10 minutes of 14 loggers (their lettering and tick formats do not change with the shapes): left, right,
-#: bottom, top (one row / more), the gap between rows, the gap between the columns (fraction of a panel's width)
-MODE_SHAPE_MARGINS_IN = {"left": 0.61, "right": 0.15, "bottom": 0.53, "top": (0.62, 0.58), "row_gap": 0.50,
-                         "wspace": 0.115}
+@dataclass(frozen=True)
+class _PanelMargins:
+    """Margins of a grid of panels, in inches, and the gap between columns (a fraction of a panel's width)."""
+
+    left: float
+    right: float
+    bottom: float
+    top_one_row: float
+    top_rows: float
+    row_gap: float
+    wspace: float
+
+
+#: the margins tight_layout gives the mode-shape panels, the same to 0.01 in on the sample dumps and on
+#: 10 minutes of 14 loggers (their lettering and tick formats do not change with the shapes)
+MODE_SHAPE_MARGINS_IN = _PanelMargins(left=0.61, right=0.15, bottom=0.53, top_one_row=0.62, top_rows=0.58,
+                                      row_gap=0.50, wspace=0.115)
 
 
 def _mode_shape_layout(fig: Figure, n_rows: int) -> None:
@@ -241,10 +254,10 @@ def _mode_shape_layout(fig: Figure, n_rows: int) -> None:
     figure's time it took to find it again for every figure."""
     m = MODE_SHAPE_MARGINS_IN
     w, h = fig.get_size_inches()
-    top = m["top"][0] if n_rows == 1 else m["top"][1]
-    panel_h = (h - m["bottom"] - top - (n_rows - 1) * m["row_gap"]) / n_rows
-    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, bottom=m["bottom"] / h, top=1 - top / h,
-                        wspace=m["wspace"], hspace=m["row_gap"] / panel_h if panel_h > 0 else 0.2)
+    top = m.top_one_row if n_rows == 1 else m.top_rows
+    panel_h = (h - m.bottom - top - (n_rows - 1) * m.row_gap) / n_rows
+    fig.subplots_adjust(left=m.left / w, right=1 - m.right / w, bottom=m.bottom / h, top=1 - top / h,
+                        wspace=m.wspace, hspace=m.row_gap / panel_h if panel_h > 0 else 0.2)
 
 
 def _segments(start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

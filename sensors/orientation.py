@@ -240,10 +240,10 @@ def estimate_orientation(
     elif rest in ("auto", "mean", "rest"):
         method = rest
         # |a| once, for the quasi-static test and the rest window (the record is 14 MB at 10 minutes)
-        mag = _magnitude(acc) if rest != "mean" else None
-        if rest == "auto":
-            method = "mean" if float(np.std(mag if all_finite else mag[finite])) < quasi_static_m_s2 else "rest"
-        a, b = (0, n) if method == "mean" else find_rest_window(acc, sample_rate_hz, window_s, magnitude=mag)
+        norm = _magnitude(acc) if rest != "mean" else None
+        if rest == "auto" and norm is not None:
+            method = "mean" if float(np.std(norm if all_finite else norm[finite])) < quasi_static_m_s2 else "rest"
+        a, b = (0, n) if method == "mean" else find_rest_window(acc, sample_rate_hz, window_s, magnitude=norm)
     else:
         raise ValueError(f"rest must be 'auto', 'mean', 'rest' or (start, stop), got {rest!r}")
     if all_finite:
