@@ -222,8 +222,8 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
-    has_cabin = any(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0
-                    for s in dump.sensor_ids)
+    n_cabin = sum(placement_of(dump, s).body == "cabin" and dump.recordings[s].n_valid > 0 for s in dump.sensor_ids)
+    has_cabin = n_cabin > 0
     t1 = time.perf_counter()
     if pdf_ahead and "pdf" in settings.report_formats:
         # the side jobs ran beside the alignment; the other core is free while the battery is identified
@@ -252,7 +252,12 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
 
     t1 = time.perf_counter()
     # (the time waited for it when it ran in its own process)
-    cabin = cabin_job.result() if cabin_job is not None else identify_cabin(dump, settings, params, progress, bar=bar)
+    if cabin_job is not None:
+        cabin = cabin_job.result()
+        if bar is not None and n_cabin and dump.manifest.acquisition.kind != "free-oscillation":
+            bar("cabin", n_cabin, n_cabin)  # done in its own process: its bar is shown whole, as if drawn here
+    else:
+        cabin = identify_cabin(dump, settings, params, progress, bar=bar)
     timings["identify_cabin"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
