@@ -119,6 +119,26 @@ class _FileParse:
 CHUNK_SAMPLES = 1 << 20
 
 
+def _block_runs(fidx: np.ndarray, offset: np.ndarray, dest: np.ndarray, n: np.ndarray,
+                flags: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The runs of :class:`_BlockTable` over blocks given one per entry (file index, byte offset in the file,
+    destination column of the first sample, sample count, flags): ``(r_fidx, r_bi0, r_nblk, r_dest0, r_end,
+    s_dest, s_n, s_flags)``."""
+    fidx, dest, n, flags = (np.asarray(x, dtype=np.int64) for x in (fidx, dest, n, flags))
+    bi = (np.asarray(offset, dtype=np.int64) - SECTOR) // SECTOR
+    # a run continues while file, block index and sample index continue and the previous block is full
+    cont = np.zeros(len(dest), dtype=bool)
+    if len(dest) > 1:
+        cont[1:] = ((fidx[1:] == fidx[:-1]) & (bi[1:] == bi[:-1] + 1) & (dest[1:] == dest[:-1] + n[:-1])
+                    & (n[:-1] == RECORDS_PER_BLOCK))
+    start = np.flatnonzero(~cont)
+    stop = np.concatenate((start[1:], [len(dest)]))
+    r_end = dest[stop - 1] + n[stop - 1] if len(dest) else np.empty(0, np.int64)  # exclusive
+    sat = np.flatnonzero(flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED))
+    return (fidx[start].astype(np.int32), bi[start], (stop - start).astype(np.int64), dest[start], r_end,
+            dest[sat], n[sat], flags[sat])
+
+
 class _BlockTable:
     """Where the good blocks of a card lie, as runs of consecutive full blocks.
 
@@ -133,25 +153,33 @@ class _BlockTable:
 
     def __init__(self, paths: Sequence[Path], fidx: np.ndarray, offset: np.ndarray, dest: np.ndarray, n: np.ndarray,
                  flags: np.ndarray, span: int):
+        self._init_runs(paths, [_block_runs(fidx, offset, dest, n, flags)], span)
+
+    @classmethod
+    def of_files(cls, paths: Sequence[Path], files: Sequence[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                 span: int) -> "_BlockTable":
+        """The table of ``files``, ``(file index, offsets, dest, n, flags)`` in file order, found file by file.
+
+        The same table as one made of the card's concatenated blocks (a run never crosses a file), without
+        the card-sized arrays of every block that the concatenation makes (2 bytes per sample of the card).
+        """
+        self = cls.__new__(cls)
+        self._init_runs(paths, [_block_runs(np.full(len(d), i, np.int64), o, d, n, f) for i, o, d, n, f in files],
+                        span)
+        return self
+
+    def _init_runs(self, paths: Sequence[Path], parts: Sequence[tuple[np.ndarray, ...]], span: int) -> None:
         self.paths = list(paths)
         self.span = int(span)
-        fidx, dest, n, flags = (np.asarray(x, dtype=np.int64) for x in (fidx, dest, n, flags))
-        bi = (np.asarray(offset, dtype=np.int64) - SECTOR) // SECTOR
-        # a run continues while file, block index and sample index continue and the previous block is full
-        cont = np.zeros(len(dest), dtype=bool)
-        if len(dest) > 1:
-            cont[1:] = ((fidx[1:] == fidx[:-1]) & (bi[1:] == bi[:-1] + 1) & (dest[1:] == dest[:-1] + n[:-1])
-                        & (n[:-1] == RECORDS_PER_BLOCK))
-        start = np.flatnonzero(~cont)
-        stop = np.concatenate((start[1:], [len(dest)]))
-        self.r_fidx = fidx[start].astype(np.int32)
-        self.r_bi0 = bi[start]
-        self.r_nblk = (stop - start).astype(np.int64)
-        self.r_dest0 = dest[start]
-        self.r_end = dest[stop - 1] + n[stop - 1] if len(dest) else np.empty(0, np.int64)  # exclusive
-        sat = np.flatnonzero(flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED))
-        self.s_dest, self.s_n, self.s_flags = dest[sat], n[sat], flags[sat]
-        self.monotone = bool(np.all(self.r_dest0[1:] >= self.r_end[:-1])) if len(start) > 1 else True
+
+        def cat(k: int, dtype) -> np.ndarray:
+            xs = [part[k] for part in parts]
+            return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, dtype))
+
+        self.r_fidx, self.r_bi0, self.r_nblk = cat(0, np.int32), cat(1, np.int64), cat(2, np.int64)
+        self.r_dest0, self.r_end = cat(3, np.int64), cat(4, np.int64)
+        self.s_dest, self.s_n, self.s_flags = cat(5, np.int64), cat(6, np.int64), cat(7, np.int64)
+        self.monotone = bool(np.all(self.r_dest0[1:] >= self.r_end[:-1])) if len(self.r_dest0) > 1 else True
         # coverage (union of the runs clipped to the span): valid count, first / last valid column
         s0, e0 = np.clip(self.r_dest0, 0, self.span), np.clip(self.r_end, 0, self.span)
         nz = e0 > s0
@@ -980,7 +1008,7 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
                   np.zeros(span, dtype=bool))
     else:
         arrays = None
-    tab_f, tab_off, tab_dest, tab_n, tab_flags = [], [], [], [], []
+    tab: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     segments = []
     single = len(parses) == 1
     for i, fp in enumerate(parses):
@@ -999,11 +1027,7 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
             sc = card.trusted_scales
         if lazy:
             if sc is not None:  # without scales the file's samples are missing: not in the table
-                tab_f.append(np.full(f_first.size, i, np.int64))
-                tab_off.append(fp.offsets if whole else fp.offsets[sel])
-                tab_dest.append(f_first)
-                tab_n.append(f_n)
-                tab_flags.append(f_flags)
+                tab.append((i, fp.offsets if whole else fp.offsets[sel], f_first, f_n, f_flags))
         elif arrays is not None and not fp.scattered:  # not lazy: the arrays are allocated
             recs = fp.records if whole else fp.records[sel]
             _scatter(*arrays, f_first, f_n, f_flags, recs, span)
@@ -1023,10 +1047,7 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
     faults.sort(key=lambda f: (f.file, -1 if f.offset is None else f.offset, f.kind))
     table = None
     if lazy:
-        def cat(xs: list) -> np.ndarray:
-            return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, np.int64))
-
-        table = _BlockTable(list(card.paths), cat(tab_f), cat(tab_off), cat(tab_dest), cat(tab_n), cat(tab_flags), span)
+        table = _BlockTable.of_files(list(card.paths), tab, span)
     counts, valid, acc_sat, gyro_sat = arrays if arrays is not None else (None, None, None, None)
     return Recording(sid, placement, rate, card.beacon if card.beacon is not None else 0, base, counts, valid, acc_sat,
                      gyro_sat, segments, files, faults, table=table, span=span)
