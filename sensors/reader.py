@@ -849,6 +849,13 @@ def _card_blocks(parses: Sequence[_FileParse]) -> _Blocks:
     n = cat([fp.ns for fp in parses])
     flags = cat([fp.flags for fp in parses])
     fidx = cat([np.full(len(fp.firsts), i, dtype=np.int64) for i, fp in enumerate(parses)])
+    # the files' arrays become views of the card's: one copy of every block while the card is read, not two
+    # (an 18-hour card has 1.85 million blocks)
+    k = 0
+    for fp in parses:
+        m = len(fp.firsts)
+        fp.firsts, fp.ns, fp.flags = first[k:k + m], n[k:k + m], flags[k:k + m]
+        k += m
     return _Blocks(pos, first, n, flags, fidx, _sequence_outliers(first, first + n))
 
 
@@ -915,20 +922,27 @@ def _hole_fault(sid: int, h: _Hole, pos: np.ndarray, first: np.ndarray, end: np.
     return Fault(sid, h.file, h.offset, kind, fr, lr, msg + ("" if fr is not None else "; missing sample range unknown"))
 
 
+#: consecutive block pairs checked at once for index jumps (an 18-hour card has 1.85 million blocks)
+_PAIRS_PER_CHUNK = 1 << 20
+
+
 def _jump_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks, hole_pos: np.ndarray) -> list[Fault]:
     """Sample-index jumps between consecutive good blocks that no hole explains, and FIFO flags."""
     pos, first, flags, fidx = blk.pos, blk.first, blk.flags, blk.fidx
-    end = first + blk.n
     faults = []
-    if len(first) > 1:
-        exp = end[:-1]
-        nxt = first[1:]
-        fifo = (flags[1:] & FLAG_FIFO_OVERFLOW) != 0
+    # pairs of consecutive blocks (i, i + 1), a chunk at a time: the temporaries stay small on long cards
+    for c0 in range(0, max(len(first) - 1, 0), _PAIRS_PER_CHUNK):
+        c1 = min(c0 + _PAIRS_PER_CHUNK, len(first) - 1)
+        exp = first[c0:c1] + blk.n[c0:c1]
+        nxt = first[c0 + 1:c1 + 1]
+        fifo = (flags[c0 + 1:c1 + 1] & FLAG_FIFO_OVERFLOW) != 0
         jump = nxt != exp
         # a hole between the two blocks explains the jump
-        explained = (np.searchsorted(hole_pos, pos[1:]) - np.searchsorted(hole_pos, pos[:-1], side="right")) > 0
-        for i in np.flatnonzero((jump & ~explained) | fifo):
-            b = i + 1
+        explained = (np.searchsorted(hole_pos, pos[c0 + 1:c1 + 1])
+                     - np.searchsorted(hole_pos, pos[c0:c1], side="right")) > 0
+        for j in np.flatnonzero((jump & ~explained) | fifo):
+            i = int(j)
+            b = c0 + i + 1
             fp = parses[int(fidx[b])]
             e, f = int(exp[i]), int(nxt[i])
             off = int(pos[b] % _POS_SHIFT)
@@ -950,11 +964,11 @@ def _jump_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks, hole_pos:
 def _saturation_faults(sid: int, parses: Sequence[_FileParse], blk: _Blocks) -> list[Fault]:
     """One fault per run of saturated blocks that follow each other in a file and in sample index."""
     pos, first, flags, fidx = blk.pos, blk.first, blk.flags, blk.fidx
-    end = first + blk.n
     sat = (flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED)) != 0
     faults: list[Fault] = []
     if not sat.any():
         return faults
+    end = first + blk.n
     brk = np.concatenate(([True], (fidx[1:] != fidx[:-1]) | (first[1:] != end[:-1])))
     for a, b in zip(*(x.tolist() for x in runs(sat))):
         starts = [a] + [k for k in range(a + 1, b) if brk[k]]

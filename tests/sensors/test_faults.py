@@ -197,3 +197,16 @@ def test_out_of_sequence_block_is_set_aside(tmp_path):
     assert (f.file, f.offset, f.first_sample, f.last_sample) == ("S03/LOG00000.BIN", 512 + 20 * 512, 700, 734)
     assert "out of sequence" in f.message
     _assert_kept(counts, rec, [(700, 734)])
+
+
+def test_jumps_found_across_the_chunks_of_a_long_card(tmp_path, monkeypatch):
+    """Long cards are checked for index jumps a chunk of block pairs at a time: the same faults as at once."""
+    import sensors.reader as reader
+
+    faults = [w.FifoGap(1000, 77), w.FifoGap(2100, 5), w.FifoGap(3300, 40)]
+    counts, lay, whole = _card(tmp_path, faults)
+    monkeypatch.setattr(reader, "_PAIRS_PER_CHUNK", 3)  # pairs straddle chunk edges all along the card
+    chunked = read_card(tmp_path / "S03")
+    assert [str(f) for f in chunked.faults] == [str(f) for f in whole.faults]
+    assert len([f for f in chunked.faults if f.kind == "gap"]) == 3
+    _assert_kept(counts, chunked, [(1000, 1076), (2100, 2104), (3300, 3339)])
