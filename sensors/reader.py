@@ -100,7 +100,11 @@ class _FileHole:
 @dataclass
 class _FileParse:
     """One file as parsed: its good blocks ((k,) int64 arrays), holes and header faults.
-    ``records`` is mutable: the block copy is released once the card is assembled."""
+    ``records`` is mutable: the block copy is released once the card is assembled.
+
+    When the card is read lazily an entry may stand for ``nblk`` blocks (:func:`_merge_ordinary`): a run
+    of unflagged blocks in consecutive sectors whose sample indices continue, all full but the last;
+    ``ns`` is then the run's sample count.  ``nblk`` None: one block per entry."""
 
     info: FileInfo
     firsts: np.ndarray  # int64 (k,)
@@ -113,6 +117,7 @@ class _FileParse:
     data_usable: bool
     header_scales_trusted: bool
     scattered: bool = False
+    nblk: Optional[np.ndarray] = None  # int64 (k,): blocks per entry
 
 
 #: columns decoded per chunk by the lazy (memory-bounded) accessors: ~17 MB of counts + masks
@@ -120,22 +125,25 @@ CHUNK_SAMPLES = 1 << 20
 
 
 def _block_runs(fidx: np.ndarray, offset: np.ndarray, dest: np.ndarray, n: np.ndarray,
-                flags: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The runs of :class:`_BlockTable` over blocks given one per entry (file index, byte offset in the file,
-    destination column of the first sample, sample count, flags): ``(r_fidx, r_bi0, r_nblk, r_dest0, r_end,
-    s_dest, s_n, s_flags)``."""
+                flags: np.ndarray, nblk: Optional[np.ndarray] = None) -> tuple[np.ndarray, ...]:
+    """The runs of :class:`_BlockTable` over entries of ``nblk`` blocks each (default one; file index, byte
+    offset in the file, destination column of the first sample, sample count, flags): ``(r_fidx, r_bi0,
+    r_nblk, r_dest0, r_end, s_dest, s_n, s_flags)``.  Flagged entries are single blocks
+    (:func:`_merge_ordinary` merges only unflagged ones)."""
     fidx, dest, n, flags = (np.asarray(x, dtype=np.int64) for x in (fidx, dest, n, flags))
+    nb = np.ones(len(dest), np.int64) if nblk is None else np.asarray(nblk, dtype=np.int64)
     bi = (np.asarray(offset, dtype=np.int64) - SECTOR) // SECTOR
-    # a run continues while file, block index and sample index continue and the previous block is full
+    # a run continues while file, block index and sample index continue and the previous entry is full
     cont = np.zeros(len(dest), dtype=bool)
     if len(dest) > 1:
-        cont[1:] = ((fidx[1:] == fidx[:-1]) & (bi[1:] == bi[:-1] + 1) & (dest[1:] == dest[:-1] + n[:-1])
-                    & (n[:-1] == RECORDS_PER_BLOCK))
+        cont[1:] = ((fidx[1:] == fidx[:-1]) & (bi[1:] == bi[:-1] + nb[:-1]) & (dest[1:] == dest[:-1] + n[:-1])
+                    & (n[:-1] == RECORDS_PER_BLOCK * nb[:-1]))
     start = np.flatnonzero(~cont)
     stop = np.concatenate((start[1:], [len(dest)]))
     r_end = dest[stop - 1] + n[stop - 1] if len(dest) else np.empty(0, np.int64)  # exclusive
+    r_nblk = bi[stop - 1] + nb[stop - 1] - bi[start] if len(dest) else np.empty(0, np.int64)
     sat = np.flatnonzero(flags & (FLAG_ACC_SATURATED | FLAG_GYRO_SATURATED))
-    return (fidx[start].astype(np.int32), bi[start], (stop - start).astype(np.int64), dest[start], r_end,
+    return (fidx[start].astype(np.int32), bi[start], r_nblk.astype(np.int64), dest[start], r_end,
             dest[sat], n[sat], flags[sat])
 
 
@@ -156,16 +164,18 @@ class _BlockTable:
         self._init_runs(paths, [_block_runs(fidx, offset, dest, n, flags)], span)
 
     @classmethod
-    def of_files(cls, paths: Sequence[Path], files: Sequence[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+    def of_files(cls, paths: Sequence[Path],
+                 files: Sequence[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, Optional[np.ndarray]]],
                  span: int) -> "_BlockTable":
-        """The table of ``files``, ``(file index, offsets, dest, n, flags)`` in file order, found file by file.
+        """The table of ``files``, ``(file index, offsets, dest, n, flags, nblk)`` in file order, found file by
+        file (``nblk``: blocks per entry, None for one).
 
         The same table as one made of the card's concatenated blocks (a run never crosses a file), without
         the card-sized arrays of every block that the concatenation makes (2 bytes per sample of the card).
         """
         self = cls.__new__(cls)
-        self._init_runs(paths, [_block_runs(np.full(len(d), i, np.int64), o, d, n, f) for i, o, d, n, f in files],
-                        span)
+        self._init_runs(paths, [_block_runs(np.full(len(d), i, np.int64), o, d, n, f, nb)
+                                for i, o, d, n, f, nb in files], span)
         return self
 
     def _init_runs(self, paths: Sequence[Path], parts: Sequence[tuple[np.ndarray, ...]], span: int) -> None:
@@ -670,11 +680,55 @@ def _parse_file(path: Path, rel: str, number: int, folder_id: int, sink: Optiona
             res.scattered = True
     if not keep_records and not res.scattered:
         res.records = np.empty((0, RECORDS_PER_BLOCK, N_FIELDS), np.int16)  # decoded later from the block table
+        if sink is None:
+            _merge_ordinary(res)
     elif mapped and not res.scattered:
         res.records = np.array(res.records)  # the map goes away with the parse: keep a copy
     elif mapped:
         res.records = res.records[:0].copy()
     return res
+
+
+def _merge_ordinary(fp: _FileParse) -> None:
+    """Merge each run of ordinary blocks of a lazily read file into one entry (``fp.nblk`` blocks).
+
+    Ordinary: unflagged, in consecutive sectors, each continuing the sample index where the last one
+    ended, all full but the last.  A normal file is then a handful of entries instead of one per
+    512-byte block (131 072 in a 64 MB file), so the card's block arrays no longer grow with the record.
+    Every fault check between blocks sees the same neighbours (a run has no hole, jump or flag inside);
+    the one that must look inside runs, the sequence check, expands them first (:func:`_card_blocks`).
+    """
+    f, n, fl, off = fp.firsts, fp.ns, fp.flags, fp.offsets
+    k = len(f)
+    if k < 2:
+        return
+    cont = np.zeros(k, dtype=bool)
+    cont[1:] = ((off[1:] == off[:-1] + SECTOR) & (f[1:] == f[:-1] + n[:-1]) & (n[:-1] == RECORDS_PER_BLOCK)
+                & (fl[1:] == 0) & (fl[:-1] == 0))
+    start = np.flatnonzero(~cont)
+    if len(start) == k:
+        return
+    stop = np.concatenate((start[1:], [k]))
+    fp.ns = f[stop - 1] + n[stop - 1] - f[start]
+    fp.firsts, fp.flags, fp.offsets = f[start], fl[start], off[start]
+    fp.nblk = stop - start
+
+
+def _expand_blocks(fp: _FileParse) -> None:
+    """Undo :func:`_merge_ordinary`: one entry per block again."""
+    if fp.nblk is None:
+        return
+    nb = fp.nblk
+    total = int(nb.sum())
+    j = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(nb) - nb, nb)  # block index within its entry
+    first0, n_run = np.repeat(fp.firsts, nb), np.repeat(fp.ns, nb)
+    first = first0 + RECORDS_PER_BLOCK * j
+    last = j == np.repeat(nb, nb) - 1
+    fp.ns = np.where(last, first0 + n_run - first, RECORDS_PER_BLOCK).astype(np.int64)
+    fp.firsts = first
+    fp.flags = np.where(j == 0, np.repeat(fp.flags, nb), 0).astype(np.int64)
+    fp.offsets = np.repeat(fp.offsets, nb) + SECTOR * j
+    fp.nblk = None
 
 
 # ------------------------------------------------------------------ one card
@@ -727,13 +781,15 @@ class _Blocks:
     flags: np.ndarray
     fidx: np.ndarray  # index into _Collected.parses
     outlier: np.ndarray
+    nblk: np.ndarray  # blocks per entry (runs of ordinary blocks are one entry when read lazily)
 
     def kept(self) -> "_Blocks":
         """The blocks that are not outliers."""
         if not self.outlier.any():
             return self
         sel = ~self.outlier
-        return _Blocks(self.pos[sel], self.first[sel], self.n[sel], self.flags[sel], self.fidx[sel], self.outlier[sel])
+        return _Blocks(self.pos[sel], self.first[sel], self.n[sel], self.flags[sel], self.fidx[sel], self.outlier[sel],
+                       self.nblk[sel])
 
 
 @dataclass(frozen=True)
@@ -760,7 +816,7 @@ def read_card(folder: str | os.PathLike, sensor_id: Optional[int] = None, *, dum
     placement : manifest entry to attach.
     sample_range : optional inclusive (first, last) sample indices to keep (saves memory).
     threads : files parsed concurrently (I/O, zlib and numpy copies release the GIL).
-    lazy : keep only the table of good blocks (file, offset, sample range: ~0.7 byte per sample)
+    lazy : keep only the table of good blocks (runs of blocks: a few entries per file, whatever its length)
         and decode the samples from the files on request (:meth:`Recording.decode`, chunk by chunk);
         False decodes the whole card now (``counts`` etc. held in memory, 17 bytes per sample).
 
@@ -844,11 +900,18 @@ def _card_blocks(parses: Sequence[_FileParse]) -> _Blocks:
         # one file per card is the rule below 64 MB: no copy then
         return xs[0] if len(xs) == 1 else (np.concatenate(xs) if xs else np.empty(0, np.int64))
 
-    pos = cat([fp.info.number * _POS_SHIFT + fp.offsets for fp in parses])
     first = cat([fp.firsts for fp in parses])
     n = cat([fp.ns for fp in parses])
+    merged = any(fp.nblk is not None for fp in parses)
+    if merged and len(first) > 1 and not bool(np.all(first[1:] >= (first + n)[:-1])):
+        # the sample index goes back somewhere: the sequence check blames single blocks, so it needs them all
+        for fp in parses:
+            _expand_blocks(fp)
+        return _card_blocks(parses)
+    pos = cat([fp.info.number * _POS_SHIFT + fp.offsets for fp in parses])
     flags = cat([fp.flags for fp in parses])
     fidx = cat([np.full(len(fp.firsts), i, dtype=np.int64) for i, fp in enumerate(parses)])
+    nblk = cat([fp.nblk if fp.nblk is not None else np.ones(len(fp.firsts), np.int64) for fp in parses])
     # the files' arrays become views of the card's: one copy of every block while the card is read, not two
     # (an 18-hour card has 1.85 million blocks)
     k = 0
@@ -856,7 +919,7 @@ def _card_blocks(parses: Sequence[_FileParse]) -> _Blocks:
         m = len(fp.firsts)
         fp.firsts, fp.ns, fp.flags = first[k:k + m], n[k:k + m], flags[k:k + m]
         k += m
-    return _Blocks(pos, first, n, flags, fidx, _sequence_outliers(first, first + n))
+    return _Blocks(pos, first, n, flags, fidx, _sequence_outliers(first, first + n), nblk)
 
 
 def _locate(card: _Collected) -> _Located:
@@ -1022,7 +1085,7 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
                   np.zeros(span, dtype=bool))
     else:
         arrays = None
-    tab: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    tab: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, Optional[np.ndarray]]] = []
     segments = []
     single = len(parses) == 1
     for i, fp in enumerate(parses):
@@ -1036,12 +1099,13 @@ def _assemble(card: _Collected, located: _Located, placement: Optional[SensorPla
         f_first = (fp.firsts if whole else fp.firsts[sel]) - base
         f_n = fp.ns if whole else fp.ns[sel]
         f_flags = fp.flags if whole else fp.flags[sel]
+        f_nblk = fp.nblk if (whole or fp.nblk is None) else fp.nblk[sel]
         sc = fp.info.scales if fp.header_scales_trusted else (card.trusted_scales or fp.info.scales)
         if sc is None:
             sc = card.trusted_scales
         if lazy:
             if sc is not None:  # without scales the file's samples are missing: not in the table
-                tab.append((i, fp.offsets if whole else fp.offsets[sel], f_first, f_n, f_flags))
+                tab.append((i, fp.offsets if whole else fp.offsets[sel], f_first, f_n, f_flags, f_nblk))
         elif arrays is not None and not fp.scattered:  # not lazy: the arrays are allocated
             recs = fp.records if whole else fp.records[sel]
             _scatter(*arrays, f_first, f_n, f_flags, recs, span)
