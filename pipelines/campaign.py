@@ -59,6 +59,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
+from pipelines.dask_cluster import connect, first_line
+
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
@@ -293,21 +295,16 @@ def identify_dump(dump: str, out_dir: str, settings: "IdentifySettings", relativ
         beacon = int(outcome.dump.start_beacon_us)
         folder = read_results(files["summary"].parent)
     except Exception as exc:  # a campaign goes on whatever one dump does
-        return DumpRun(relative_dump, relative_results, _first_line(exc), type(exc).__name__, None,
+        return DumpRun(relative_dump, relative_results, first_line(exc), type(exc).__name__, None,
                        time.perf_counter() - t0, time.process_time() - c0, worker)
     # 0 is what the reader gives when no card header could be trusted: no start time, not 1970
     return DumpRun(relative_dump, relative_results, "", "", beacon or None, time.perf_counter() - t0,
                    time.process_time() - c0, worker, folder)
 
 
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
 def _failed_task(task: tuple, exc: BaseException) -> DumpRun:
     """The run of a task that did not come back (its process died, the cluster lost it, ...): no times known."""
-    return DumpRun(task[3], task[4], _first_line(exc), type(exc).__name__, None)
+    return DumpRun(task[3], task[4], first_line(exc), type(exc).__name__, None)
 
 
 @contextlib.contextmanager
@@ -361,22 +358,11 @@ def _run_local(tasks: list[tuple], workers: int, progress: Progress) -> list[Dum
 
 def _run_dask(tasks: list[tuple], address: str, progress: Progress, *, connect_timeout_s: float,
               worker_timeout_s: float) -> tuple[list[DumpRun], int]:
-    try:
-        import distributed
-    except ImportError:
-        raise CampaignError("--scheduler needs Dask's distributed scheduler: pip install 'ropeway-oma[dask]'") from None
-    try:
-        client = distributed.Client(address, timeout=f"{connect_timeout_s}s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise CampaignError(f"--scheduler {address}: cannot reach the Dask scheduler ({_first_line(exc)})") from None
+    distributed, client = connect(address, CampaignError, connect_timeout_s=connect_timeout_s,
+                                  worker_timeout_s=worker_timeout_s)
     runs: list[DumpRun | None] = [None] * len(tasks)
     futures: dict = {}
     try:
-        try:
-            client.wait_for_workers(1, timeout=worker_timeout_s)
-        except (TimeoutError, OSError) as exc:
-            raise CampaignError(f"--scheduler {address}: no worker joined within {worker_timeout_s:g} s "
-                                f"({_first_line(exc)})") from None
         n_workers = len(client.nthreads())
         run_id = uuid.uuid4().hex[:8]
         # the keys name the dumps on the cluster's dashboard; pure=False: a dump is run, not looked up
@@ -779,7 +765,7 @@ def _write_campaign(root: Path, out: Path, runs: tuple[DumpRun, ...], where: str
                 try:
                     files["report_pdf"] = rep.save_pdf(out / f"{REPORT_STEM}.pdf")
                 except (RuntimeError, OSError, ValueError) as exc:  # "PDF when possible": the HTML stands
-                    notes.append(f"{out / REPORT_STEM}.pdf not written: {_first_line(exc)}")
+                    notes.append(f"{out / REPORT_STEM}.pdf not written: {first_line(exc)}")
         finally:
             rep.close_figures()
     files["summary"] = out / SUMMARY_FILE

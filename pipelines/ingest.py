@@ -31,6 +31,8 @@ import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional
 
+from pipelines.dask_cluster import connect
+
 if TYPE_CHECKING:
     from sensors.ingest import IngestPlan, IngestResult
 
@@ -101,25 +103,13 @@ def run_ingest(
         from sensors.ingest import ingest_dump
 
         return ingest_dump(dump, out_dir, workers=workers, progress=progress, **options)
-    try:
-        import distributed
-    except ImportError:
-        raise SchedulerError("--scheduler needs Dask's distributed scheduler: "
-                             "pip install 'ropeway-oma[dask]'") from None
     from sensors.ingest import finish_ingest, ingest_logger
 
+    distributed, client = connect(scheduler, SchedulerError, connect_timeout_s=connect_timeout_s,
+                                  worker_timeout_s=worker_timeout_s)
     dump_s, out_s = str(Path(dump).resolve()), str(Path(out_dir).resolve())
-    try:
-        client = distributed.Client(scheduler, timeout=f"{connect_timeout_s}s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SchedulerError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({_first_line(exc)})") from None
     futures: list = []
     try:
-        try:
-            client.wait_for_workers(1, timeout=worker_timeout_s)
-        except (TimeoutError, OSError) as exc:
-            raise SchedulerError(f"--scheduler {scheduler}: no worker joined within {worker_timeout_s:g} s "
-                                 f"({_first_line(exc)})") from None
         run_id = uuid.uuid4().hex[:8]
         name = Path(dump_s).name
         if progress is not None:
@@ -153,8 +143,3 @@ def run_ingest(
     finally:
         client.close()
     return finish_ingest(plan, files)
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
