@@ -496,13 +496,9 @@ def _median_level(x: Rows, nperseg: int, spans: Optional[Sequence[tuple[int, int
 
 def _phase_delay(G: np.ndarray, R: np.ndarray, w: np.ndarray, f: np.ndarray) -> tuple[float, float]:
     """Weighted least-squares delay (samples) from angle(G conj(R)) = -2 pi f rho over the bins with w > 0;
-    returns (rho, its variance from the weights, which are 1 / phase variance)."""
-    psi = np.angle(G * np.conj(R))
-    x = 2 * np.pi * f[None, :]
-    sxx = float(np.sum(w * x * x))
-    if not sxx > 0:
-        return float("nan"), float("inf")
-    return float(-np.sum(w * x * psi) / sxx), 1.0 / sxx
+    returns (rho, its variance from the weights, which are 1 / phase variance): :func:`_phase_delays` of one block."""
+    rho, var = _phase_delays(G[None], R[None], w[None], f)
+    return float(rho[0]), float(var[0])
 
 
 def _phase_delays(G: np.ndarray, R: np.ndarray, w: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -283,10 +283,10 @@ def plan_ingest(
         def mapper(fn, items):  # type: ignore[no-redef]
             # a logger's estimate orients it first (in the worker): its orientation comes back with
             # the estimate and is kept here, so that the orientations cost no pass of their own
-            for s, (out, o) in zip(items, fork_map(lambda s: (fn(s), d._orient.get(s)), items, workers)):
+            for s, (res, o) in zip(items, fork_map(lambda s: (fn(s), d._orient.get(s)), items, workers)):
                 if o is not None:
                     d._orient.setdefault(s, o)
-                yield out
+                yield res
     if align:
         have = d._alignment
         # a Dump already aligned (by the caller, on the same reference) is not estimated again
