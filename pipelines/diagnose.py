@@ -266,9 +266,9 @@ def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], lis
     found: list[Finding] = []
     rejected: list[Rejection] = []
     walking = {s: r for s, r in align.ppm.items()
-               if s != align.reference and s not in align.failed and abs(r) > threshold_ppm}
+               if s != align.reference and s not in align.unaligned and abs(r) > threshold_ppm}
     if not walking:
-        big = max((abs(r) for s, r in align.ppm.items() if s not in align.failed), default=0.0)
+        big = max((abs(r) for s, r in align.ppm.items() if s not in align.unaligned), default=0.0)
         rejected.append(Rejection("clock_walk", f"every aligned logger within {threshold_ppm:g} ppm of the reference "
                                   f"S{align.reference:02d} (largest {big:.2f} ppm)"))
         return found, rejected

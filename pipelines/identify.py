@@ -342,7 +342,7 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
             {"id": s, "name": f"S{s:02d}", "body": placement_of(outcome.dump, s).body,
              "samples": int(outcome.dump.recordings[s].n_valid),
              "tilt_deg": outcome.dump.orientation(s).tilt_deg,
-             "clock_ppm": (align.ppm.get(s) if align is not None and s not in align.failed else None)}
+             "clock_ppm": (align.ppm.get(s) if align is not None and s not in align.unaligned else None)}
             for s in outcome.dump.sensor_ids
         ],
         "faults": [f.to_dict() for f in outcome.faults],

@@ -258,7 +258,7 @@ def build_identify_report(outcome: IdentifyOutcome,
                                               "vertical, mounting misalignment, estimated clock error",
                   float_format="{:.3g}")
     if align is not None:
-        rates = {s: r for s, r in align.ppm.items() if s != align.reference and s not in align.failed}
+        rates = {s: r for s, r in align.ppm.items() if s != align.reference and s not in align.unaligned}
         if rates:
             worst = max(rates, key=lambda s: abs(rates[s]))
             dur_s = n_samples / dump.sample_rate_hz
@@ -266,7 +266,9 @@ def build_identify_report(outcome: IdentifyOutcome,
                          f"rate (clock.csv); the largest, S{worst:02d} at {rates[worst]:+.2f} ppm, walks "
                          f"{abs(rates[worst]) * 1e-3 * dur_s:.2f} ms over the record."
                          + (" Not aligned (no common motion with the battery): "
-                            + ", ".join(f"S{s:02d}" for s in align.failed) + "." if align.failed else ""))
+                            + ", ".join(f"S{s:02d}" for s in align.failed) + "." if align.failed else "")
+                         + (" Not estimated, on their own clocks (cabin loggers, riding the cable): "
+                            + ", ".join(f"S{s:02d}" for s in align.apart) + "." if align.apart else ""))
 
     rep.add_heading("Card faults")
     if outcome.faults:
@@ -581,8 +583,8 @@ def _compact(d: dict) -> str:
 
 
 def _clock_ppm(align, sensor_id: int) -> float:
-    """The estimated clock error, NaN where none was estimated (alignment off or refused)."""
-    if align is None or sensor_id in getattr(align, "failed", ()):
+    """The estimated clock error, NaN where none was estimated (alignment off, refused or a cabin logger)."""
+    if align is None or sensor_id in getattr(align, "unaligned", ()):
         return float("nan")
     return float(align.ppm.get(sensor_id, np.nan))
 

@@ -101,6 +101,9 @@ class Alignment:
     failed : sensor ids whose estimate failed or was refused; left uncorrected (ppm 0).
     sample_rate_hz : nominal sample rate (Hz) of the sample indices, for :meth:`to_frame`'s offsets
         (None: unknown).
+    apart : sensor ids not estimated because they ride a body that moves apart from the structure
+        (the cabin's loggers: no motion in common with the battery or the tower to estimate a rate
+        from); left uncorrected (ppm 0), analysed on their own clocks.
     """
 
     reference: int
@@ -110,10 +113,16 @@ class Alignment:
     estimates: Mapping[int, DriftEstimate] = field(default_factory=dict)
     failed: tuple[int, ...] = ()
     sample_rate_hz: Optional[float] = None
+    apart: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if self.method not in ("xspectral", "xcorr", "skipped", "none", "given"):
             raise ValueError(f"unknown alignment method {self.method!r}")
+
+    @property
+    def unaligned(self) -> tuple[int, ...]:
+        """Sensor ids left at 0 ppm without a credible rate: :attr:`failed` and :attr:`apart`, in id order."""
+        return tuple(sorted(set(self.failed) | set(self.apart)))
 
     def to_dict(self) -> dict:
         return {
@@ -122,6 +131,7 @@ class Alignment:
             "ppm": {str(k): float(v) for k, v in self.ppm.items()},
             "predicted_walk_samples": self.predicted_walk_samples,
             "failed": list(self.failed),
+            "apart": list(self.apart),
             "estimates": {str(k): e.to_dict() for k, e in self.estimates.items()},
         }
 
@@ -166,6 +176,9 @@ class Alignment:
                                       "is below the threshold; no correction")
             elif self.method == "none":
                 row = (nan, 0.0, nan, "alignment not requested; no correction")
+            elif s in self.apart:
+                row = (nan, nan, nan, "not estimated: a cabin logger (it rides the cable: no motion in common with "
+                                      "the structure; analysed on its own clock); left uncorrected (0 ppm)")
             elif self.method == "given":
                 row = (nan, float(self.ppm.get(s, 0.0)), nan, "rate given by the caller")
             elif s in self.failed or e is None or not e.accepted:

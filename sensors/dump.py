@@ -226,7 +226,7 @@ class Dump:
               n_windows: int = 16, max_ppm: float = MAX_PPM, ppm: Optional[Mapping[int, float]] = None,
               method: str = "xspectral", block_s: Optional[float] = None, max_ppm_std: float = 5.0,
               hub: bool = True, progress: Optional[Callable[[str, float, float], None]] = None,
-              map_fn: Optional[MapFn] = None) -> Alignment:
+              map_fn: Optional[MapFn] = None, apart_bodies: Sequence[str] = ("cabin",)) -> Alignment:
         """Estimate every logger's clock rate relative to ``reference`` (default: the lowest id with data).
 
         Skipped (method ``"skipped"``, all ppm 0) when the predicted walk
@@ -249,6 +249,12 @@ class Dump:
         (with the reason in ``estimates[id].refused``) and warned about.
         The result is kept and used by :meth:`channels` / :meth:`body_signals`.
         ``progress``: optional ``progress("align", loggers_done, loggers_total)``.
+        ``apart_bodies``: the loggers on these bodies (the manifest's ``body``) are not estimated
+        (``Alignment.apart``, 0 ppm, no warning) when a logger of another body has data: a cabin rides
+        the cable, so its loggers share no motion with the battery to estimate a rate from (measured: no
+        bin of squared coherence >= 0.5 with the battery on the sample dumps and on 10 minutes of 14
+        loggers, where their failed attempts were 12 of the 30 estimates); the cabin's analysis runs
+        on each logger's own clock.  ``()`` estimates every logger.
         ``map_fn``: optional ``map_fn(fn, ids)`` that yields ``fn(id)`` for every id, in order (e.g.
         in forked processes, :func:`sensors.ingest.fork_map`): the loggers' estimates are independent
         of one another, so they may run concurrently; the values are those of the plain loop.
@@ -262,6 +268,10 @@ class Dump:
         ids = [s for s in self.sensor_ids if self.recordings[s].n_valid > 0]
         if not ids:
             raise CardFormatError(f"{self.path}: no valid samples on any card")
+        on_apart = [s for s in ids if self.recordings[s].placement is not None
+                    and self.recordings[s].placement.body in apart_bodies]
+        apart = tuple(on_apart) if len(on_apart) < len(ids) and reference not in on_apart else ()
+        ids = [s for s in ids if s not in apart]
         ref = ids[0] if reference is None else int(reference)
         if ref not in self.recordings:
             raise KeyError(f"reference sensor {ref} not in the dump")
@@ -318,7 +328,7 @@ class Dump:
             return spectral(ref, x_normal, s, self._normal_acc(s))
 
         run = map if map_fn is None else map_fn
-        others = [s for s in self.sensor_ids if s != ref]
+        others = [s for s in self.sensor_ids if s != ref and s not in apart]
         if progress is not None:
             progress("align", 0, len(others))
         for i_s, (s, e) in enumerate(zip(others, run(direct, others))):
@@ -353,6 +363,9 @@ class Dump:
         for s in self.sensor_ids:
             if s == ref:
                 continue
+            if s in apart:
+                rates[s] = 0.0
+                continue
             e = est.get(s)
             if e is None or not e.accepted:
                 failed.append(s)
@@ -363,7 +376,7 @@ class Dump:
             why = "; ".join(f"{card_dir_name(s)}: {est[s].refused if s in est else 'no credible estimate'}" for s in failed)
             warnings.warn(DumpWarning(f"clock alignment failed for {', '.join(card_dir_name(s) for s in failed)} "
                                       f"against {card_dir_name(ref)}: left uncorrected (ppm 0) ({why})"), stacklevel=2)
-        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed), self.sample_rate_hz)
+        self._alignment = Alignment(ref, method, rates, walk, est, tuple(failed), self.sample_rate_hz, apart)
         return self._alignment
 
     def _default_block_s(self) -> float:

@@ -587,12 +587,12 @@ def _table(sig: dict, rate: float, schema: pa.Schema) -> pa.Table:
 
 
 def _clock_status(al, s: int) -> str:
-    """How the sensor's ppm came about: reference | estimated | failed | skipped | given | none."""
+    """How the sensor's ppm came about: reference | estimated | failed | apart | skipped | given | none."""
     if al.method in ("skipped", "given", "none"):
         return "reference" if s == al.reference and al.method == "given" else al.method
     if s == al.reference:
         return "reference"
-    return "failed" if s in al.failed else "estimated"
+    return "failed" if s in al.failed else "apart" if s in al.apart else "estimated"
 
 
 def _json_default(o):

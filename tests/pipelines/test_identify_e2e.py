@@ -242,7 +242,7 @@ def test_sample_data_result(tmp_path):
     for s in [f"S{i:02d}" for i in range(2, 11)]:
         true = ((1 + ppm[s] * 1e-6) / (1 + ppm["S01"] * 1e-6) - 1) * 1e6
         assert abs(clock.loc[s, "rate_ppm"] - true) < 1.0, (s, clock.loc[s, "rate_ppm"], true)
-    assert all("not aligned" in clock.loc[s, "note"] for s in ("S12", "S13", "S14"))
+    assert all("not estimated: a cabin logger" in clock.loc[s, "note"] for s in ("S12", "S13", "S14"))
 
 
 def test_operational_cabin_modes_by_fdd(tmp_path):

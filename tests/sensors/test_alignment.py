@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 
@@ -192,7 +194,8 @@ def structural_dump_120s(tmp_path_factory):
 
 def test_spectral_alignment_on_structural_data_120s(structural_dump_120s):
     truth, d = structural_dump_120s
-    with pytest.warns(Warning, match="clock alignment failed for S12, S13, S14"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the cabins are not estimated: nothing to warn about
         al = d.align()
     assert al.method == "xspectral" and al.reference == 1
     for s in range(2, 12):  # battery S02-S10 and the tower S11
@@ -203,11 +206,22 @@ def test_spectral_alignment_on_structural_data_120s(structural_dump_120s):
             assert abs(err) <= 2.0 and e.ppm_std < 2.0, (s, err, e)
         else:  # the tower sees a tenth of hinge C: weaker, but within its reported uncertainty
             assert abs(err) <= max(2.0, 3 * e.ppm_std) and e.ppm_std < 5.0, (s, err, e)
-    # cabins are on another body: no common motion, refused with the reason, left uncorrected
+    # the cabins ride the cable: not estimated, left uncorrected, said so in clock.csv
+    assert al.apart == (12, 13, 14) and not al.failed and al.unaligned == (12, 13, 14)
+    frame = al.to_frame().set_index("sensor")
     for s in (12, 13, 14):
-        assert s in al.failed and al.ppm[s] == 0.0 and "coherence" in al.estimates[s].refused
-    d2 = al.to_dict()
-    assert d2["estimates"]["12"]["ppm"] is None and d2["estimates"]["2"]["ppm_std"] > 0
+        assert al.ppm[s] == 0.0 and s not in al.estimates
+        assert np.isnan(frame.loc[f"S{s:02d}", "rate_ppm"]) and "cabin logger" in frame.loc[f"S{s:02d}", "note"]
+    assert al.to_dict()["apart"] == [12, 13, 14] and al.to_dict()["estimates"]["2"]["ppm_std"] > 0
+    # why: estimated all the same, they share no coherent motion with the battery (refused, with the reason)
+    with pytest.warns(Warning, match="clock alignment failed for S12, S13, S14"):
+        every = d.align(apart_bodies=())
+    assert every.apart == () and every.failed == (12, 13, 14)
+    for s in (12, 13, 14):
+        assert every.ppm[s] == 0.0 and "coherence" in every.estimates[s].refused
+    assert every.to_dict()["estimates"]["12"]["ppm"] is None
+    assert all(every.ppm[s] == al.ppm[s] for s in range(2, 12))  # the others' estimates are the same
+    d.align()
 
 
 def test_spectral_alignment_battery_600s(tmp_path):
@@ -254,8 +268,9 @@ def test_alignment_to_frame_against_the_known_clocks(tmp_path):
         cards.append(CardSpec(p.id, acc, gyro, temp))
     write_dump(tmp_path, cards, pls)
     d = read_dump(tmp_path)
+    # the cabin logger estimated all the same (``apart_bodies=()``): refused, and said why
     with pytest.warns(Warning, match="clock alignment failed for S04"):
-        al = d.align()
+        al = d.align(apart_bodies=())
     df = al.to_frame()
     assert list(df.columns) == ["sensor", "offset_ms", "rate_ppm", "rate_ppm_std", "reference", "note"]
     assert df["sensor"].tolist() == ["S01", "S02", "S03", "S04"] and set(df["reference"]) == {"S01"}
@@ -270,6 +285,10 @@ def test_alignment_to_frame_against_the_known_clocks(tmp_path):
     c = row.loc["S04"]
     assert np.isnan(c["rate_ppm"]) and np.isnan(c["rate_ppm_std"]) and c["note"].startswith("not aligned:")
     assert "0 ppm" in c["note"] and c["note"] == f"not aligned: {al.estimates[4].refused}; left uncorrected (0 ppm)"
+    # by default it is not estimated: the same rates for the others, the cabin noted as such
+    default = d.align().to_frame().set_index("sensor")
+    assert default.loc[["S02", "S03"], "rate_ppm"].tolist() == row.loc[["S02", "S03"], "rate_ppm"].tolist()
+    assert np.isnan(default.loc["S04", "rate_ppm"]) and default.loc["S04", "note"].startswith("not estimated: a cabin")
     # the other methods say what they did
     skipped = d.align(walk_threshold_samples=1e9)
     assert (skipped.to_frame()["note"].iloc[1:].str.startswith("not estimated")).all()
