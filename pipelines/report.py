@@ -682,6 +682,23 @@ def _end_browser(proc: subprocess.Popen, fds: list[int], profile: str) -> None:
         except OSError:
             pass
     fds.clear()
+    _remove_profile(profile)
+
+
+def _remove_profile(profile: str | Path) -> None:
+    """Remove a Chromium profile folder and the folder its singleton lock points to.
+
+    Chromium keeps its ``SingletonSocket`` in a folder of its own in the system's temporary
+    directory (``org.chromium.Chromium.XXXXXX``), linked from the profile, and removes it only on
+    an orderly exit: a browser ended by a signal left one behind for every report.
+    """
+    for name in ("SingletonSocket", "SingletonCookie", "SingletonLock"):
+        try:
+            target = Path(os.readlink(Path(profile) / name))
+        except OSError:
+            continue
+        if name == "SingletonSocket" and target.parent.name.startswith("org.chromium.Chromium."):
+            shutil.rmtree(target.parent, ignore_errors=True)
     shutil.rmtree(profile, ignore_errors=True)
 
 
@@ -726,7 +743,7 @@ class ChromiumSession:
         except OSError:
             for fd in (cmd_w, out_r):
                 os.close(fd)
-            shutil.rmtree(self._profile, ignore_errors=True)
+            _remove_profile(self._profile)
             raise
         finally:
             os.close(hi_r)
@@ -861,6 +878,7 @@ def print_html_to_pdf(document: str, path: str | Path, *, chromium: str | None =
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
+            _remove_profile(Path(tmp) / "profile")
             raise RuntimeError(f"chromium did not print {path.name} within {timeout_s:g} s") from None
         if not out.exists() or out.stat().st_size == 0 or out.read_bytes()[:5] != b"%PDF-":
             tail = " | ".join(stderr.strip().splitlines()[-3:])

@@ -1,6 +1,7 @@
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -175,8 +176,20 @@ def test_a_browser_started_ahead_prints_what_the_command_line_prints(tmp_path, c
     ahead = _report(n_rows=120)
     ahead.start_pdf_engine()
     assert ahead._chromium is not None
+    profile = Path(ahead._chromium._profile)
+    socket = None
+    for _ in range(200):  # the browser makes its singleton socket as it starts
+        try:
+            socket = Path(os.readlink(profile / "SingletonSocket"))
+            break
+        except OSError:
+            time.sleep(0.05)
     p1 = ahead.save_pdf(tmp_path / "ahead.pdf", engine="chromium")
     assert ahead._chromium is None  # used once, then ended
+    # nothing left of the browser: its profile, nor the folder of its singleton socket in the system's /tmp
+    # (the browser, ended by a signal, cannot remove it: one was left behind for every report)
+    assert socket is not None and socket.parent.name.startswith("org.chromium.Chromium.")
+    assert not profile.exists() and not socket.parent.exists()
     plain = _report(n_rows=120)
     plain.created = ahead.created
     p2 = plain.save_pdf(tmp_path / "plain.pdf", engine="chromium")
