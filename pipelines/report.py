@@ -56,6 +56,7 @@ import fcntl
 import html
 import io
 import json
+import math
 import os
 import select
 import shutil
@@ -531,7 +532,8 @@ def _render_png(fig: Figure, dpi: int) -> bytes:
     return buf.getvalue()
 
 
-#: figures are rendered in other processes only while the 1-minute load average leaves this much of a core free
+#: figures are rendered in other processes only while the other processes' load leaves this much of a core free
+#: beside this one
 FORK_FREE_CORES = 0.5
 
 
@@ -547,11 +549,48 @@ def _may_fork() -> bool:
     if not (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1):
         return False
     cores = _usable_cores()
+    return cores > 1 and cores - 1 - _load_of_others() >= FORK_FREE_CORES
+
+
+def _load_of_others() -> float:
+    """The 1-minute load average less this process's own part of it (:func:`_own_load`), at least 0.
+
+    The load average counts this command's own work: a second ``oma identify`` run right after a first
+    (or a long one with its side processes) saw a load of 1.7 on two otherwise idle cores and drew its
+    figures one after the other.
+    """
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):
-        load = 0.0
-    return cores > 1 and cores - load >= FORK_FREE_CORES
+        return 0.0
+    return max(0.0, load - _own_load())
+
+
+def _own_load() -> float:
+    """About what this process and its finished children add to the 1-minute load average.
+
+    The kernel's load average is an exponential average of the running processes with a 60 s time
+    constant: a process that has kept ``cpu / elapsed`` cores busy since it started ``elapsed`` seconds
+    ago adds about ``cpu / elapsed (1 - exp(-elapsed / 60))``. 0 where the run time is unknown.
+    """
+    t = os.times()
+    cpu = t.user + t.system + t.children_user + t.children_system
+    elapsed = _run_time_s()
+    if elapsed is None or elapsed <= 0:
+        return 0.0
+    return min(float(_usable_cores()), cpu / elapsed) * (1.0 - math.exp(-elapsed / 60.0))
+
+
+def _run_time_s() -> float | None:
+    """Seconds since this process started (Linux ``/proc``), None elsewhere."""
+    try:
+        with open("/proc/self/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()  # after the command name, which may hold spaces
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: start, in ticks after boot
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def _usable_cores() -> int:

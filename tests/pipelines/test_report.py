@@ -348,3 +348,21 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeyp
             os.waitpid(j._pid, os.WNOHANG)
     here.close_figures()
     later.close_figures()
+
+
+def test_the_load_of_this_command_does_not_keep_its_figures_from_the_free_core(monkeypatch):
+    """_may_fork subtracts this process's own part of the load average: a run right after another one (a
+    load of 1.7 on two cores, all of it this process's) forks; the same load from other processes does not."""
+    from pipelines import report as report_module
+
+    monkeypatch.setattr(report_module, "_usable_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 1.0, 0.5))
+    monkeypatch.setattr(report_module, "_own_load", lambda: 1.5)
+    assert report_module._load_of_others() == pytest.approx(0.2)
+    assert report_module._may_fork()
+    monkeypatch.setattr(report_module, "_own_load", lambda: 0.1)
+    assert not report_module._may_fork()
+    # what this process adds: its CPU over its run time, weighted as the kernel weights the last minute
+    monkeypatch.undo()
+    assert 0.0 < report_module._run_time_s() < 3600 * 24
+    assert 0.0 <= report_module._own_load() <= report_module._usable_cores()
