@@ -35,7 +35,6 @@ from a record, in four steps:
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -56,6 +55,7 @@ from oma.averaging import (
 )
 from oma.masks import runs
 from oma.spectral import Array2D
+from pipelines.forked import ForkedCall, may_fork
 
 __all__ = ["TransitEvent", "DiscrepancyResult", "diagnose_transits", "input_signatures", "INPUT_LABELS",
            "EVENT_THRESHOLD", "Prefetch", "prefetch_crossing", "crossing_at_sensors"]
@@ -413,8 +413,8 @@ INPUT_LABELS = {**{f"P{i}": f"roller P{i}" for i in range(1, 9)}, "v_tip": "hois
 
 
 class Prefetch:
-    """``fn(*args)`` computed now in a forked process, taken later with :meth:`get` (``oma identify`` starts
-    the model's crossing while the clocks are aligned: two cores, two jobs).
+    """``fn(*args)`` computed now in a forked process (:class:`pipelines.forked.ForkedCall`), taken later with
+    :meth:`get` (``oma identify`` starts the model's crossing while the clocks are aligned: two cores, two jobs).
 
     :meth:`get` with the same arguments returns the forked process's result; with other arguments,
     or if the process failed, it computes ``fn`` in this process. Either way the result is what
@@ -422,27 +422,17 @@ class Prefetch:
     """
 
     def __init__(self, fn: Callable, *args) -> None:
-        import multiprocessing
-
         self.fn, self.args = fn, args
-        ctx = multiprocessing.get_context("fork")
-        self._conn, child = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_prefetch_main, args=(child, fn, args), daemon=True)
-        self._proc.start()
-        child.close()
-        # an exception before get() (a failed analysis) still ends the process when this object goes
-        self._finalizer = weakref.finalize(self, _stop_prefetch, self._proc, self._conn)
+        call = ForkedCall.fork(fn, *args)
+        if call is None:
+            raise OSError("fork failed")
+        self._call = call
 
     @classmethod
     def start(cls, fn: Callable, *args) -> "Prefetch | None":
-        """A :class:`Prefetch`, or None where a process should not be forked here: a pool's worker (``oma batch``
-        already runs one dump per core), other threads running (a fork copies their locks as they are), no
-        fork on the platform."""
-        import multiprocessing
-        import threading
-
-        if multiprocessing.parent_process() is not None or threading.active_count() > 1 \
-                or "fork" not in multiprocessing.get_all_start_methods():
+        """A :class:`Prefetch`, or None where a process should not be forked here (:func:`pipelines.forked.may_fork`:
+        a pool's worker, other threads running, no fork on the platform)."""
+        if not may_fork():
             return None
         try:
             return cls(fn, *args)
@@ -453,10 +443,7 @@ class Prefetch:
         """``fn(*args)``: the forked process's result when ``args`` are the ones it was started with."""
         try:
             if len(args) == len(self.args) and all(a is b or a == b for a, b in zip(args, self.args)):
-                try:
-                    ok, value = self._conn.recv()
-                except (EOFError, OSError):
-                    ok, value = False, None
+                ok, value = self._call.result()
                 if ok:
                     for a in value if isinstance(value, tuple) else (value,):
                         if isinstance(a, np.ndarray):
@@ -470,25 +457,14 @@ class Prefetch:
         """``fn(*args)`` with the arguments it was started with (computed here if the process failed)."""
         return self.get(*self.args)
 
+    @property
+    def running(self) -> bool:
+        """True while the forked process computes."""
+        return self._call.running
+
     def close(self) -> None:
         """Stop the process (if it still runs) and close the pipe."""
-        self._finalizer()
-
-
-def _stop_prefetch(proc, conn) -> None:
-    if proc.is_alive():
-        proc.terminate()
-    proc.join()
-    conn.close()
-
-
-def _prefetch_main(conn, fn: Callable, args: tuple) -> None:
-    try:
-        result = (True, fn(*args))
-    except BaseException:  # the caller computes it again and sees the error there
-        result = (False, None)
-    conn.send(result)
-    conn.close()
+        self._call.cancel()
 
 
 #: the model's crossings this process has (:func:`crossing_at_sensors`), a few: the same dump analysed again

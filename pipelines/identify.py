@@ -54,6 +54,8 @@ from pipelines.discrepancy import (
     input_signatures,
     prefetch_crossing,
 )
+from pipelines.early import EarlyAlignment
+from pipelines.forked import ForkedCall
 from pipelines.heap import release_free_heap
 from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, IdentifyOutcome, IdentifySettings
 from pipelines.placement import placement_of, sensor_locations
@@ -182,7 +184,8 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
 @single_thread_blas()
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None,
-                 bar: ProgressCallback | None = None, pdf_ahead: bool = False) -> IdentifyOutcome:
+                 bar: ProgressCallback | None = None, pdf_ahead: bool = False,
+                 early_alignment: ForkedCall | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
 
     ``progress(message)`` is told each step; ``bar(stage, done, total)`` (e.g.
@@ -190,7 +193,9 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     (loggers), ``transits`` and ``battery`` (record columns read), ``diagnosis`` (periods), ``cabin``
     (loggers), ``windows`` (windows). With ``pdf_ahead`` (and ``"pdf"`` in ``settings.report_formats``)
     the PDF report's browser is started when the battery's identification begins
-    (:func:`pipelines.report.start_pdf_engine_ahead`), for the report written next.
+    (:func:`pipelines.report.start_pdf_engine_ahead`), for the report written next. ``early_alignment``
+    (:func:`pipelines.early.start_alignment` of this dump, started before the imports) gives the clock
+    alignment when it read the cards with the same battery inclination; otherwise the clocks are aligned here.
 
     Raises
     ------
@@ -217,8 +222,18 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
         # the cabin loggers are analysed on their own clocks: in another process too
         cabin_job = Prefetch.start(identify_cabin, dump, settings, params, lambda msg: None)
         if settings.align:
-            dump.align(progress=bar)  # estimated here, so that its warnings are recorded with the others
+            early = _early_alignment(early_alignment, dump_path, params)
+            if early is not None:
+                dump.use_alignment(early.alignment)
+                for message in early.warnings:  # recorded with the others, as if it had been estimated here
+                    warnings.warn(DumpWarning(message), stacklevel=2)
+                if bar is not None:
+                    bar("align", 1, 1)
+            else:
+                dump.align(progress=bar)  # estimated here, so that its warnings are recorded with the others
             release_free_heap()
+        elif early_alignment is not None:
+            early_alignment.cancel()
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 
@@ -283,6 +298,18 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
         outcome = replace(outcome, windows=identify_windows(outcome, settings.window_s, progress, bar=bar))
         timings["windows"] = time.perf_counter() - t1
     return outcome
+
+
+def _early_alignment(job: ForkedCall | None, dump_path: str | Path, params: ModelParameters) -> EarlyAlignment | None:
+    """The forked job's result when it aligned this dump read with this battery inclination, else None."""
+    if job is None:
+        return None
+    ok, early = job.result()
+    if not ok or not isinstance(early, EarlyAlignment):
+        return None
+    if early.path != str(Path(dump_path).resolve()) or early.inclination_deg != math.degrees(params.phi_R):
+        return None
+    return early
 
 
 def _diagnose(dump: Dump, params: ModelParameters, battery: IdentificationResult, channels,
@@ -461,12 +488,15 @@ def write_outputs(outcome: IdentifyOutcome, out_dir: str | Path,
 def run_identify(dump_path: str | Path, out_dir: str | Path | None = None,
                  settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None,
-                 bar: ProgressCallback | None = None) -> tuple[IdentifyOutcome, dict[str, Path]]:
+                 bar: ProgressCallback | None = None,
+                 early_alignment: ForkedCall | None = None) -> tuple[IdentifyOutcome, dict[str, Path]]:
     """The whole ``oma identify``: analyse the dump and write the results folder.
 
-    ``out_dir`` defaults to ``DUMP/oma-results``; ``progress`` and ``bar`` as in :func:`analyse_dump`.
+    ``out_dir`` defaults to ``DUMP/oma-results``; ``progress``, ``bar`` and ``early_alignment`` as in
+    :func:`analyse_dump`.
     """
-    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar, pdf_ahead=True)
+    outcome = analyse_dump(dump_path, settings, progress=progress, bar=bar, pdf_ahead=True,
+                           early_alignment=early_alignment)
     files = write_outputs(outcome, out_dir or Path(dump_path) / "oma-results", progress, bar=bar)
     return outcome, files
 

@@ -83,6 +83,8 @@ from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 from matplotlib.transforms import Bbox
 
+from pipelines.forked import ForkedCall, may_fork
+
 __all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession", "start_pdf_engine_ahead"]
 
 #: ``save_pdf(engine=...)``: ``"auto"`` prints with Chromium when one is installed, else matplotlib
@@ -275,7 +277,7 @@ class Report:
         """
         block = _Block("figure", title=caption, dpi=dpi)
         self.blocks.append(block)
-        job = _FigureJob.start(make, dpi) if _may_fork() else None
+        job = ForkedCall.fork(_figure_png, make, dpi) if _may_fork() else None
         if job is None:
             block.figure = make()
             _set_png(block, _render_png(block.figure, dpi))
@@ -286,8 +288,8 @@ class Report:
 
     def _collect_figure(self, k: int) -> None:
         block, job, make = self._jobs.pop(k)
-        png = job.result()
-        if png is None:  # the process failed: made here instead
+        ok, png = job.result()
+        if not ok or not isinstance(png, bytes) or png[:8] != b"\x89PNG\r\n\x1a\n":  # failed: made here instead
             block.figure = make()
             png = _render_png(block.figure, block.dpi)
         _set_png(block, png)
@@ -543,10 +545,7 @@ def _may_fork() -> bool:
     and not when the machine's cores are busy already: a forked figure starts with cold caches and costs 20-30 %
     more CPU than one drawn after the others in this process, which only a free core repays (measured at a load
     of 4.5 on two cores: the nine figures 4.5-6.5 s forked against 3.1-5.2 s here)."""
-    import multiprocessing
-    import threading
-
-    if not (hasattr(os, "fork") and multiprocessing.parent_process() is None and threading.active_count() == 1):
+    if not may_fork():
         return False
     cores = _usable_cores()
     return cores > 1 and cores - 1 - _load_of_others() >= FORK_FREE_CORES
@@ -600,68 +599,9 @@ def _usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-class _FigureJob:
-    """``_render_png(make(), dpi)`` in a forked process, its PNG read back through a pipe."""
-
-    def __init__(self, pid: int, fd: int) -> None:
-        self._pid, self._fd = pid, fd
-
-    @classmethod
-    def start(cls, make: Callable[[], Figure], dpi: int) -> "_FigureJob | None":
-        """The job, or None when the process cannot be forked."""
-        try:
-            r, w = os.pipe()
-        except OSError:
-            return None
-        try:
-            pid = os.fork()
-        except OSError:
-            os.close(r)
-            os.close(w)
-            return None
-        if pid == 0:  # the child: draw, write, and leave without the parent's exit handlers (its browser...)
-            code = 1
-            try:
-                os.close(r)
-                data = memoryview(_render_png(make(), dpi))
-                while data:
-                    data = data[os.write(w, data):]
-                code = 0
-            except BaseException:
-                pass
-            finally:
-                os._exit(code)
-        os.close(w)
-        return cls(pid, r)
-
-    def result(self) -> bytes | None:
-        """The PNG, or None if the process failed."""
-        chunks = []
-        try:
-            while chunk := os.read(self._fd, 1 << 20):
-                chunks.append(chunk)
-        except OSError:
-            chunks = []
-        finally:
-            os.close(self._fd)
-        try:
-            _, status = os.waitpid(self._pid, 0)
-        except ChildProcessError:
-            status = 1
-        png = b"".join(chunks)
-        return png if status == 0 and png[:8] == b"\x89PNG\r\n\x1a\n" else None
-
-    def cancel(self) -> None:
-        """Stop waiting: the pipe closed (a child still writing ends), the process reaped."""
-        os.close(self._fd)
-        try:
-            os.kill(self._pid, signal.SIGKILL)
-        except OSError:
-            pass
-        try:
-            os.waitpid(self._pid, 0)
-        except ChildProcessError:
-            pass
+def _figure_png(make: Callable[[], Figure], dpi: int) -> bytes:
+    """``_render_png(make(), dpi)``: what a forked figure process computes."""
+    return _render_png(make(), dpi)
 
 
 def _png_bytes(pixels: np.ndarray, dpi: int) -> bytes:

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
-from scipy import signal
 
 if TYPE_CHECKING:
     from sensors.lazy import LazyArray
@@ -270,6 +269,8 @@ def estimate_drift(
         er = float(r @ r)
         if er <= 0:
             continue
+        from scipy import signal  # here: importing scipy.signal takes longer than reading a dump lazily
+
         c = signal.correlate(o, r, mode="valid", method="fft")  # c[i]: lag i - max_lag
         csum = np.concatenate(([0.0], np.cumsum(o * o)))
         eo = csum[window:] - csum[:-window]
@@ -383,7 +384,7 @@ class _SegmentSpectra:
         self.nperseg = int(nperseg)
         self.bins = bins
         self.f = bins / float(nperseg)  # cycles per sample
-        self.win = signal.windows.hann(nperseg, sym=False)
+        self.win = hann_periodic(nperseg)
         self.ar = np.arange(nperseg)
         # the reference's segment spectra do not depend on the other logger: shared between the
         # estimates of one reference (``ref_cache``, keyed by the segment starts)
@@ -477,6 +478,22 @@ class _SegmentSpectra:
         Prr = np.sum(Ar, axis=1)
         Poo = np.sum(Ao, axis=1)
         return G, Prr, Poo, n_fin, float(np.mean(st) + L / 2)
+
+
+def hann_periodic(n: int) -> np.ndarray:
+    """``scipy.signal.windows.hann(n, sym=False)``, the same values to the bit, without importing scipy.signal.
+
+    scipy.signal takes about 1.8 s to import on a slow 2-core VM (it pulls in scipy.stats), and the clock
+    alignment needs nothing else of it: reading and aligning a dump imports numpy alone, so that ``oma
+    identify`` aligns the clocks in another process while it imports the rest (:mod:`pipelines.early`).
+    The same arithmetic as scipy's ``general_cosine`` with coefficients (0.5, 0.5): a symmetric window of
+    ``n + 1`` points on ``linspace(-pi, pi)``, the last point dropped.
+    """
+    fac = np.linspace(-np.pi, np.pi, int(n) + 1)
+    w = np.zeros(int(n) + 1)
+    for k, a in enumerate((0.5, 0.5)):
+        w += a * np.cos(k * fac)
+    return w[:-1]
 
 
 def _median_level(x: Rows, nperseg: int, spans: Optional[Sequence[tuple[int, int]]] = None) -> float:

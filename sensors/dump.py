@@ -268,8 +268,7 @@ class Dump:
         ids = [s for s in self.sensor_ids if self.recordings[s].n_valid > 0]
         if not ids:
             raise CardFormatError(f"{self.path}: no valid samples on any card")
-        on_apart = [s for s in ids if self.recordings[s].placement is not None
-                    and self.recordings[s].placement.body in apart_bodies]
+        on_apart = [s for s in ids if getattr(self.recordings[s].placement, "body", None) in apart_bodies]
         apart = tuple(on_apart) if len(on_apart) < len(ids) and reference not in on_apart else ()
         ids = [s for s in ids if s not in apart]
         ref = ids[0] if reference is None else int(reference)
@@ -414,6 +413,21 @@ class Dump:
         if self._alignment is None:
             return self.align()
         return self._alignment
+
+    def use_alignment(self, alignment: Alignment) -> Alignment:
+        """Take an alignment estimated elsewhere (another process read the same cards) as this dump's.
+
+        Raises
+        ------
+        ValueError
+            If its reference or one of its loggers is not a logger of this dump.
+        """
+        unknown = sorted(({alignment.reference} | set(alignment.ppm)) - set(self.recordings))
+        if unknown:
+            raise ValueError(f"{self.path}: the alignment names loggers this dump does not have: "
+                             + ", ".join(card_dir_name(s) for s in unknown))
+        self._alignment = alignment
+        return alignment
 
     def _span(self, ids: Sequence[int], align: bool, span: str) -> tuple[int, int]:
         los, his = [], []

@@ -117,6 +117,10 @@ def identify(
     """Identify the battery and cabin modes of a dump and compare them with the model."""
     require_dump("identify", dump)
     out_dir = writable_folder("identify", out if out is not None else dump / "oma-results")
+    # the clocks are aligned in another process while this one imports the analysis (numpy is all that needs)
+    from pipelines.early import start_alignment
+
+    early = None if no_align else start_alignment(dump, params)
 
     # what the imports make lives as long as the command: no collection while they run (two full passes over
     # the growing heap found nothing, 0.16 s), then out of the collector's passes (each walked them all)
@@ -155,7 +159,8 @@ def identify(
 
     try:
         with progress_bars(not quiet and not as_json, labels=IDENTIFY_LABELS) as bar:
-            outcome, files = run_identify(dump, out_dir, settings, progress=progress, bar=bar)
+            outcome, files = run_identify(dump, out_dir, settings, progress=progress, bar=bar,
+                                          early_alignment=early)
     except tuple(e for e in dump_error_types() if e is not AnalysisError) as exc:
         fail("identify", str(exc), EXIT_BAD_INPUT)  # the dump or its manifest could not be read
     except (AnalysisError, ValueError) as exc:

@@ -35,7 +35,7 @@ def test_prefetch_runs_elsewhere_and_gives_its_result():
 def test_prefetch_with_other_arguments_computes_here():
     p = _start(abs, -3)
     assert p.get(-5) == 5  # not the -3 it was started with
-    assert not p._proc.is_alive()
+    assert not p.running
 
 
 def _fails(x):
@@ -82,10 +82,11 @@ def test_a_forgotten_prefetch_is_stopped():
     import time
 
     p = _start(time.sleep, 30)
-    proc = p._proc
+    pid = p._call.pid
     del p
     gc.collect()
-    assert not proc.is_alive()
+    with pytest.raises(ChildProcessError):  # ended and reaped
+        os.waitpid(pid, os.WNOHANG)
 
 
 def test_no_fork_while_other_threads_run():

@@ -345,7 +345,7 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeyp
     assert not closed._jobs
     for j in jobs:
         with pytest.raises(ChildProcessError):
-            os.waitpid(j._pid, os.WNOHANG)
+            os.waitpid(j.pid, os.WNOHANG)
     here.close_figures()
     later.close_figures()
 
@@ -356,6 +356,7 @@ def test_the_load_of_this_command_does_not_keep_its_figures_from_the_free_core(m
     from pipelines import report as report_module
 
     monkeypatch.setattr(report_module, "_usable_cores", lambda: 2)
+    monkeypatch.setattr(report_module, "may_fork", lambda: True)  # whatever threads the test process runs
     monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 1.0, 0.5))
     monkeypatch.setattr(report_module, "_own_load", lambda: 1.5)
     assert report_module._load_of_others() == pytest.approx(0.2)

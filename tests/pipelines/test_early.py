@@ -1,0 +1,63 @@
+"""The clock alignment started in a forked process before ``oma identify``'s imports is the one made here."""
+
+import math
+import os
+import subprocess
+import sys
+import warnings
+from dataclasses import replace
+
+import pytest
+
+from model import ModelParameters
+from pipelines.early import EarlyAlignment, battery_inclination, start_alignment
+from pipelines.forked import ForkedCall
+from pipelines.identify import _early_alignment
+from sensors import DumpWarning, load_manifest, read_dump
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+
+
+def test_the_early_alignment_is_the_one_made_here(operational_dump):
+    path = operational_dump.path
+    job = ForkedCall.fork(*_early_args(path))  # forked whatever threads the test process has
+    inclination = battery_inclination(path, None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DumpWarning)
+        dump = read_dump(path, inclination_deg={"battery": inclination})
+        n_read = len(caught)
+        here = dump.align()
+    messages = tuple(str(w.message) for w in caught[n_read:] if issubclass(w.category, DumpWarning))
+    params = ModelParameters().for_direction(dump.manifest.acquisition.direction)
+    assert inclination == math.degrees(params.phi_R)
+    early = _early_alignment(job, path, params)
+    assert isinstance(early, EarlyAlignment) and early.inclination_deg == inclination
+    assert early.alignment == here and early.alignment.to_dict() == here.to_dict()
+    assert early.warnings == messages
+    assert dump.use_alignment(early.alignment) is early.alignment and dump.alignment is early.alignment
+
+
+def test_an_early_alignment_of_other_cards_or_another_inclination_is_not_taken(operational_dump, tmp_path):
+    path = operational_dump.path
+    params = ModelParameters().for_direction(load_manifest(path / "campaign.toml").acquisition.direction)
+    tilted = replace(params, phi_R=params.phi_R + 0.01)
+    assert _early_alignment(ForkedCall.fork(*_early_args(path)), path, tilted) is None
+    assert _early_alignment(ForkedCall.fork(*_early_args(path)), tmp_path, params) is None
+    assert _early_alignment(ForkedCall.fork(*_early_args(tmp_path)), tmp_path, params) is None  # no dump there
+    assert _early_alignment(None, path, params) is None
+    job = start_alignment(path)  # None where the test process runs threads
+    assert job is None or isinstance(_early_alignment(job, path, params), EarlyAlignment)
+
+
+def test_the_job_starts_before_the_heavy_imports():
+    """Aligning a dump needs numpy alone: no scipy.signal, pandas or matplotlib in the forked job."""
+    code = ("import sys; import pipelines.early, sensors, model.parameters; "
+            "print(sorted(m for m in ('scipy.signal', 'pandas', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def _early_args(path):
+    from pipelines import early
+
+    return early._align, str(path.resolve()), None
