@@ -128,6 +128,30 @@ class BatteryKinematics:
         """
         return self.evaluate(np.asarray(z, dtype=float), np.asarray(zdot, dtype=float))[2]
 
+    def rotation_factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Constant factors of the Jacobian's rotation columns, each shape (15, 2, 7).
+
+        Column k < 7 of :meth:`jacobian` sums the derivatives ``a'(theta_k) =
+        (-c d sin + h cos, c d cos + h sin)`` of the arms that coordinate k
+        turns, so ``J[:, :, :7] = Jc * cos(z[:7]) + Js * sin(z[:7])`` (column 7,
+        ``v_tip``, is the constant vertical). As every arm is ``a = (a'_y, -a'_x)``
+        the rest of :meth:`evaluate` follows from those columns too::
+
+            r[p] = (sum_k J[p, 1, k], -sum_k J[p, 0, k]) + v_tip n
+            gam[p] = (-J[p, 1, :7] @ zdot[:7]**2, J[p, 0, :7] @ zdot[:7]**2)
+
+        which lets a single state be evaluated with a few small products
+        (:class:`model.transit.TransitSimulator` does, ~9000 times per transit).
+
+        Returns
+        -------
+        Jc, Js : ndarray, shape (15, 2, 7)
+        """
+        sel = self._inc_sel[:, :, :7]                                     # (15, 14, 7): point, arm, angle
+        h = np.einsum("pak,a->pk", sel, self._h)
+        cd = np.einsum("pak,a->pk", sel, self._cd)
+        return np.stack([h, cd], axis=1), np.stack([-cd, h], axis=1)
+
     def evaluate(self, z: np.ndarray, zdot: np.ndarray | None):
         """Positions (..., 15, 2), Jacobian (..., 15, 2, 8) and quadratic accelerations (..., 15, 2).
 

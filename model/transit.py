@@ -100,11 +100,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
 import scipy.linalg as sla
+from scipy.linalg import blas, lapack
 
 from model.kinematics import POINT_NAMES, global_to_local, vertical_in_local
 from model.parameters import ModelParameters
@@ -212,6 +213,32 @@ class TransitResult:
 
 
 # -- simulator ------------------------------------------------------------------------
+class _Forcing(NamedTuple):
+    """The terms of the equations of motion that depend on time only, at a sequence of times.
+
+    Computed for a whole time grid at once (:meth:`TransitSimulator._forcing`) so that each
+    Newton iteration only evaluates what depends on the state.
+
+    Attributes
+    ----------
+    grip : ndarray, shape (n_t, 8), or None
+        ``K_i h_i``, the contact forces' part from the grip lift (None: no cabin or no grip).
+    wire : ndarray, shape (n_t,), or None
+        Wire-pitch force, the same on every roller (None: no wire force).
+    row : ndarray, shape (n_t, n), or None
+        ``sqrt(M_cab)`` times the e2 row of ``J_G`` on the cable DOFs (the grip's
+        interpolation ``N(s)``), zero elsewhere (None: no cabin).
+    convective : ndarray, shape (n_t, n), or None
+        ``-2 V_c dN/ds`` on the cable DOFs: ``convective @ qd`` is the grip's convective
+        acceleration along e2 (None: no cabin, or ``coupling="material"``).
+    """
+
+    grip: np.ndarray | None
+    wire: np.ndarray | None
+    row: np.ndarray | None
+    convective: np.ndarray | None
+
+
 class TransitSimulator:
     """Equations of motion with and without the cabin, and their integration.
 
@@ -266,7 +293,25 @@ class TransitSimulator:
         self.H = p.h_A + p.h_B + p.h_C
         self.b0 = p.M_cab * p.gravity / p.K_cab
         self._Fg = -p.M_cab * p.gravity * self.vert
-        self._r0P = self.r0[:8, 1].copy()
+        # single-state kinematics (_equations): every rotation-dependent array is linear in the cosines
+        # and sines of the 7 angles (BatteryKinematics.rotation_factors), so one product gives them all:
+        # rows 0-29 the rotation columns of the mass-weighted point Jacobian Jw; rows 30-59 the same
+        # with e1, e2 swapped and signed, whose product with zdot^2 is -sqrt(m) gam (gam = (-J_e2 w2,
+        # J_e1 w2)); rows 60-67 minus the P_i e1 rows of J, whose row sums are the rotation part of r_Pi.e2
+        Jc, Js = (F.reshape(30, 7) for F in m.kin.rotation_factors())
+        swap = np.kron(np.eye(15), [[0.0, 1.0], [-1.0, 0.0]])
+        sq = self._sqrt_m30[:, None]
+        self._rot_c = np.vstack([sq * Jc, swap @ (sq * Jc), -Jc[0:16:2]])
+        self._rot_s = np.vstack([sq * Js, swap @ (sq * Js), -Js[0:16:2]])
+        self._ones7 = np.ones(7)
+        self._r0P = self._rot_c[60:] @ self._ones7   # the same sums at z = 0, so that Delta L_i(0) = 0 exactly
+        self._inv_sqrt_mP = 1.0 / self._sqrt_m30[1:16:2]
+        # outputs(): the e2 accelerations J[p, 1] zdd + gam[p, 1] with gam[p, 1] = J[p, 0, :7] zdot^2,
+        # times (cos zdd, sin zdd, cos zdot^2, sin zdot^2) of the 7 angles
+        Fc, Fs = m.kin.rotation_factors()
+        self._acc_factors = np.vstack([Fc[:, 1].T, Fs[:, 1].T, Fc[:, 0].T, Fs[:, 0].T])    # (28, 15)
+        self._sqrt_Mcab = math.sqrt(p.M_cab)
+        self._RR = tuple(self.RR.ravel().tolist())
         self._setup = {False: self._prepare(m.layout), True: self._prepare(m.layout_cabin)}
 
     def _prepare(self, lay: DofLayout) -> dict:
@@ -294,15 +339,31 @@ class TransitSimulator:
             Ktan[th, th] += p.M_cab * p.gravity * L
             Ktan[bc, bc] += p.K_cab
         nodes = lay.cable[m.mesh.roller_nodes - 1]
+        if not np.array_equal(lay.battery, np.arange(7)):
+            raise AssertionError("_equations takes the battery's angles as q[:7]")
+        # [W | g] of _equations: W the mass-weighted point Jacobian (rows: the 15 points' e1, e2, then
+        # sqrt(M_cab) J_G), g the loads per sqrt(mass). W's v_tip columns (the beam's) are constant; the
+        # rotation and cabin entries and g are set per state
+        Wg0 = np.zeros((32 if lay.with_cabin else 30, n + 1))
+        Wg0[:30, lay.beam] = np.outer(self._sqrt_m30 * np.tile(self.vert, 15), m.beam.tip)
+        # Delta L_i = (r_Pi.e2 - r0_Pi.e2) - w_i: the part linear in q (v_tip along the vertical, the cable at P_i)
+        dLq = np.outer(np.full(8, self.vert[1]), T[7])
+        dLq[np.arange(8), nodes] -= 1.0
+        KC = np.hstack([Kstat, C])
+        if lay.with_cabin:
+            KC[lay.cabin[1], lay.cabin[1]] += p.K_cab       # the suspension spring (not in Kstat: energy())
         return dict(lay=lay, T=T, Mstat=Mstat, Kstat=Kstat, C=C, Ktan=Ktan, nodes=nodes,
-                    KC=np.hstack([Kstat, C]),
-                    beam_idx=lay.beam, tip=m.beam.tip)
+                    KC=KC, Wg0=Wg0, dLq=dLq, beam_idx=lay.beam)
 
     # -- forcing -------------------------------------------------------------
     def wire_forces(self, t: float | np.ndarray) -> np.ndarray:
         """Wire-pitch force on each roller (along e2), shape (8,) or (8, n_t)."""
-        f = self.wire_force * 0.5 * (1.0 - np.cos(2 * np.pi * self.p.wire_frequency * np.asarray(t)))
+        f = self._wire_force(t)
         return np.multiply.outer(np.ones(8), f) if np.ndim(f) else np.full(8, float(f))
+
+    def _wire_force(self, t: float | np.ndarray) -> np.ndarray:
+        # all rollers are in phase: one value per time
+        return self.wire_force * 0.5 * (1.0 - np.cos(2 * np.pi * self.p.wire_frequency * np.asarray(t)))
 
     def grip_s(self, t: np.ndarray | float, t_entry: float) -> np.ndarray | float:
         """Coordinate of T along e1 at time ``t`` for a cabin that entered at ``t_entry``."""
@@ -326,47 +387,79 @@ class TransitSimulator:
         M : ndarray, shape (n, n)
         f : ndarray, shape (n,)
         """
-        st = self._setup[s is not None]
-        lay, T = st["lay"], st["T"]
-        z = T @ q
-        zd = T @ qd
-        r, Jb, gam = self.model.kin.evaluate(z, zd)   # (15, 2), (15, 2, 8), (15, 2)
-        J30 = Jb.reshape(30, 8)
-        Jw = self._sqrt_m30[:, None] * J30
-        JT = Jw @ T                                    # (30, n): mass-weighted point Jacobian
-        M = JT.T @ JT + st["Mstat"]
-        fb = -(J30.T @ (self._m30 * gam.reshape(30)))
+        cab = s is not None
+        forcing = self._forcing(np.array([t], dtype=float), np.array([s], dtype=float) if cab else None)
+        return self._equations(np.array([q, qd], dtype=float), cab, forcing, 0)
+
+    def _forcing(self, t: np.ndarray, s: np.ndarray | None) -> _Forcing:
+        """The time-only terms of :meth:`evaluate` at times ``t`` and grip coordinates ``s`` (or None)."""
+        wire = self._wire_force(t) if self.wire_force else None
+        if s is None:
+            return _Forcing(None, wire, None, None)
+        grip = None
+        if self.grip:
+            # the profile is 0 outside (0, l_g): on steps where no roller is lifted this adds nothing
+            grip = self.Kc * grip_profile(self.p, self.roller_x[None, :] - s[:, None])
+        lay = self._setup[True]["lay"]
+        row_c, slope_c = self.model.mesh.shape_rows(s)
+        row = np.zeros((len(s), lay.size))
+        row[:, lay.cable] = self._sqrt_Mcab * row_c
+        convective = None
+        if self.convective:
+            convective = np.zeros_like(row)
+            convective[:, lay.cable] = (-2.0 * self.speed) * slope_c
+        return _Forcing(grip, wire, row, convective)
+
+    def _equations(self, x: np.ndarray, cab: bool, forcing: _Forcing, k: int):
+        """``M, f`` of :meth:`evaluate` at the state ``x = (q, qd)`` (shape (2, n)), with the
+        time-only terms ``forcing[.][k]``.
+
+        The point loads are assembled as ``W^T g`` and the mass as ``W^T W`` (one product
+        ``W^T [W | g]``), with ``W`` the mass-weighted Jacobian of the 15 points and of the
+        cabin's centre G and ``g`` the loads divided by sqrt(mass). Written for one state with
+        few array operations: the integrator calls it at every Newton iteration, and with
+        arrays this small each operation's overhead costs more than its arithmetic.
+        """
+        st = self._setup[cab]
+        q, qd = x
+        n = len(q)
+        ang = q[:7]                                     # theta_A1..theta_C (checked in _prepare)
+        rot = self._rot_c * np.cos(ang) + self._rot_s * np.sin(ang)      # (68, 7), see __init__
+        Wg = st["Wg0"].copy()
+        Wg[:30, :7] = rot[:30]
         # contact springs and wire pitch (forces along e2 at P_i)
-        dL = (r[:8, 1] - self._r0P) - q[st["nodes"]]
-        fc = self.Kc * dL
-        if self.grip and s is not None:
-            x = self.roller_x - s
-            if x.max() > 0.0 and x.min() < self.p.l_g:   # some roller is on the grip
-                fc = fc - self.Kc * grip_profile(self.p, x)
-        fP = fc - self.wire_forces(t) if self.wire_force else fc
-        fb -= Jb[:8, 1, :].T @ fP
-        f = T.T @ fb - st["KC"] @ np.concatenate([q, qd])
-        f[st["nodes"]] += fc
-        if s is not None:
+        # (the row sums as a product with ones: faster than .sum on arrays this small)
+        fc = self.Kc * ((rot[60:] @ self._ones7 - self._r0P) + st["dLq"] @ q)
+        if forcing.grip is not None:
+            fc = fc - forcing.grip[k]
+        fP = fc - forcing.wire[k] if forcing.wire is not None else fc
+        g = Wg[:, n]
+        w = qd[:7]
+        g[:30] = rot[30:60] @ (w * w)                   # -sqrt(m) gam
+        g[1:16:2] -= fP * self._inv_sqrt_mP
+        if cab:
             p = self.p
-            th_i, b_i = lay.cabin
-            th, b = q[th_i], q[b_i]
-            thd, bd = qd[th_i], qd[b_i]
-            row, slope = self.model.mesh.shape_row(s)
+            th, b = q[7:9].tolist()                        # DofLayout.cabin (scalars: cheaper than arrays)
+            thd, bd = qd[7:9].tolist()
+            R00, R01, R10, R11 = self._RR
             cth, sth = math.cos(th), math.sin(th)
-            d = self.RR @ (sth, -cth)
-            dp = self.RR @ (cth, sth)
+            d0, d1 = R00 * sth - R01 * cth, R10 * sth - R11 * cth       # RR (sin, -cos)
+            dp0, dp1 = R00 * cth + R01 * sth, R10 * cth + R11 * sth     # RR (cos, sin)
             L = p.L_cab + b
-            JG = np.zeros((2, lay.size))
-            JG[1, lay.cable] = row
-            JG[:, th_i] = L * dp
-            JG[:, b_i] = d
-            gG = (2.0 * bd * thd) * dp - (L * thd * thd) * d
-            if self.convective:
-                gG[1] += -2.0 * self.speed * (slope @ qd[lay.cable])
-            M += p.M_cab * (JG.T @ JG)
-            f += JG.T @ (self._Fg - p.M_cab * gG)
-            f[b_i] -= p.K_cab * b
+            gG0 = (2.0 * bd * thd) * dp0 - (L * thd * thd) * d0
+            gG1 = (2.0 * bd * thd) * dp1 - (L * thd * thd) * d1
+            if forcing.convective is not None:
+                gG1 += float(forcing.convective[k] @ qd)
+            sM = self._sqrt_Mcab
+            assert forcing.row is not None                  # _forcing with s gives it
+            Wg[31, :n] = forcing.row[k]
+            Wg[30, 7], Wg[30, 8], Wg[31, 7], Wg[31, 8] = sM * L * dp0, sM * d0, sM * L * dp1, sM * d1
+            g[30] = (self._Fg[0] - p.M_cab * gG0) / sM
+            g[31] = (self._Fg[1] - p.M_cab * gG1) / sM
+        X = Wg.T @ Wg[:, :n]                               # (n + 1, n): W^T W, then (W^T g)^T
+        M = X[:n] + st["Mstat"]
+        f = X[n] - st["KC"] @ x.ravel()                   # KC holds the suspension's K_cab b
+        f[st["nodes"]] += fc
         return M, f
 
     def energy(self, q: np.ndarray, qd: np.ndarray, t: float, s: float | None) -> float:
@@ -405,8 +498,11 @@ class TransitSimulator:
         """
         st = self._setup[s is not None]
         T, lay = st["T"], st["lay"]
-        _, J, gam = self.model.kin.evaluate(q @ T.T, qd @ T.T)
-        acc = np.einsum("tpk,tk->tp", J[:, :, 1, :], qdd @ T.T) + gam[:, :, 1]
+        z, w, zdd = q @ T.T, qd[:, :7], qdd @ T.T
+        c, sn = np.cos(z[:, :7]), np.sin(z[:, :7])
+        w2 = w * w
+        acc = (np.hstack([c * zdd[:, :7], sn * zdd[:, :7], c * w2, sn * w2]) @ self._acc_factors
+               + zdd[:, 7:8] * self.vert[1])
         if s is None:
             return np.hstack([acc, np.full((len(q), 2), np.nan)])
         p = self.p
@@ -500,6 +596,13 @@ class TransitSimulator:
         def s_of(tt: float) -> Any:
             return None if t_entry is None else self.grip_s(tt, t_entry)
 
+        # the grip's coordinate at the end of every step; at a node crossing the step still ends in the
+        # element being left (s decreases), the state after the crossing is evaluated below
+        t_steps = np.asarray(grid[1:], dtype=float)
+        s_steps = np.full(n_steps, np.nan) if t_entry is None else np.asarray(self.grip_s(t_steps, t_entry))
+        s_steps[np.array(sorted(node_steps), dtype=int) - 1] += 1e-12
+        forcing = self._forcing(t_steps, s_steps if cab else None)   # the time-only terms, all steps at once
+
         M, f = self.evaluate(q0, qd0, t0, s_of(t0))
         ts[0], Q[0], V[0], A[0] = t0, q0, qd0, np.linalg.solve(M, f)
         h_old, Sconst = None, None
@@ -509,32 +612,36 @@ class TransitSimulator:
             if h_old is None or abs(h - h_old) > 1e-12 * h:
                 Sconst = 0.5 * h * st["C"] + 0.25 * h * h * st["Ktan"]
                 h_old = h
+            hq, hv = 0.25 * h * h, 0.5 * h                      # (q, qd) = pred + (hq, hv) qdd
+            hqv = np.array([[hq], [hv]])
             qn, vn, an = Q[j], V[j], A[j]
             t = grid[k + 1]
             at_node = (k + 1) in node_steps
-            s = s_of(t)
-            if at_node:
-                s = s + 1e-12  # still in the element being left (s decreases)
             # linear extrapolation of the acceleration as the Newton start
             a = an + (an - A[j - 1]) * h / (ts[j] - ts[j - 1]) if j > 0 and ts[j] > ts[j - 1] else an.copy()
-            qpred = qn + h * vn + 0.25 * h * h * an
-            vpred = vn + 0.5 * h * an
+            pred = np.array([qn + h * vn + hq * an, vn + hv * an])
             for _it in range(max_iter):
-                q = qpred + 0.25 * h * h * a
-                v = vpred + 0.5 * h * a
-                M, f = self.evaluate(q, v, t, s)
-                R = M @ a - f
-                da = np.linalg.solve(M + Sconst, -R)
+                M, f = self._equations(pred + hqv * a, cab, forcing, k)
+                # LAPACK's gesv directly: np.linalg.solve's checks and wrapping cost as much as the
+                # solve of these 30 x 30 systems
+                da, info = lapack.dgesv(M + Sconst, f - M @ a)[2:]
+                if info != 0:
+                    raise np.linalg.LinAlgError(f"singular Newton matrix at t = {t:.4f}")
                 a += da
-                if np.max(np.abs(da)) <= tol * (np.max(np.abs(a)) + 1e-12):
+                # max |.| by BLAS's idamax: numpy's max reductions cost several times more on 30 values
+                if abs(da[blas.idamax(da)]) <= tol * (abs(a[blas.idamax(a)]) + 1e-12):
                     break
             else:
                 raise RuntimeError(f"Newton iterations did not converge at t = {t:.4f} "
                                    f"(|da| = {np.max(np.abs(da)):.3e}); reduce the step")
+            if not math.isfinite(a @ a):   # idamax passes over NaNs, so the test above can miss them
+                raise RuntimeError(f"Newton iterations diverged at t = {t:.4f}; reduce the step")
             j += 1
-            ts[j], Q[j], V[j], A[j] = t, qpred + 0.25 * h * h * a, vpred + 0.5 * h * a, a
+            qv = pred + hqv * a
+            ts[j], Q[j], V[j], A[j] = t, qv[0], qv[1], a
             if at_node:
                 qn, vn = Q[j], V[j]
+                s = s_steps[k]
                 s_new = s_of(t) - 1e-12
                 if self.coupling == "consistent":
                     vn = self._node_crossing_velocity(qn, vn, t, s, s_new)
@@ -588,10 +695,11 @@ class TransitSimulator:
         xp0, vp0, _ = self.periodic_state(np.array([t0]))
         c = np.linalg.solve(W, np.r_[q0 - xp0[0], qd0 - vp0[0]])
         ex = np.exp(np.outer(lam, np.asarray(times) - t0))
-        Z = np.real(W @ (c[:, None] * ex))                                # (2n, nt)
-        Zd = np.real(W @ ((lam * c)[:, None] * ex))
+        ce = c[:, None] * ex
+        Z = np.real(W @ ce)                                               # (2n, nt): q, qd
+        Zd = np.real(W[n:] @ (lam[:, None] * ce))                         # qdd (the derivative of qd only)
         xp, vp, ap = self.periodic_state(times)
-        return Z[:n].T + xp, Z[n:].T + vp, Zd[n:].T + ap
+        return Z[:n].T + xp, Z[n:].T + vp, Zd.T + ap
 
     def linear_outputs(self, q: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Linearised normal point accelerations, shape (n_t, 17) (cabin columns NaN)."""
