@@ -16,10 +16,44 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import time
 import weakref
 from typing import Any, Callable
 
-__all__ = ["ForkedCall", "may_fork"]
+__all__ = ["ForkedCall", "may_fork", "load_of_others", "cpu_snapshot"]
+
+
+def cpu_snapshot() -> tuple[float, float, float] | None:
+    """(monotonic time s, CPU s the whole machine has spent busy, CPU s of this process and its reaped children)
+    now; None where ``/proc/stat`` cannot be read (not Linux)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        user, nice, system, _idle, _iowait, irq, softirq = (int(v) for v in fields[1:8])
+        busy = (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        return None
+    t = os.times()
+    return time.monotonic(), busy, t.user + t.system + t.children_user + t.children_system
+
+
+#: taken when ``oma identify`` starts (it imports this module first): what :func:`load_of_others` counts from
+_SINCE = cpu_snapshot()
+
+
+def load_of_others(since: tuple[float, float, float] | None = None, *, min_interval_s: float = 1.0) -> float | None:
+    """Cores kept busy by other processes since ``since`` (a :func:`cpu_snapshot`; default: when this module was
+    imported): the machine's busy CPU time less this process's and its finished children's, per second.
+
+    A process still running (a browser started ahead) counts as another's. None when unknown (no
+    ``/proc/stat``) or the interval is shorter than ``min_interval_s``. Unlike the load average, the work
+    of a run that ended before ``since`` does not count: its load average decays over minutes.
+    """
+    start = _SINCE if since is None else since
+    now = cpu_snapshot()
+    if start is None or now is None or now[0] - start[0] < min_interval_s:
+        return None
+    return max(0.0, ((now[1] - start[1]) - (now[2] - start[2])) / (now[0] - start[0]))
 
 
 def may_fork() -> bool:

@@ -83,7 +83,7 @@ from matplotlib.patches import Rectangle
 from matplotlib.table import Table
 from matplotlib.transforms import Bbox
 
-from pipelines.forked import ForkedCall, may_fork
+from pipelines.forked import ForkedCall, load_of_others, may_fork
 
 __all__ = ["Report", "PDF_ENGINES", "print_html_to_pdf", "find_chromium", "ChromiumSession", "start_pdf_engine_ahead"]
 
@@ -552,12 +552,17 @@ def _may_fork() -> bool:
 
 
 def _load_of_others() -> float:
-    """The 1-minute load average less this process's own part of it (:func:`_own_load`), at least 0.
+    """Cores kept busy by other processes: measured since the command started
+    (:func:`pipelines.forked.load_of_others`), else the 1-minute load average less this process's own part of
+    it (:func:`_own_load`), at least 0.
 
-    The load average counts this command's own work: a second ``oma identify`` run right after a first
-    (or a long one with its side processes) saw a load of 1.7 on two otherwise idle cores and drew its
+    The load average alone counts this command's own work and that of the run before it: a second
+    ``oma identify`` right after a first saw a load of 1.7 on two otherwise idle cores and drew its
     figures one after the other.
     """
+    measured = load_of_others()
+    if measured is not None:
+        return measured
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):

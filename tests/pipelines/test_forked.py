@@ -65,3 +65,32 @@ def test_no_fork_beside_other_threads():
     finally:
         stop.set()
         t.join()
+
+
+def _spin(seconds):
+    end = time.process_time() + seconds
+    while time.process_time() < end:
+        pass
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/stat"), reason="no /proc/stat")
+def test_the_load_of_others_is_what_other_processes_ran():
+    """This process's own work does not count; another process's does (a busy process beside the test)."""
+    import subprocess
+    import sys
+
+    from pipelines.forked import cpu_snapshot, load_of_others
+
+    start = cpu_snapshot()
+    assert load_of_others(start) is None  # too short an interval to say
+    _spin(1.2)
+    assert load_of_others(start) < 0.5
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt = time.process_time() + 3\n"
+                             "while time.process_time() < t: pass"])
+    try:
+        start = cpu_snapshot()
+        time.sleep(1.5)
+        assert load_of_others(start) > 0.5
+    finally:
+        busy.kill()
+        busy.wait()

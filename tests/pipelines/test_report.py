@@ -357,11 +357,18 @@ def test_the_load_of_this_command_does_not_keep_its_figures_from_the_free_core(m
 
     monkeypatch.setattr(report_module, "_usable_cores", lambda: 2)
     monkeypatch.setattr(report_module, "may_fork", lambda: True)  # whatever threads the test process runs
+    monkeypatch.setattr(report_module, "load_of_others", lambda: None)  # no /proc/stat: the load average
     monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 1.0, 0.5))
     monkeypatch.setattr(report_module, "_own_load", lambda: 1.5)
     assert report_module._load_of_others() == pytest.approx(0.2)
     assert report_module._may_fork()
     monkeypatch.setattr(report_module, "_own_load", lambda: 0.1)
+    assert not report_module._may_fork()
+    # measured since the command started, where /proc/stat says: the load average is not asked
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.3)
+    monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))
+    assert report_module._may_fork()
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.7)
     assert not report_module._may_fork()
     # what this process adds: its CPU over its run time, weighted as the kernel weights the last minute
     monkeypatch.undo()
