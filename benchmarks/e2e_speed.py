@@ -12,6 +12,10 @@ cards). Printed:
   step from its summary.json;
 * the bound: reading the cards (``sensors.read_dump`` + the battery channels) plus one FFT pass of Welch
   segments over the 10 channels (``scipy.signal.csd``-like: ``np.fft.rfft`` of every segment);
+* the floor of any such command with both reports: importing what the analysis and the report need (a fresh
+  interpreter, ``import pipelines.identify, pipelines.report``) plus printing the finished report.html to PDF
+  with a Chromium started ahead (the print needs the whole report, so nothing overlaps it), the median of
+  ``--repeats``: no analysis, no figure, no card read in it;
 * pyOMA2's FDD + EFDD (``EFDD(nxseg=2048, method_SD="per", pov=0.5)``, peaks at our modes' frequencies).
 """
 
@@ -113,6 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     w_fft = time.perf_counter() - w0
     print(f"bound: reading the cards {w_read:.1f} s + one FFT pass {w_fft:.2f} s = {w_read + w_fft:.1f} s")
 
+    floor = _floor(out / "r" / "report.html", args.repeats)
+    print(f"floor: importing the analysis and the report {floor[0]:.1f} s + printing the report with a browser "
+          f"started ahead {floor[1]:.1f} s = {sum(floor):.1f} s")
+
     if args.pyoma_python is None:
         print("pyOMA2: not run (give --pyoma-python)")
         return 0
@@ -128,8 +136,34 @@ def main(argv: list[str] | None = None) -> int:
     print(f"pyOMA2 FDD + EFDD on the {x.shape[0]} battery channels in memory: {py['wall_s']:.1f} s wall, "
           f"{py['cpu_s']:.1f} s CPU")
     print(f"oma identify (median run, everything, both reports) / pyOMA2: {median_wall / py['wall_s']:.2f}, "
-          f"best run {best[0] / py['wall_s']:.2f} (target <= 0.33)")
+          f"best run {best[0] / py['wall_s']:.2f} (target <= 0.33); "
+          f"the floor / pyOMA2: {sum(floor) / py['wall_s']:.2f}")
     return 0
+
+
+def _floor(report_html: Path, repeats: int) -> tuple[float, float]:
+    """(s to import the analysis and the report in a fresh interpreter, s to print ``report_html`` with a
+    browser already started), medians of ``repeats``."""
+    from pipelines.report import ChromiumSession, find_chromium
+
+    imports, prints = [], []
+    for _ in range(max(1, repeats)):
+        w0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import pipelines.identify, pipelines.report"], check=True,
+                       cwd=ROOT)
+        imports.append(time.perf_counter() - w0)
+        if find_chromium() is None:
+            prints.append(0.0)
+            continue
+        html = report_html.read_text(encoding="utf-8")
+        session = ChromiumSession()
+        time.sleep(2.0)  # started ahead: its start is not the print's
+        with tempfile.TemporaryDirectory() as tmp:
+            w0 = time.perf_counter()
+            session.print_pdf(html, Path(tmp) / "report.pdf")
+            prints.append(time.perf_counter() - w0)
+        session.close()
+    return float(np.median(imports)), float(np.median(prints))
 
 
 if __name__ == "__main__":
