@@ -56,7 +56,6 @@ import fcntl
 import html
 import io
 import json
-import math
 import os
 import select
 import shutil
@@ -553,48 +552,19 @@ def _may_fork() -> bool:
 
 def _load_of_others() -> float:
     """Cores kept busy by other processes: measured since the command started
-    (:func:`pipelines.forked.load_of_others`), else the 1-minute load average less this process's own part of
-    it (:func:`_own_load`), at least 0.
+    (:func:`pipelines.forked.load_of_others`), else the 1-minute load average less this process (one core),
+    at least 0.
 
-    The load average alone counts this command's own work and that of the run before it: a second
-    ``oma identify`` right after a first saw a load of 1.7 on two otherwise idle cores and drew its
-    figures one after the other.
+    The load average alone counts the run before this one too: a second ``oma identify`` right after a first
+    saw a load of 1.7 on two otherwise idle cores and drew its figures one after the other.
     """
     measured = load_of_others()
     if measured is not None:
         return measured
     try:
-        load = os.getloadavg()[0]
+        return max(0.0, os.getloadavg()[0] - 1.0)
     except (AttributeError, OSError):
         return 0.0
-    return max(0.0, load - _own_load())
-
-
-def _own_load() -> float:
-    """About what this process and its finished children add to the 1-minute load average.
-
-    The kernel's load average is an exponential average of the running processes with a 60 s time
-    constant: a process that has kept ``cpu / elapsed`` cores busy since it started ``elapsed`` seconds
-    ago adds about ``cpu / elapsed (1 - exp(-elapsed / 60))``. 0 where the run time is unknown.
-    """
-    t = os.times()
-    cpu = t.user + t.system + t.children_user + t.children_system
-    elapsed = _run_time_s()
-    if elapsed is None or elapsed <= 0:
-        return 0.0
-    return min(float(_usable_cores()), cpu / elapsed) * (1.0 - math.exp(-elapsed / 60.0))
-
-
-def _run_time_s() -> float | None:
-    """Seconds since this process started (Linux ``/proc``), None elsewhere."""
-    try:
-        with open("/proc/self/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()  # after the command name, which may hold spaces
-        with open("/proc/uptime") as f:
-            uptime = float(f.read().split()[0])
-        return uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: start, in ticks after boot
-    except (OSError, ValueError, IndexError):
-        return None
 
 
 def _usable_cores() -> int:

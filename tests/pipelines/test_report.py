@@ -304,7 +304,9 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeyp
     here; a report closed with figures still rendering reaps their processes."""
     from pipelines.report import Report, _may_fork
 
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))  # an idle machine: the figures are forked
+    from pipelines import report as report_module
+
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.0)  # an idle machine: the figures are forked
 
     here = Report("here")
     later = Report("later")
@@ -332,12 +334,12 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeyp
     if _may_fork():
         assert forked >= 1 and all(x.figure is None for x in b[:-1])
     assert later.to_html().count("data:image/png;base64,") == 4
-    monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))  # busy cores: made here
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 8.0)  # busy cores: made here
     busy = Report("busy")
     busy.add_figure_later(lambda: _sine_figure("figure 0"), caption="figure 0")
     assert not busy._jobs and busy.blocks[0].png == a[0].png
     busy.close_figures()
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.0)
     closed = Report("closed")
     closed.add_figure_later(lambda: _sine_figure("never collected"))
     jobs = [j for _, j, _ in closed._jobs]
@@ -350,27 +352,20 @@ def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeyp
     later.close_figures()
 
 
-def test_the_load_of_this_command_does_not_keep_its_figures_from_the_free_core(monkeypatch):
-    """_may_fork subtracts this process's own part of the load average: a run right after another one (a
-    load of 1.7 on two cores, all of it this process's) forks; the same load from other processes does not."""
+def test_figures_are_forked_while_other_processes_leave_a_core_free(monkeypatch):
+    """_may_fork counts the load of other processes since the command started (a run just before this one
+    does not count), the load average less this process where that is not known."""
     from pipelines import report as report_module
 
     monkeypatch.setattr(report_module, "_usable_cores", lambda: 2)
     monkeypatch.setattr(report_module, "may_fork", lambda: True)  # whatever threads the test process runs
-    monkeypatch.setattr(report_module, "load_of_others", lambda: None)  # no /proc/stat: the load average
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 1.0, 0.5))
-    monkeypatch.setattr(report_module, "_own_load", lambda: 1.5)
-    assert report_module._load_of_others() == pytest.approx(0.2)
-    assert report_module._may_fork()
-    monkeypatch.setattr(report_module, "_own_load", lambda: 0.1)
-    assert not report_module._may_fork()
-    # measured since the command started, where /proc/stat says: the load average is not asked
-    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.3)
     monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))
-    assert report_module._may_fork()
+    monkeypatch.setattr(report_module, "load_of_others", lambda: 0.3)
+    assert report_module._load_of_others() == 0.3 and report_module._may_fork()
     monkeypatch.setattr(report_module, "load_of_others", lambda: 0.7)
     assert not report_module._may_fork()
-    # what this process adds: its CPU over its run time, weighted as the kernel weights the last minute
-    monkeypatch.undo()
-    assert 0.0 < report_module._run_time_s() < 3600 * 24
-    assert 0.0 <= report_module._own_load() <= report_module._usable_cores()
+    monkeypatch.setattr(report_module, "load_of_others", lambda: None)  # no /proc/stat: the load average
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.4, 1.0, 0.5))
+    assert report_module._load_of_others() == pytest.approx(0.4) and report_module._may_fork()
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 1.0, 0.5))
+    assert not report_module._may_fork()
