@@ -89,14 +89,13 @@ def test_a_forgotten_prefetch_is_stopped():
         os.waitpid(pid, os.WNOHANG)
 
 
-def test_no_fork_while_other_threads_run():
-    import threading
+def test_no_prefetch_where_no_process_may_be_forked(monkeypatch):
+    """Prefetch.start asks pipelines.forked.may_fork (other threads running, a pool's worker: tests/pipelines/
+    test_forked.py) and declines."""
+    import pipelines.discrepancy as discrepancy
 
-    stop = threading.Event()
-    t = threading.Thread(target=stop.wait)
-    t.start()
-    try:
-        assert Prefetch.start(abs, -1) is None
-    finally:
-        stop.set()
-        t.join()
+    monkeypatch.setattr(discrepancy, "may_fork", lambda: False)
+    assert Prefetch.start(abs, -1) is None
+    monkeypatch.setattr(discrepancy, "may_fork", lambda: True)
+    p = Prefetch.start(abs, -1)
+    assert p is not None and p.result() == 1

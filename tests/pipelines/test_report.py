@@ -302,9 +302,8 @@ def _sine_figure(title: str = "sine"):
 def test_a_figure_made_in_another_process_is_the_one_made_here(tmp_path, monkeypatch):
     """add_figure_later's PNG (forked) is add_figure's, in the report's order; a process that fails is redone
     here; a report closed with figures still rendering reaps their processes."""
-    from pipelines.report import Report, _may_fork
-
     from pipelines import report as report_module
+    from pipelines.report import Report, _may_fork
 
     monkeypatch.setattr(report_module, "load_of_others", lambda: 0.0)  # an idle machine: the figures are forked
 
