@@ -325,25 +325,56 @@ def _period_scan(Z: np.ndarray, window_s: float, P_lo: float, P_hi: float, T_use
     """(median matched-filter value, period s, phase s) of the best train in ``[P_lo, P_hi]`` on ``Z[:T_use]``.
 
     ``Z`` is the robust z-score of the crossing-long mean energy, one value per window (``window_s``, s).
+    For each candidate period P, each phase on the window grid has the median over the train's
+    ``T_use // P`` transits of Z at ``phase + j P``; the best phase of the best period wins (the first
+    of equal ones, period by period in increasing order). Candidates are taken many at a time (their
+    trains padded with NaN, which the medians leave out), the same numbers as one period at a time
+    with :func:`column_nanmedian` (a loop that took 0.8 s of a 10-minute dump's battery step).
     """
     best = (-np.inf, float(period_s), 0.0)
     n_use = min(Z.size, int(round(T_use / window_s)))
     # the drift over the record of one step in period stays within half a window
     step = window_s / (2.0 * max(T_use / period_s, 1.0))
-    for P in np.arange(P_lo, P_hi + step, step):
-        nj = int(T_use // P)
-        if nj < 2:
-            continue
-        phases = np.arange(0.0, P, window_s)
-        idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
-        vals = np.where(idx < n_use, Z[np.minimum(idx, n_use - 1)], np.nan)
-        F = column_nanmedian(vals)
-        if not np.isfinite(F).any():
-            continue
-        b = int(np.nanargmax(F))
-        if F[b] > best[0]:
-            best = (float(F[b]), float(P), float(phases[b]))
+    periods = [float(P) for P in np.arange(P_lo, P_hi + step, step) if int(T_use // P) >= 2]
+    if not periods or n_use == 0:
+        return best
+    z = Z[:n_use]
+    n_j = max(int(T_use // P) for P in periods)
+    n_ph = max(len(np.arange(0.0, P, window_s)) for P in periods)
+    # candidates per batch: half a million values at once (with their indices, masks and sorted copy about
+    # 17 MB), whatever the record's length
+    batch = max(1, (1 << 19) // (n_j * n_ph))
+    j = np.arange(n_j)[None, :, None]
+    k = np.arange(n_ph)[None, None, :]
+    phase_k = k * window_s  # np.arange(0.0, P, window_s)[k]: the same numbers
+    for c0 in range(0, len(periods), batch):
+        chunk = periods[c0 : c0 + batch]
+        P = np.array(chunk)[:, None, None]
+        n_train = np.array([int(T_use // p) for p in chunk])[:, None, None]
+        n_phase = np.array([len(np.arange(0.0, p, window_s)) for p in chunk])[:, None, None]
+        # the windows of transit j at each phase, as the one-period loop computed them
+        idx = np.round((phase_k + P * j) / window_s).astype(int)
+        inside = (j < n_train) & (k < n_phase) & (idx < n_use)
+        F = _nanmedian_axis1(np.where(inside, z[np.minimum(idx, n_use - 1)], np.nan))  # (candidates, phases)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(F).any(axis=1)
+        for i in np.flatnonzero(ok):
+            b = int(np.nanargmax(F[i]))
+            if F[i, b] > best[0]:
+                best = (float(F[i, b]), chunk[i], float(np.arange(0.0, chunk[i], window_s)[b]))
     return best
+
+
+def _nanmedian_axis1(x: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(x, axis=1)`` of a 3-D array, the numbers of :func:`column_nanmedian` (NaN where all are)."""
+    s = np.sort(x, axis=1)  # NaN last
+    k = np.count_nonzero(~np.isnan(x), axis=1)  # (a, c)
+    lo = np.maximum(k - 1, 0) // 2
+    hi = np.minimum(k // 2, x.shape[1] - 1)
+    a = np.take_along_axis(s, lo[:, None, :], axis=1)[:, 0, :]
+    b = np.take_along_axis(s, hi[:, None, :], axis=1)[:, 0, :]
+    with np.errstate(invalid="ignore"):
+        return np.where(k > 0, (a + b) / 2, np.nan)
 
 
 def find_transits(

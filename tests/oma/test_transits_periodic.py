@@ -119,3 +119,48 @@ def test_the_second_train_search_reads_the_record_once_less(monkeypatch):
     alone = tr.find_cabin_transits(x, fs, period_s=12.0, crossing_s=1.5, band_hz=(2.0, 40.0))
     assert shared == alone and shared.found >= 15
     assert n_shared == len(calls) - 1
+
+
+def _period_scan_one_by_one(Z, window_s, P_lo, P_hi, T_use, period_s):
+    """The period scan as it was written before its candidates were batched: one period at a time."""
+    from oma.transits import column_nanmedian
+
+    best = (-np.inf, float(period_s), 0.0)
+    n_use = min(Z.size, int(round(T_use / window_s)))
+    step = window_s / (2.0 * max(T_use / period_s, 1.0))
+    for P in np.arange(P_lo, P_hi + step, step):
+        nj = int(T_use // P)
+        if nj < 2:
+            continue
+        phases = np.arange(0.0, P, window_s)
+        idx = np.round((phases[None, :] + P * np.arange(nj)[:, None]) / window_s).astype(int)
+        vals = np.where(idx < n_use, Z[np.minimum(idx, n_use - 1)], np.nan)
+        F = column_nanmedian(vals)
+        if not np.isfinite(F).any():
+            continue
+        b = int(np.nanargmax(F))
+        if F[b] > best[0]:
+            best = (float(F[b]), float(P), float(phases[b]))
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_batched_period_scan_gives_the_one_by_one_numbers(seed):
+    """Every candidate's medians the same to the bit, so the same (value, period, phase), ties included."""
+    import warnings
+
+    from oma.transits import _period_scan
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1500, 4000))
+    Z = rng.standard_normal(n)
+    Z[rng.random(n) < 0.05] = np.nan  # windows with missing data
+    Z[rng.integers(0, n, 20)] = 3.0  # equal values: ties between phases and periods
+    cases = [(0.1, 19.0, 21.5, n * 0.1, 20.4), (0.1, 19.0, 21.5, 0.5 * n * 0.1, 20.4),
+             (0.2, 8.0, 30.0, n * 0.2, 12.0), (0.1, 60.0, 80.0, 150.0, 70.0),  # a train of 2 or fewer
+             (0.1, 19.0, 21.5, 2.0 * n * 0.1, 20.4)]  # longer than the record: missing ends
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for case in cases:
+            assert _period_scan(Z, *case) == _period_scan_one_by_one(Z, *case), case
+        assert _period_scan(np.full(n, np.nan), *cases[0]) == (-np.inf, 20.4, 0.0)
