@@ -77,7 +77,8 @@ def transit_at_sensors(params: ModelParameters, locations: Sequence[LocationLike
 
     Notes
     -----
-    A simulation takes about 1.5 s; the last few are kept (same parameters,
+    A simulation takes about 2.2 s of CPU on a slow 2-core VM (the 10-minute dump's crossing; 7.8 s before
+    the integrator evaluated each state from precomputed factors); the last few are kept (same parameters,
     locations and scales give the same read-only arrays).
     """
     return _transit(params, _key(locations), scales, float(tail_s))
