@@ -62,6 +62,7 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_HOME))
 
 
+# a literal list, for the linters and type checkers (the names :data:`_HOME` imports on first use)
 __all__ = [
     "ModelParameters",
     "Scales",

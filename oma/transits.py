@@ -222,39 +222,33 @@ class TransitSearch:
         return int(sum(self.confirmed))
 
 
-def column_nanmedian(x: np.ndarray) -> np.ndarray:
-    """``np.nanmedian(x, axis=0)`` of a 2-D array, the same numbers, without its per-column Python loop.
+def column_nanmedian(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """``np.nanmedian(x, axis=axis)``, the same numbers, without its per-column Python loop.
 
     numpy's nanmedian takes a masked-array path below 600 rows and calls a function per column above: the
-    period search runs it once per candidate period, and the candidates grow with the record (measured: 80 s
-    of 157 s on 3 hours, quadratic in the record; this takes half the time). Columns without NaN take
-    ``np.median``; the others are sorted (NaN last) and the middle valid value(s) averaged as both numpy
-    paths do, ``(low + high) / 2``.
+    period search takes the medians of every phase of many candidate periods at once (measured: 80 s of
+    157 s on 3 hours with numpy's, quadratic in the record). The values are sorted along ``axis`` (NaN
+    last) and the middle valid value(s) averaged as both numpy paths do, ``(low + high) / 2``.
 
     Parameters
     ----------
-    x : ndarray, shape (n, m)
+    x : ndarray, any shape
+    axis : int
+        The axis the medians are taken along.
 
     Returns
     -------
-    ndarray, shape (m,): NaN for an all-NaN column.
+    ndarray, ``x``'s shape without ``axis``: NaN where every value along it is.
     """
-    x = np.asarray(x, dtype=float)
-    out = np.full(x.shape[1], np.nan)
-    nan = np.isnan(x)
-    some = nan.any(axis=0)
-    clean = ~some
-    if clean.any():
-        out[clean] = np.median(x[:, clean], axis=0)
-    if some.any():
-        s = np.sort(x[:, some], axis=0)
-        k = np.count_nonzero(~nan[:, some], axis=0)
-        cols = np.arange(s.shape[1])
-        lo, hi = np.maximum(k - 1, 0) // 2, k // 2
-        with np.errstate(invalid="ignore"):
-            med = (s[lo, cols] + s[np.minimum(hi, s.shape[0] - 1), cols]) / 2
-        out[some] = np.where(k > 0, med, np.nan)
-    return out
+    x = np.moveaxis(np.asarray(x, dtype=float), axis, 0)
+    s = np.sort(x, axis=0)  # NaN last
+    k = np.count_nonzero(~np.isnan(x), axis=0)
+    lo = np.maximum(k - 1, 0) // 2
+    hi = np.minimum(k // 2, max(x.shape[0] - 1, 0))
+    low = np.take_along_axis(s, lo[None], axis=0)[0]
+    high = np.take_along_axis(s, hi[None], axis=0)[0]
+    with np.errstate(invalid="ignore"):
+        return np.where(k > 0, (low + high) / 2, np.nan)
 
 
 _SHARED = threading.local()
@@ -329,7 +323,7 @@ def _period_scan(Z: np.ndarray, window_s: float, P_lo: float, P_hi: float, T_use
     ``T_use // P`` transits of Z at ``phase + j P``; the best phase of the best period wins (the first
     of equal ones, period by period in increasing order). Candidates are taken many at a time (their
     trains padded with NaN, which the medians leave out), the same numbers as one period at a time
-    with :func:`column_nanmedian` (a loop that took 0.8 s of a 10-minute dump's battery step).
+    (a loop that took 0.8 s of a 10-minute dump's battery step).
     """
     best = (-np.inf, float(period_s), 0.0)
     n_use = min(Z.size, int(round(T_use / window_s)))
@@ -355,7 +349,7 @@ def _period_scan(Z: np.ndarray, window_s: float, P_lo: float, P_hi: float, T_use
         # the windows of transit j at each phase, as the one-period loop computed them
         idx = np.round((phase_k + P * j) / window_s).astype(int)
         inside = (j < n_train) & (k < n_phase) & (idx < n_use)
-        F = _nanmedian_axis1(np.where(inside, z[np.minimum(idx, n_use - 1)], np.nan))  # (candidates, phases)
+        F = column_nanmedian(np.where(inside, z[np.minimum(idx, n_use - 1)], np.nan), axis=1)  # (candidates, phases)
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(F).any(axis=1)
         for i in np.flatnonzero(ok):
@@ -363,18 +357,6 @@ def _period_scan(Z: np.ndarray, window_s: float, P_lo: float, P_hi: float, T_use
             if F[i, b] > best[0]:
                 best = (float(F[i, b]), chunk[i], float(np.arange(0.0, chunk[i], window_s)[b]))
     return best
-
-
-def _nanmedian_axis1(x: np.ndarray) -> np.ndarray:
-    """``np.nanmedian(x, axis=1)`` of a 3-D array, the numbers of :func:`column_nanmedian` (NaN where all are)."""
-    s = np.sort(x, axis=1)  # NaN last
-    k = np.count_nonzero(~np.isnan(x), axis=1)  # (a, c)
-    lo = np.maximum(k - 1, 0) // 2
-    hi = np.minimum(k // 2, x.shape[1] - 1)
-    a = np.take_along_axis(s, lo[:, None, :], axis=1)[:, 0, :]
-    b = np.take_along_axis(s, hi[:, None, :], axis=1)[:, 0, :]
-    with np.errstate(invalid="ignore"):
-        return np.where(k > 0, (a + b) / 2, np.nan)
 
 
 def find_transits(

@@ -16,9 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from pipelines.forked import ForkedCall
+
+if TYPE_CHECKING:
+    from sensors import Alignment
 
 __all__ = ["EarlyAlignment", "start_alignment", "battery_inclination"]
 
@@ -31,7 +34,7 @@ class EarlyAlignment:
 
     path: str
     inclination_deg: float
-    alignment: Any
+    alignment: Alignment
     warnings: tuple[str, ...]
 
 

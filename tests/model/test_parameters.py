@@ -148,3 +148,18 @@ def test_phi_r_is_signed_by_the_direction_only():
     assert p.for_direction("uphill").for_direction("uphill") == p.for_direction("uphill")
     with pytest.raises(ValueError, match="'uphill' or 'downhill'.*'sideways'"):
         p.for_direction("sideways")
+
+
+def test_the_package_names_are_those_it_imports_on_first_use():
+    """model/__init__.py lists its public names twice (``__all__`` for the linters, ``_HOME`` for the lazy
+    imports); importing the package imports none of the heavy modules."""
+    import subprocess
+    import sys
+
+    import model
+
+    assert sorted(model.__all__) == sorted(model._HOME)
+    assert all(getattr(model, name) is not None for name in model.__all__)
+    code = "import sys, model; print('scipy.signal' in sys.modules, 'model.ambient' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split() \
+        == ["False", "False"]
