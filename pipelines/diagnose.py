@@ -44,9 +44,6 @@ one part of the data and judged on another:
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import tempfile
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -58,8 +55,7 @@ from oma.averaging import align_on_template, covariance_similarity, normalised_c
 from oma.modes import ModeSet
 from oma.transits import find_second_train, mask_crossings
 from pipelines.outcome import IdentifyOutcome, IdentifySettings
-from sensors import Dump, DumpWarning, load_manifest, read_dump
-from sensors.manifest import write_manifest
+from sensors import Campaign, Dump, DumpWarning, load_manifest, read_dump
 from sensors.orientation import body_up, nominal_rotation
 
 __all__ = ["CAUSES", "CLOCK_THRESHOLD_PPM", "Finding", "Rejection", "Diagnosis", "DiagnoseSettings",
@@ -216,7 +212,10 @@ def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[
             continue
         incl = dump.inclination_deg.get(pl.body, 0.0)
         n = rec.n_samples
-        halves = [dump.orientation(s, rest=(0, n // 2)), dump.orientation(s, rest=(n // 2, n))]
+        with warnings.catch_warnings():
+            # "measured gravity is ... deg from the nominal vertical": what the finding or rejection below says
+            warnings.simplefilter("ignore", DumpWarning)
+            halves = [dump.orientation(s, rest=(0, n // 2)), dump.orientation(s, rest=(n // 2, n))]
         nominal = [_misalignment_deg(o.gravity_cosines, pl.axis_normal, pl.axis_along, incl) for o in halves]
         if nominal[0] <= MOUNTING_TOLERANCE_DEG:
             continue
@@ -242,20 +241,10 @@ def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[
     return found, rejected, axes
 
 
-def _corrected_view(dump_path: Path, axes: dict[int, tuple[str, str]]) -> Path:
-    """A folder that shows the dump's cards with the manifest's axes corrected (symbolic links; nothing copied)."""
-    manifest = load_manifest(dump_path / "campaign.toml")
-    view = Path(tempfile.mkdtemp(prefix="oma-diagnose-"))
-    for entry in dump_path.iterdir():
-        if entry.is_dir() and entry.name.startswith("S"):
-            os.symlink(entry.resolve(), view / entry.name)
-    placements = tuple(replace(p, axis_normal=axes[p.id][0], axis_along=axes[p.id][1]) if p.id in axes else p
-                       for p in manifest.sensors)
-    acq = manifest.acquisition
-    write_manifest(view / "campaign.toml", placements, name=acq.name, kind=acq.kind, direction=acq.direction,
-                   cable_speed_m_s=acq.cable_speed_m_s, cabin_spacing_m=acq.cabin_spacing_m,
-                   length_m=manifest.scales.length_m, time_s=manifest.scales.time_s)
-    return view
+def corrected_manifest(manifest: Campaign, axes: dict[int, tuple[str, str]]) -> Campaign:
+    """``manifest`` with the axes of the loggers in ``axes`` (sensor id -> (axis_normal, axis_along)) replaced."""
+    return replace(manifest, sensors=tuple(replace(p, axis_normal=axes[p.id][0], axis_along=axes[p.id][1])
+                                           if p.id in axes else p for p in manifest.sensors))
 
 
 def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], list[Rejection]]:
@@ -445,41 +434,40 @@ def diagnose_dump(dump_path: str | Path, settings: DiagnoseSettings | None = Non
     findings: list[Finding] = []
     rejected: list[Rejection] = []
     axes: dict[int, tuple[str, str]] = {}
-    view = None
-    try:
-        if "sensor_orientation" in settings.causes:
-            progress("diagnosis: logger mountings from gravity")
-            manifest = load_manifest(path / "campaign.toml")
-            params = _model_parameters(settings.identify, manifest.acquisition.direction)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DumpWarning)
-                raw = read_dump(path, inclination_deg={"battery": math.degrees(params.phi_R)}, warn=False)
-            f, r, axes = mounting_findings(raw)
-            findings += f
-            rejected += r
-            if not f and not r:
-                rejected.append(Rejection("sensor_orientation", f"every logger within {MOUNTING_TOLERANCE_DEG:g} deg "
-                                                                f"of its manifest mounting"))
-            if axes:
-                view = _corrected_view(path, axes)
-        outcome = analyse_dump(view or path, settings.identify, progress=progress)
-        if "clock_walk" in settings.causes and settings.identify.align:
-            f, r = clock_findings(outcome.dump, settings.clock_threshold_ppm)
-            findings += f
-            rejected += r
-        update = None
-        if {"contact_stiffness", "parameter_mismatch"} & set(settings.causes):
-            progress("diagnosis: updating the model against the identified modes")
-            f, r, update = modal_findings(outcome, settings.causes)
-            findings += f
-            rejected += r
-        if "opposite_battery" in settings.causes:
-            f, r = opposite_findings(outcome, progress)
-            findings += f
-            rejected += r
-    finally:
-        if view is not None:
-            shutil.rmtree(view, ignore_errors=True)
+    corrected = None
+    if "sensor_orientation" in settings.causes:
+        progress("diagnosis: logger mountings from gravity")
+        manifest = load_manifest(path / "campaign.toml")
+        params = _model_parameters(settings.identify, manifest.acquisition.direction)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DumpWarning)
+            raw = read_dump(path, inclination_deg={"battery": math.degrees(params.phi_R)}, warn=False,
+                            manifest=manifest)
+        f, r, axes = mounting_findings(raw)
+        findings += f
+        rejected += r
+        if not f and not r:
+            rejected.append(Rejection("sensor_orientation", f"every logger within {MOUNTING_TOLERANCE_DEG:g} deg "
+                                                            f"of its manifest mounting"))
+        if axes:
+            # the cards read with the mountings found: the outcome's dump stays the folder itself, so that the
+            # files and the report written from it later read its records there
+            corrected = corrected_manifest(manifest, axes)
+    outcome = analyse_dump(path, settings.identify, progress=progress, manifest=corrected)
+    if "clock_walk" in settings.causes and settings.identify.align:
+        f, r = clock_findings(outcome.dump, settings.clock_threshold_ppm)
+        findings += f
+        rejected += r
+    update = None
+    if {"contact_stiffness", "parameter_mismatch"} & set(settings.causes):
+        progress("diagnosis: updating the model against the identified modes")
+        f, r, update = modal_findings(outcome, settings.causes)
+        findings += f
+        rejected += r
+    if "opposite_battery" in settings.causes:
+        f, r = opposite_findings(outcome, progress)
+        findings += f
+        rejected += r
     findings.sort(key=lambda f: -f.confidence)
     return Diagnosis(tuple(findings), tuple(rejected), outcome, axes, update)
 

@@ -61,7 +61,7 @@ from pipelines.outcome import REPORT_FORMATS, AnalysisError, CabinResult, Identi
 from pipelines.placement import placement_of, sensor_locations
 from pipelines.progress import CountedReads, ProgressCallback, StageCounter
 from pipelines.results import modes_frame, shapes_frame, staged_folder, write_json
-from sensors import Dump, DumpError, DumpWarning, load_manifest, read_dump
+from sensors import Campaign, Dump, DumpError, DumpWarning, load_manifest, read_dump
 
 __all__ = [
     "REPORT_FORMATS",
@@ -185,7 +185,7 @@ def _identify_battery(dump: Dump, params: ModelParameters, settings: IdentifySet
 def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None, *,
                  progress: Callable[[str], None] | None = None,
                  bar: ProgressCallback | None = None, pdf_ahead: bool = False,
-                 early_alignment: ForkedCall | None = None) -> IdentifyOutcome:
+                 early_alignment: ForkedCall | None = None, manifest: Campaign | None = None) -> IdentifyOutcome:
     """Run steps 1-4 on a dump folder and return everything found (no files written).
 
     ``progress(message)`` is told each step; ``bar(stage, done, total)`` (e.g.
@@ -196,6 +196,9 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     (:func:`pipelines.report.start_pdf_engine_ahead`), for the report written next. ``early_alignment``
     (:func:`pipelines.early.start_alignment` of this dump, started before the imports) gives the clock
     alignment when it read the cards with the same battery inclination; otherwise the clocks are aligned here.
+    ``manifest``: the campaign to read the cards with in place of the folder's ``campaign.toml`` (e.g. with a
+    logger's axes corrected, :func:`pipelines.diagnose.diagnose_dump`); an early alignment, made with the
+    folder's, is then not used.
 
     Raises
     ------
@@ -211,11 +214,17 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
     t0 = time.perf_counter()
     progress(f"reading {dump_path}")
     # the acquisition direction signs phi_R, which the orientation needs while reading
-    manifest = load_manifest(Path(dump_path) / "campaign.toml")
+    if manifest is None:
+        manifest = load_manifest(Path(dump_path) / "campaign.toml")
+    elif early_alignment is not None:
+        # the job oriented the loggers with the folder's manifest, not this one
+        early_alignment.cancel()
+        early_alignment = None
     params = _model_parameters(settings, manifest.acquisition.direction)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DumpWarning)
-        dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)}, progress=bar)
+        dump = read_dump(dump_path, inclination_deg={"battery": math.degrees(params.phi_R)}, progress=bar,
+                         manifest=manifest)
         release_free_heap()  # each stage starts from the same floor (pipelines.heap); before the forks too
         # the model's crossing needs no record: simulated in another process while the clocks are aligned
         crossing = prefetch_crossing(dump, params) if settings.diagnose else None

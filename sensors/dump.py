@@ -692,6 +692,7 @@ def read_dump(
     warn: bool = True,
     threads: int = 2,
     progress: Optional[Callable[[str, float, float], None]] = None,
+    manifest: Optional[Campaign] = None,
 ) -> Dump:
     """Read a dump folder (``campaign.toml`` + ``Sxx`` card folders).
 
@@ -706,6 +707,9 @@ def read_dump(
     threads : cards read concurrently (default 2: the development machine has 2 cores).
     progress : optional ``progress("read", bytes_done, bytes_total)`` after each card (bytes of
         card files).
+    manifest : the campaign to read the cards with in place of the folder's ``campaign.toml``, e.g. with a
+        logger's axes corrected (:func:`pipelines.diagnose.mounting_findings`); the cards are still the
+        folder's, and the dump keeps the folder as its path, so that what reads its records later finds them.
 
     Returns
     -------
@@ -721,15 +725,17 @@ def read_dump(
     path = Path(path)
     if not path.is_dir():
         raise CardFormatError(f"{path}: not a dump folder (does not exist or is not a directory)")
-    manifest = load_manifest(path / "campaign.toml")
-    text = (path / "campaign.toml").read_text(encoding="utf-8-sig")
+    if manifest is None:
+        manifest = load_manifest(path / "campaign.toml")
     folders = {int(m.group(1)): p for p in path.iterdir() if p.is_dir() and (m := CARD_DIR_RE.match(p.name))}
     if not folders:
         raise CardFormatError(f"{path}: no card folder (S01..S14) in the dump")
     for i, pl in enumerate(manifest.sensors):
         if pl.id not in folders:
             key = f"sensor[{i}].id"
-            raise ManifestError(str(path / "campaign.toml"), key, find_key_line(text, key),
+            toml = Path(manifest.path) if manifest.path else path / "campaign.toml"
+            text = toml.read_text(encoding="utf-8-sig") if toml.is_file() else ""
+            raise ManifestError(str(toml), key, find_key_line(text, key),
                                 f"sensor {pl.id} has no card folder {card_dir_name(pl.id)} in {path}")
     extra = sorted(set(folders) - set(manifest.sensor_ids))
     if extra and warn:

@@ -68,3 +68,23 @@ def test_threads_give_identical_results(tmp_path):
     for s in a.sensor_ids:
         assert np.array_equal(a.recordings[s].counts, b.recordings[s].counts)
         assert a.recordings[s].faults == b.recordings[s].faults
+
+
+def test_a_manifest_given_in_place_of_the_folders(tmp_path):
+    """``read_dump(manifest=)``: the cards read with that campaign's placements, the dump still the folder; a
+    sensor of it without a card folder is named with the key and the file of that manifest."""
+    from dataclasses import replace
+
+    from sensors import load_manifest
+
+    pls = small_placements((1, 2))
+    write_dump(tmp_path, [CardSpec(p.id, counts=random_counts(500, p.id)) for p in pls], pls)
+    folder = load_manifest(tmp_path / "campaign.toml")
+    turned = replace(folder, sensors=(replace(folder.sensors[0], axis_normal="-x"),) + folder.sensors[1:])
+    d = read_dump(tmp_path, manifest=turned)
+    assert d.path == tmp_path and d.manifest is turned
+    assert d.recordings[1].placement.axis_normal == "-x" and d.recordings[2].placement == folder.sensors[1]
+    extra = replace(folder, sensors=folder.sensors + (replace(folder.sensors[1], id=3),))
+    with pytest.raises(ManifestError, match=r"sensor\[2\]\.id.*S03") as ei:
+        read_dump(tmp_path, manifest=extra)
+    assert "campaign.toml" in str(ei.value)
