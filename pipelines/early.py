@@ -14,14 +14,14 @@ This module imports nothing heavy: the command starts the job before its own imp
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pipelines.forked import ForkedCall
 
 if TYPE_CHECKING:
-    from sensors import Alignment
+    from sensors import Alignment, Orientation
 
 __all__ = ["EarlyAlignment", "start_alignment", "battery_inclination"]
 
@@ -29,13 +29,16 @@ __all__ = ["EarlyAlignment", "start_alignment", "battery_inclination"]
 @dataclass(frozen=True)
 class EarlyAlignment:
     """What the forked job found: the dump folder it read (resolved), the battery inclination it read it with
-    (degrees), the alignment (:class:`sensors.Alignment`) and the messages of the warnings the alignment gave
-    (the command warns them again, as if it had aligned the clocks itself)."""
+    (degrees), the alignment (:class:`sensors.Alignment`), the messages of the warnings the alignment and the
+    orientations gave (the command warns them again, as if it had aligned the clocks itself) and the orientation
+    of every logger with data (:class:`sensors.Orientation`: the command takes them rather than estimate them
+    again, 0.9 s on 14 loggers of 10 minutes on a slow VM)."""
 
     path: str
     inclination_deg: float
     alignment: Alignment
     warnings: tuple[str, ...]
+    orientations: dict[int, Orientation] = field(default_factory=dict)
 
 
 def battery_inclination(dump_path: str | Path, params_file: str | Path | None) -> float:
@@ -67,5 +70,6 @@ def _align(dump_path: str, params_file: str | None) -> EarlyAlignment:
         dump = read_dump(dump_path, inclination_deg={"battery": inclination})
         n_read = len(caught)  # the command warns those of the reading itself
         alignment = dump.align()
+        orientations = {s: dump.orientation(s) for s in dump.sensor_ids if dump.recordings[s].n_valid}
     messages = tuple(str(w.message) for w in caught[n_read:] if issubclass(w.category, DumpWarning))
-    return EarlyAlignment(dump_path, inclination, alignment, messages)
+    return EarlyAlignment(dump_path, inclination, alignment, messages, orientations)

@@ -234,6 +234,7 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
             early = _early_alignment(early_alignment, dump_path, params)
             if early is not None:
                 dump.use_alignment(early.alignment)
+                dump.use_orientations(early.orientations)
                 for message in early.warnings:  # recorded with the others, as if it had been estimated here
                     warnings.warn(DumpWarning(message), stacklevel=2)
                 if bar is not None:
@@ -243,6 +244,11 @@ def analyse_dump(dump_path: str | Path, settings: IdentifySettings | None = None
             release_free_heap()
         elif early_alignment is not None:
             early_alignment.cancel()
+        # every logger's orientation here (those the job or the alignment estimated are kept), so that a logger
+        # mounted otherwise than the manifest says is noted with the other warnings, not printed later
+        for s in dump.sensor_ids:
+            if dump.recordings[s].n_valid:
+                dump.orientation(s)
     notes += [str(w.message).splitlines()[0] for w in caught if issubclass(w.category, DumpWarning)]
     timings["read"] = time.perf_counter() - t0
 

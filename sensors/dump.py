@@ -429,6 +429,21 @@ class Dump:
         self._alignment = alignment
         return alignment
 
+    def use_orientations(self, orientations: Mapping[int, Orientation]) -> None:
+        """Take orientations (``rest="auto"``) estimated elsewhere (another process read the same cards with the
+        same inclinations) as this dump's: :meth:`orientation` returns them without estimating or warning again.
+
+        Raises
+        ------
+        ValueError
+            If one of them is of a logger this dump does not have.
+        """
+        unknown = sorted(set(orientations) - set(self.recordings))
+        if unknown:
+            raise ValueError(f"{self.path}: orientations of loggers this dump does not have: "
+                             + ", ".join(card_dir_name(s) for s in unknown))
+        self._orient.update(orientations)
+
     def _span(self, ids: Sequence[int], align: bool, span: str) -> tuple[int, int]:
         los, his = [], []
         for s in ids:

@@ -499,3 +499,38 @@ def write_dump(
         text = manifest if isinstance(manifest, str) else manifest_text(manifest, **manifest_options)
         (dump_dir / "campaign.toml").write_text(text, encoding="utf-8")
     return out
+
+
+def turn_card(folder: str | os.PathLike, axes: str) -> int:
+    """Make the card in ``folder`` read as if its logger had been mounted turned by 180 degrees about its third axis.
+
+    The counts of the two sensor axes named by ``axes`` (two of ``"xyz"``, e.g. ``"xz"`` for a turn about y) are
+    negated, accelerometer and gyroscope alike (a proper rotation turns both), in every data block whose CRC was
+    right, and the block's CRC made again; headers, blocks with a bad CRC and the manifest are left as they are.
+    A count of -32768 becomes +32767. Works on any card of the format (the tests turn the loggers of a dump this
+    project did not make), in place.
+
+    Returns
+    -------
+    the number of data blocks turned.
+    """
+    if len(axes) != 2 or len(set(axes)) != 2 or not set(axes) <= set("xyz"):
+        raise ValueError(f"axes must name two different sensor axes of 'xyz', got {axes!r}")
+    cols = [i + k for i in ("xyz".index(a) for a in axes) for k in (0, 3)]
+    turned = 0
+    for f in sorted(Path(folder).glob("LOG*.BIN")):
+        raw = np.fromfile(f, np.uint8)
+        n = (raw.size - SECTOR) // SECTOR
+        if n <= 0:
+            continue
+        sectors = raw[SECTOR : SECTOR * (n + 1)].reshape(n, SECTOR)
+        stored = sectors[:, 508:].copy().view("<u4").ravel()
+        good = np.array([zlib.crc32(s[:508].tobytes()) for s in sectors], dtype="<u4") == stored
+        sel = sectors[good]  # a copy of the blocks to turn, written back with their new CRCs
+        rec = sel.view(BLOCK_DTYPE).ravel()["records"]  # (k, 35, 7) int16, a view of sel
+        rec[..., cols] = np.clip(-rec[..., cols].astype(np.int32), -32768, 32767)
+        _block_sector_crc(sel)
+        sectors[good] = sel
+        raw.tofile(f)
+        turned += int(good.sum())
+    return turned

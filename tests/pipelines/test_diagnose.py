@@ -51,30 +51,6 @@ def test_the_foreign_example_is_a_worn_roller_2(tmp_path):
     assert {r["cause"] for r in res["rejected"]} == set(CAUSES) - {"contact_stiffness"}
 
 
-def _turned_copy(dump: Path, out: Path, turns: dict[int, str]) -> Path:
-    """A copy of ``dump`` whose loggers ``turns`` (sensor id -> the two sensor axes, e.g. "xz") were mounted turned
-    by 180 deg about their third axis: those two axes' counts negated (accelerometer and gyroscope alike, as a
-    proper rotation turns both) in every data block, the block CRCs made again; headers and manifest unchanged."""
-    import shutil
-    import zlib
-
-    from sensors.format import BLOCK_DTYPE, SECTOR
-
-    shutil.copytree(dump, out)
-    for sid, axes in turns.items():
-        for f in sorted((out / f"S{sid:02d}").glob("LOG*.BIN")):
-            raw = np.fromfile(f, np.uint8)
-            blocks = raw[SECTOR:].reshape(-1, SECTOR)  # the header sector, then whole data blocks
-            rec = blocks.view(BLOCK_DTYPE)["records"][:, 0]
-            cols = ["xyz".index(a) + k for a in axes for k in (0, 3)]
-            rec[..., cols] = np.clip(-rec[..., cols].astype(np.int32), -32768, 32767).astype(np.int16)
-            blocks.view(BLOCK_DTYPE)["records"][:, 0] = rec
-            crc = np.array([zlib.crc32(b[:508].tobytes()) for b in blocks], dtype="<u4")
-            blocks[:, 508:] = crc.view(np.uint8).reshape(-1, 4)
-            raw.tofile(f)
-    return out
-
-
 def test_loggers_mounted_otherwise_on_the_foreign_example(tmp_path):
     """The foreign example's cards with two loggers turned (S05 upside down: its normal +x and lateral z reversed;
     S09 about its normal +z: along +x and lateral y reversed), the manifest unchanged. ``oma diagnose`` names
@@ -82,7 +58,7 @@ def test_loggers_mounted_otherwise_on_the_foreign_example(tmp_path):
     (it failed there once: the cards were read through a temporary folder removed before the cabin logger was).
     Measured: misalignment 148 -> 3.3 deg (S05), 28 -> 1.4 deg (S09); with the axes corrected the modes and
     shapes are those of the untouched dump to the byte, and roller 2 is found at 0.504 as there."""
-    dump = _turned_copy(FOREIGN, tmp_path / "turned", {5: "xz", 9: "xy"})
+    dump = turned_copy(FOREIGN, tmp_path / "turned", {5: "xz", 9: "xy"})
     res = runner_diagnose(dump, tmp_path)
     found = {f["parameters"]["sensor"]: f for f in res["findings"] if f["cause"] == "sensor_orientation"}
     assert set(found) == {"S05", "S09"}
@@ -98,6 +74,19 @@ def test_loggers_mounted_otherwise_on_the_foreign_example(tmp_path):
     assert roller["parameters"]["factor"] == pytest.approx(0.5, abs=0.05)
     summary = json.loads((tmp_path / "diag" / "summary.json").read_text())
     assert Path(summary["dump"]) == dump  # the folder itself, not a temporary view of it
+
+
+def turned_copy(dump: Path, out: Path, turns: dict[int, str]) -> Path:
+    """A copy of ``dump`` with the loggers of ``turns`` (sensor id -> two sensor axes) turned by
+    :func:`sensors.writer.turn_card`; the manifest unchanged."""
+    import shutil
+
+    from sensors.writer import turn_card
+
+    shutil.copytree(dump, out)
+    for sid, axes in turns.items():
+        assert turn_card(out / f"S{sid:02d}", axes) > 0
+    return out
 
 
 def runner_diagnose(dump: Path, tmp_path: Path) -> dict:

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,8 @@ from pipelines.early import EarlyAlignment, battery_inclination, start_alignment
 from pipelines.forked import ForkedCall
 from pipelines.identify import _early_alignment
 from sensors import DumpWarning, load_manifest, read_dump
+
+FOREIGN = Path(__file__).resolve().parents[2] / "sample_data" / "foreign-example"
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
 
@@ -27,6 +30,7 @@ def test_the_early_alignment_is_the_one_made_here(operational_dump):
         dump = read_dump(path, inclination_deg={"battery": inclination})
         n_read = len(caught)
         here = dump.align()
+        oriented = {s: dump.orientation(s) for s in dump.sensor_ids if dump.recordings[s].n_valid}
     messages = tuple(str(w.message) for w in caught[n_read:] if issubclass(w.category, DumpWarning))
     params = ModelParameters().for_direction(dump.manifest.acquisition.direction)
     assert inclination == math.degrees(params.phi_R)
@@ -35,6 +39,37 @@ def test_the_early_alignment_is_the_one_made_here(operational_dump):
     assert early.alignment == here and early.alignment.to_dict() == here.to_dict()
     assert early.warnings == messages
     assert dump.use_alignment(early.alignment) is early.alignment and dump.alignment is early.alignment
+    assert early.orientations.keys() == oriented.keys()
+    for s, o in oriented.items():
+        assert repr(early.orientations[s]) == repr(o)  # the same estimate (its arrays printed in full below)
+        assert (early.orientations[s].rotation == o.rotation).all()
+    again = read_dump(path, inclination_deg={"battery": inclination}, warn=False)
+    again.use_orientations(early.orientations)
+    assert all(again.orientation(s) is early.orientations[s] for s in oriented)
+    with pytest.raises(ValueError, match="S99"):
+        again.use_orientations({99: next(iter(oriented.values()))})
+
+
+def test_a_logger_mounted_otherwise_is_noted_once_and_not_printed(tmp_path):
+    """The foreign example's S05 upside down and its cabin logger S12 too: ``oma identify`` (the clocks aligned in
+    its early job) notes each "check the manifest axes" once, and prints nothing of it on stderr."""
+    import json
+    import shutil
+
+    from sensors.writer import turn_card
+
+    dump = tmp_path / "turned"
+    shutil.copytree(FOREIGN, dump)
+    turn_card(dump / "S05", "xz")
+    turn_card(dump / "S12", "xz")
+    out = tmp_path / "out"
+    oma = os.path.join(os.path.dirname(sys.executable), "oma")
+    run = subprocess.run([oma, "identify", str(dump), "--out", str(out), "--report", "none", "--quiet"],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "check the manifest axes" not in run.stderr and "Warning" not in run.stderr
+    notes = [n for n in json.loads((out / "summary.json").read_text())["warnings"] if "check the manifest axes" in n]
+    assert sorted(n.split(":")[0] for n in notes) == ["S05", "S12"]
 
 
 def test_an_early_alignment_of_other_cards_or_another_inclination_is_not_taken(operational_dump, tmp_path):

@@ -94,6 +94,20 @@ def test_clocks_agree_with_the_truth(outcome, truth):
         assert abs(align.ppm[s] - truth["sensors"][f"S{s:02d}"]["clock_ppm"]) < 1.0
 
 
+def test_gravity_directions_agree_with_the_truth(outcome, truth):
+    """Each battery logger's measured vertical (its mean specific force at rest) against the simulator's: within
+    0.011 deg of the true static specific force plus the accelerometer's bias (measured 0.003-0.011 deg), and
+    within 0.16 deg of the true upward vertical, the rest being the bias (up to 0.022 m/s^2), which gravity alone
+    cannot tell from a tilt."""
+    for s in range(1, 11):
+        t = truth["sensors"][f"S{s:02d}"]
+        g = outcome.dump.orientation(s).gravity_cosines
+        seen = np.add(t["static_specific_force_sensor_m_s2"], t["accelerometer_bias_m_s2"])
+        up = np.asarray(t["up_direction_in_sensor_frame"])
+        assert np.degrees(np.arccos(min(1.0, g @ seen / np.linalg.norm(seen)))) < 0.03, s
+        assert np.degrees(np.arccos(min(1.0, g @ up / np.linalg.norm(up)))) < 0.3, s
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_records_unlike_the_model(tmp_path, seed):

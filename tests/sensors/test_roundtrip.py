@@ -70,3 +70,26 @@ def test_write_dump_and_read_dump(tmp_path):
     assert d.manifest.sensor(2).at == ("A1",)
     assert np.array_equal(d.recordings[2].counts.T, cards[1].counts)
     assert d.cards is d.recordings
+
+
+def test_a_turned_card_reads_its_two_axes_negated(tmp_path):
+    """``turn_card``: a logger turned 180 deg about y reads x and z negated (accelerometer and gyroscope), y and
+    the temperature as written; a block with a bad CRC is left as it was, and reported as before."""
+    from sensors.writer import CorruptBlock, turn_card
+
+    counts = random_counts(3000, seed=3)
+    counts[0, 10] = -32768
+    write_card_counts(tmp_path / "S02", 2, counts, file_max_bytes=512 * 40, faults=[CorruptBlock(5)])
+    before = read_card(tmp_path / "S02")
+    n_blocks = -(-3000 // 35)
+    assert turn_card(tmp_path / "S02", "zx") == n_blocks - 1
+    after = read_card(tmp_path / "S02")
+    assert [(f.kind, f.file, f.offset) for f in after.faults] == [(f.kind, f.file, f.offset) for f in before.faults]
+    assert np.array_equal(after.valid, before.valid) and not after.valid.all()
+    want = counts.T.astype(np.int32)
+    want[:, [0, 2, 3, 5]] *= -1
+    want = np.clip(want, -32768, 32767)
+    assert after.counts[10, 0] == 32767
+    assert np.array_equal(after.counts[after.valid], want[after.valid])
+    with pytest.raises(ValueError, match="two different sensor axes"):
+        turn_card(tmp_path / "S02", "xx")
