@@ -534,3 +534,42 @@ def turn_card(folder: str | os.PathLike, axes: str) -> int:
         raw.tofile(f)
         turned += int(good.sum())
     return turned
+
+
+def walk_card(folder: str | os.PathLike, ppm: float) -> int:
+    """Rewrite the card in ``folder`` as if its logger's clock ran ``ppm`` fast (negative: slow).
+
+    Sample ``k`` of the new card is the old record at ``k / (1 + ppm 1e-6)`` samples, the seven fields
+    interpolated by a cubic spline and rounded to counts (the old record is taken as true time); the header
+    fields of the first file (beacon, first sample, rate, scales, firmware) are kept, the files rolled over at
+    the size of the largest old one. For cards without faults (a reader's holes would be interpolated across):
+    the tests walk the clocks of a dump this project did not make.
+
+    Returns
+    -------
+    the number of samples of the new card.
+    """
+    from scipy.interpolate import CubicSpline
+
+    from sensors.reader import read_card
+
+    folder = Path(folder)
+    files = sorted(folder.glob("LOG*.BIN"))
+    if not files:
+        raise FileNotFoundError(f"{folder}: no LOG*.BIN file")
+    rec = read_card(folder)
+    if rec.faults or not rec.valid.all():
+        raise ValueError(f"{folder}: a card with faults cannot be walked ({len(rec.faults)} fault(s))")
+    h = np.fromfile(files[0], dtype=HEADER_DTYPE, count=1)[0]
+    n = rec.n_samples
+    n_new = int(np.floor((n - 1) * (1 + ppm * 1e-6))) + 1
+    at = np.arange(n_new) / (1 + ppm * 1e-6)
+    new = CubicSpline(np.arange(n), rec.counts.astype(np.float64), axis=0)(np.minimum(at, n - 1))
+    counts = np.clip(np.rint(new), -32768, 32767).astype(np.int16).T
+    write_card_counts(folder, int(h["sensor_id"]), counts, start_beacon_us=int(h["start_beacon_us"]),
+                      first_sample=int(h["first_sample"]), sample_rate_hz=int(h["sample_rate_hz"]),
+                      acc_scale=float(h["acc_scale"]), gyro_scale=float(h["gyro_scale"]),
+                      temp_scale=float(h["temp_scale"]), temp_offset=float(h["temp_offset"]),
+                      firmware=bytes(h["firmware"]).rstrip(b"\0").decode("ascii", "replace"),
+                      file_max_bytes=max(f.stat().st_size for f in files))
+    return n_new

@@ -156,3 +156,26 @@ def test_with_the_transits_kept_the_roller_comb_is_forcing():
     comb = sorted(fl.order for fl in kept.battery.forcing if fl.source == "roller_spacing")
     assert comb[:5] == [1, 2, 3, 4, 5]
     assert kept.battery.transits == () and kept.battery.transit_search.found == 6
+
+
+def test_walking_clocks_on_the_foreign_cards(tmp_path, truth):
+    """The foreign example's S07 run 25 ppm fast and S03 15 ppm slow (``sensors.writer.walk_card``: a walk of
+    3.0 and 1.8 samples over the 120 s): the alignment finds both against S01, the others stay within their
+    truth (0 ppm). Measured: 24.93 +- 0.08 and -14.69 +- 0.32 ppm (S03 through S07, the best-seen logger);
+    the others within 0.12 ppm. ``oma diagnose`` of that copy names the clock walk and still roller 2 at 0.504."""
+    import shutil
+
+    from sensors import read_dump
+    from sensors.writer import walk_card
+
+    dump = tmp_path / "walked"
+    shutil.copytree(DUMP, dump)
+    walk_card(dump / "S07", 25.0)
+    walk_card(dump / "S03", -15.0)
+    d = read_dump(dump, inclination_deg={"battery": np.degrees(truth["battery_inclination_phi_R_rad"])})
+    align = d.align()
+    assert align.reference == 1 and not align.failed
+    want = {s: truth["sensors"][f"S{s:02d}"]["clock_ppm"] for s in range(1, 11)} | {7: 25.0, 3: -15.0}
+    for s in range(2, 11):
+        est = align.estimates[s]
+        assert abs(align.ppm[s] - want[s]) < max(0.5, 3 * est.ppm_std), (s, align.ppm[s], est.ppm_std)

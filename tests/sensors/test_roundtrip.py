@@ -93,3 +93,27 @@ def test_a_turned_card_reads_its_two_axes_negated(tmp_path):
     assert np.array_equal(after.counts[after.valid], want[after.valid])
     with pytest.raises(ValueError, match="two different sensor axes"):
         turn_card(tmp_path / "S02", "xx")
+
+
+def test_a_walked_card_is_the_record_on_a_faster_clock(tmp_path):
+    """``walk_card``: sample k of the new card is the old record at k / (1 + ppm 1e-6), to a count; the header's
+    beacon, first sample, scales and firmware are kept."""
+    from sensors.writer import walk_card
+
+    n, ppm = 20_000, 800.0  # a walk of 16 samples over the record
+    t = np.arange(n)
+    counts = np.zeros((7, n), np.int16)
+    counts[0] = np.rint(3000 * np.sin(2 * np.pi * 7.3 * t / 1000.0))
+    counts[6] = 512
+    write_card_counts(tmp_path / "S04", 4, counts, start_beacon_us=1_700_000_000_000_000, first_sample=70,
+                      acc_scale=0.002, firmware="other 2")
+    n_new = walk_card(tmp_path / "S04", ppm)
+    r = read_card(tmp_path / "S04")
+    assert n_new == r.n_samples == int((n - 1) * (1 + ppm * 1e-6)) + 1 == n + 15 and r.faults == []
+    k = np.arange(n_new)
+    want = 3000 * np.sin(2 * np.pi * 7.3 * k / (1 + ppm * 1e-6) / 1000.0)
+    # two roundings of half a count each (the record written, then the walked one) and the spline's error
+    assert np.abs(r.counts[:, 0] - want).max() <= 1.05 and (r.counts[:, 6] == 512).all()
+    h = np.fromfile(tmp_path / "S04" / "LOG00000.BIN", dtype=HEADER_DTYPE, count=1)[0]
+    assert (h["start_beacon_us"], h["first_sample"], h["sensor_id"]) == (1_700_000_000_000_000, 70, 4)
+    assert h["acc_scale"] == np.float32(0.002) and bytes(h["firmware"]).rstrip(b"\0") == b"other 2"
