@@ -110,7 +110,8 @@ def main_train(starts: Sequence[int], sample_rate_hz: float, period_s: float, da
 
     def peak(s: int) -> float:
         x = np.asarray(data[:, s : s + w], float)
-        if x.size == 0 or not np.isfinite(x).any():
+        x = x[np.isfinite(x).any(axis=1)]  # a logger without data here (its card ended) has no mean to remove
+        if x.size == 0:
             return 0.0
         return float(np.nanmax(np.abs(x - np.nanmean(x, axis=1, keepdims=True))))
 

@@ -179,3 +179,42 @@ def test_walking_clocks_on_the_foreign_cards(tmp_path, truth):
     for s in range(2, 11):
         est = align.estimates[s]
         assert abs(align.ppm[s] - want[s]) < max(0.5, 3 * est.ppm_std), (s, align.ppm[s], est.ppm_std)
+
+
+def test_card_faults_on_the_foreign_cards(tmp_path, truth):
+    """Faults put into the foreign cards' bytes (not by our writer): S04 cut 200 bytes into block 2056 (its logging
+    stops at 60 % of the record), one byte of S06's block 1000 flipped, S09's blocks 2000-2199 erased (0xFF).
+    Each is reported with its file, offset and samples, the rest is kept, and the analysis goes on without a
+    numpy warning. Measured: the spectra average 31 segments instead of 64 (a segment needs every logger: 27 are
+    left out for S04's missing 40 %), and find 5 modes, each a true one (5.12, 7.85, 9.95, 15.89, 23.84 Hz;
+    12.90 Hz is lost); the diagnosis still names roller 2 (0.545)."""
+    import shutil
+
+    dump = tmp_path / "faulty"
+    shutil.copytree(DUMP, dump)
+    s04, s06, s09 = (dump / f"S{s:02d}" / "LOG00000.BIN" for s in (4, 6, 9))
+    with open(s04, "r+b") as f:
+        f.truncate(512 * (1 + 2056) + 200)
+    raw = bytearray(s06.read_bytes())
+    raw[512 * (1 + 1000) + 100] ^= 0xFF
+    s06.write_bytes(bytes(raw))
+    raw = bytearray(s09.read_bytes())
+    raw[512 * (1 + 2000) : 512 * (1 + 2200)] = b"\xff" * (512 * 200)
+    s09.write_bytes(bytes(raw))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = analyse_dump(dump, IdentifySettings(report_formats=()))
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
+    faults = {(f.sensor, f.kind): f for f in out.faults}
+    assert set(faults) == {(4, "truncated"), (6, "bad_crc"), (9, "unwritten")}
+    assert faults[4, "truncated"].file == "S04/LOG00000.BIN" and faults[4, "truncated"].offset == 512 * (1 + 2056)
+    assert (faults[6, "bad_crc"].first_sample, faults[6, "bad_crc"].last_sample) == (35_000, 35_034)
+    assert (faults[9, "unwritten"].first_sample, faults[9, "unwritten"].last_sample) == (70_000, 76_999)
+    rec = out.dump.recordings
+    assert rec[4].n_valid == 2056 * 35 and rec[6].n_valid == 120_000 - 35 and rec[9].n_valid == 120_000 - 7000
+    true = _true_modes(truth)
+    pairs = compare_modes(out.battery_modes, true, max_frequency_error=0.03)
+    assert len(out.battery_modes) >= 4 and len(pairs) == len(out.battery_modes)
+    for p in pairs:
+        assert abs(p.frequency_error_pct) < 1.0 and p.mac >= 0.9, (true[p.index_b].label, p)
+    assert out.battery.n_segments_skipped > 0
