@@ -55,7 +55,7 @@ from oma.averaging import align_on_template, covariance_similarity, normalised_c
 from oma.modes import ModeSet
 from oma.transits import find_second_train, mask_crossings
 from pipelines.outcome import IdentifyOutcome, IdentifySettings
-from sensors import Campaign, Dump, DumpWarning, load_manifest, read_dump
+from sensors import Dump, DumpWarning, load_manifest, read_dump
 from sensors.orientation import body_up, nominal_rotation
 
 __all__ = ["CAUSES", "CLOCK_THRESHOLD_PPM", "Finding", "Rejection", "Diagnosis", "DiagnoseSettings",
@@ -239,12 +239,6 @@ def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[
             f"{turned[1]:.1f} deg if it is {name}", "misalignment_deg (second half of the record)",
             nominal[1], turned[1]))
     return found, rejected, axes
-
-
-def corrected_manifest(manifest: Campaign, axes: dict[int, tuple[str, str]]) -> Campaign:
-    """``manifest`` with the axes of the loggers in ``axes`` (sensor id -> (axis_normal, axis_along)) replaced."""
-    return replace(manifest, sensors=tuple(replace(p, axis_normal=axes[p.id][0], axis_along=axes[p.id][1])
-                                           if p.id in axes else p for p in manifest.sensors))
 
 
 def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], list[Rejection]]:
@@ -452,7 +446,7 @@ def diagnose_dump(dump_path: str | Path, settings: DiagnoseSettings | None = Non
         if axes:
             # the cards read with the mountings found: the outcome's dump stays the folder itself, so that the
             # files and the report written from it later read its records there
-            corrected = corrected_manifest(manifest, axes)
+            corrected = manifest.with_axes(axes)
     outcome = analyse_dump(path, settings.identify, progress=progress, manifest=corrected)
     if "clock_walk" in settings.causes and settings.identify.align:
         f, r = clock_findings(outcome.dump, settings.clock_threshold_ppm)

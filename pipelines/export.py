@@ -33,6 +33,7 @@ written as 0 and counted in :attr:`UffExport.zero_filled`.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -92,6 +93,9 @@ class UffExport:
         ``(node, direction)`` of each UFF 58 record in file order (direction 1 = X, 2 = Y, 3 = Z).
     zero_filled : dict
         Node -> number of missing samples written as 0 in each of its records.
+    corrected_axes : dict or None
+        Sensor id -> (axis_normal, axis_along) the time histories were oriented with in place of the
+        manifest's: the mountings ``oma diagnose`` found (``diagnosis.json``), when it found any.
     """
 
     geometry: Path
@@ -104,6 +108,7 @@ class UffExport:
     skipped_modes: tuple[int, ...]
     channels: tuple[tuple[int, int], ...] = ()
     zero_filled: Mapping[int, int] | None = None
+    corrected_axes: Mapping[int, tuple[str, str]] | None = None
 
     @property
     def files(self) -> tuple[Path, ...]:
@@ -255,19 +260,33 @@ def _modes_datasets(kept: pd.DataFrame, shapes: pd.DataFrame, nodes: Sequence[in
     return out
 
 
+def corrected_axes(results: ResultsFolder) -> dict[int, tuple[str, str]]:
+    """The mountings ``oma diagnose`` found for the loggers mounted otherwise than the manifest says
+    (``diagnosis.json``'s ``corrected_axes``: sensor id -> (axis_normal, axis_along)); empty without it."""
+    path = results.path / "diagnosis.json"
+    if not path.is_file():
+        return {}
+    found = json.loads(path.read_text(encoding="utf-8")).get("corrected_axes") or {}
+    return {_sensor_id(k): (str(v["axis_normal"]), str(v["axis_along"])) for k, v in found.items()}
+
+
 def _write_time_histories(path: Path, dump: str | Path, nodes: Sequence[int], phi_R: float, *, align: bool,
-                          name: str) -> tuple[tuple[tuple[int, int], ...], dict[int, int]]:
-    """UFF 58 records, one battery sensor at a time (memory: one sensor's three components)."""
+                          name: str, axes: Mapping[int, tuple[str, str]] | None = None,
+                          ) -> tuple[tuple[tuple[int, int], ...], dict[int, int]]:
+    """UFF 58 records, one battery sensor at a time (memory: one sensor's three components); the loggers of
+    ``axes`` oriented with those mountings instead of the manifest's."""
     import warnings
 
     import pyuff
 
     from sensors import DumpWarning, read_dump
 
+    manifest = load_manifest(Path(dump) / "campaign.toml")
     with warnings.catch_warnings():
         # the card faults were reported when the dump was analysed; here they become zeros, counted
         warnings.simplefilter("ignore", DumpWarning)
-        d = read_dump(dump, inclination_deg={"battery": math.degrees(phi_R)})
+        d = read_dump(dump, inclination_deg={"battery": math.degrees(phi_R)},
+                      manifest=manifest.with_axes(axes) if axes else manifest)
         if align:
             _ = d.alignment
     frame = battery_frame(phi_R)
@@ -332,7 +351,9 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
         ``time_histories.uff`` are overwritten.
     dump : path, optional
         The dump the results come from: its manifest gives the sensor geometry
-        and its cards the time histories (UFF 58).  Without it the manifest is
+        and its cards the time histories (UFF 58), oriented with the mountings
+        ``oma diagnose`` found where the results hold a ``diagnosis.json`` that
+        corrected some (as the modes were identified).  Without it the manifest is
         looked for in the dump named by ``summary.json``, then in the folder
         holding ``results``, and no time history is written.
     align : bool
@@ -381,8 +402,11 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
 
     th_path, filled = None, None
     channels: tuple[tuple[int, int], ...] = ()
+    # the modes were identified with the mountings the diagnosis found: so are the time histories
+    axes = corrected_axes(res) or None
     if dump is not None:
         th_path = out / TIME_HISTORIES_FILE
-        channels, filled = _write_time_histories(th_path, dump, nodes, phi, align=align, name=name)
+        channels, filled = _write_time_histories(th_path, dump, nodes, phi, align=align, name=name, axes=axes)
     return UffExport(geometry, modes_path, th_path, nodes, coords, phi,
-                     tuple(int(m) for m in kept["mode"]), skipped, channels, filled)
+                     tuple(int(m) for m in kept["mode"]), skipped, channels, filled,
+                     axes if dump is not None else None)

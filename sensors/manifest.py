@@ -7,12 +7,13 @@ be found by scanning the text, the 1-based line (``tomllib`` gives no lines).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 from sensors.faults import ManifestError
 
@@ -118,6 +119,16 @@ class Campaign:
     @property
     def sensor_ids(self) -> tuple[int, ...]:
         return tuple(s.id for s in self.sensors)
+
+    def with_axes(self, axes: Mapping[int, tuple[str, str]]) -> "Campaign":
+        """This campaign with the mounting of the loggers in ``axes`` (sensor id -> (axis_normal, axis_along))
+        replaced, e.g. as ``oma diagnose`` found them from gravity; the others as they are."""
+        unknown = sorted(set(axes) - set(self.sensor_ids))
+        if unknown:
+            raise KeyError(f"{self.path or 'campaign.toml'}: no sensor {unknown} to correct the axes of")
+        return dataclasses.replace(self, sensors=tuple(
+            dataclasses.replace(p, axis_normal=axes[p.id][0], axis_along=axes[p.id][1]) if p.id in axes else p
+            for p in self.sensors))
 
 
 # ---------------------------------------------------------------- line finding

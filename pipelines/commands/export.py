@@ -67,7 +67,9 @@ def export(
     if done.time_histories is not None:
         filled = sum(done.zero_filled.values()) if done.zero_filled else 0
         typer.echo(f"{done.time_histories}: {len(done.channels)} record(s)"
-                   + (f", {filled} missing sample(s) written as 0" if filled else ""))
+                   + (f", {filled} missing sample(s) written as 0" if filled else "")
+                   + (", oriented with the mountings oma diagnose found for "
+                      + ", ".join(f"S{s:02d}" for s in sorted(done.corrected_axes)) if done.corrected_axes else ""))
 
 
 def register(app: typer.Typer) -> None:

@@ -74,6 +74,22 @@ def test_loggers_mounted_otherwise_on_the_foreign_example(tmp_path):
     assert roller["parameters"]["factor"] == pytest.approx(0.5, abs=0.05)
     summary = json.loads((tmp_path / "diag" / "summary.json").read_text())
     assert Path(summary["dump"]) == dump  # the folder itself, not a temporary view of it
+    # oma export's time histories of the turned logger, oriented with the mounting found: those of the untouched
+    assert _s05_time_history(tmp_path / "diag", dump, tmp_path / "turned.uff") == pytest.approx(
+        _s05_time_history(None, FOREIGN, tmp_path / "untouched.uff"), abs=1e-9)
+
+
+def _s05_time_history(results, dump: Path, path: Path) -> list:
+    """S05's global X, Y, Z records as ``oma export --dump`` writes them (with the results' corrected axes)."""
+    import pyuff
+
+    from pipelines.export import _write_time_histories, battery_phi, corrected_axes
+    from pipelines.results import read_results
+
+    axes = corrected_axes(read_results(results)) if results is not None else None
+    assert results is None or axes == {5: ("-x", "+y"), 9: ("+z", "-x")}
+    _write_time_histories(path, dump, [5], battery_phi("uphill", None), align=True, name="t", axes=axes)
+    return [float(v) for rec in pyuff.UFF(str(path)).read_sets() for v in rec["data"][::97]]
 
 
 def turned_copy(dump: Path, out: Path, turns: dict[int, str]) -> Path:

@@ -143,3 +143,15 @@ def test_utf8_bom_dump_reads(tmp_path):
     m = tmp_path / "campaign.toml"
     m.write_bytes(b"\xef\xbb\xbf" + m.read_bytes())
     assert read_dump(tmp_path).sensor_ids == [1, 2]
+
+
+def test_with_axes_replaces_the_mounting_of_the_named_loggers_only():
+    campaign = parse_manifest(manifest_text(paper_layout()[:3]))
+    turned = campaign.with_axes({2: ("-x", "+y")})
+    assert turned.sensor(2).axis_normal == "-x" and turned.sensor(2).axis_along == "+y"
+    assert turned.sensor(1) == campaign.sensor(1) and turned.sensor(3) == campaign.sensor(3)
+    assert turned.acquisition == campaign.acquisition and campaign.sensor(2).axis_normal != "-x"
+    with pytest.raises(KeyError, match="9"):
+        campaign.with_axes({9: ("-x", "+y")})
+    with pytest.raises(ValueError):
+        campaign.with_axes({2: ("+x", "-x")})  # parallel axes are no mounting
