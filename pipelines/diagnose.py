@@ -241,6 +241,10 @@ def mounting_findings(dump: Dump) -> tuple[list[Finding], list[Rejection], dict[
     return found, rejected, axes
 
 
+#: blocks each half of a record needs for the clock walk's held-out check (as the alignment's estimates)
+HELD_OUT_BLOCKS = 4
+
+
 def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], list[Rejection]]:
     """Loggers whose clocks walk more than ``threshold_ppm``; held out: first-half rate against the second half."""
     from sensors.alignment import estimate_drift_spectral
@@ -259,20 +263,30 @@ def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], lis
     ref = dump.channels("acc", "normal", sensors=[align.reference], align=False)
     block_s = dump._default_block_s()
     rows = {}
+    not_held: list[str] = []
     for s, rate in sorted(walking.items()):
         oth = dump.channels("acc", "normal", sensors=[s], align=False)
         n = min(ref.n_samples, oth.n_samples)
         half = n // 2
+        bs, gate = block_s, None
+        if half < HELD_OUT_BLOCKS * bs * fs:
+            # halves shorter than four blocks of whole cabin periods: blocks of a fraction of a period, the loud
+            # segments (the transits) left out so that what the blocks hold still compares (measured on the
+            # foreign example's 60 s halves, a logger walked 25 ppm: 25.16 and 25.25 ppm; every segment kept,
+            # one half refused for a poor fit)
+            bs, gate = bs / math.ceil(HELD_OUT_BLOCKS * bs * fs / half), 2.0
         est = []
         for a, b in ((0, half), (half, n)):
             e = estimate_drift_spectral(np.asarray(ref.data[0, a:b], float), np.asarray(oth.data[0, a:b], float),
-                                        sample_rate_hz=fs, block_s=block_s)
+                                        sample_rate_hz=fs, block_s=bs, gate=gate, min_blocks=HELD_OUT_BLOCKS)
             est.append(e)
         std = align.estimates[s].ppm_std if s in align.estimates else float("nan")
         if est[0].accepted and est[1].accepted:
             before, after = abs(est[1].ppm), abs(est[1].ppm - est[0].ppm)
         else:
             before, after = abs(rate), float("nan")
+            why = next(e.refused for e in est if not e.accepted)
+            not_held.append(f"S{s:02d} (a half's estimate refused: {why})")
         rows[s] = (rate, std, before, after)
     z = min(abs(r) / max(sd, 1e-3) for r, sd, _, _ in rows.values() if np.isfinite(sd)) if rows else 0.0
     found.append(Finding(
@@ -281,10 +295,11 @@ def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], lis
          "ppm": {f"S{s:02d}": r for s, (r, _, _, _) in rows.items()},
          "ppm_std": {f"S{s:02d}": sd for s, (_, sd, _, _) in rows.items()}},
         f"{len(rows)} logger(s) walk more than {threshold_ppm:g} ppm against S{align.reference:02d} "
-        f"(largest {max(abs(r) for r, _, _, _ in rows.values()):.1f} ppm); corrected before the structure is fitted",
+        f"(largest {max(abs(r) for r, _, _, _ in rows.values()):.1f} ppm); corrected before the structure is fitted"
+        + (f"; not held out for {', '.join(not_held)}" if not_held else ""),
         "|rate| on the second half (ppm): uncorrected, and after the first half's rate",
         float(np.nanmax([b for _, _, b, _ in rows.values()])), float(np.nanmax([a for _, _, _, a in rows.values()]))
-        if any(np.isfinite(a) for _, _, _, a in rows.values()) else float("nan")))
+        if any(np.isfinite(a) for _, _, _, a in rows.values()) else float("nan"), held_out=not not_held))
     return found, rejected
 
 

@@ -179,6 +179,13 @@ def test_walking_clocks_on_the_foreign_cards(tmp_path, truth):
     for s in range(2, 11):
         est = align.estimates[s]
         assert abs(align.ppm[s] - want[s]) < max(0.5, 3 * est.ppm_std), (s, align.ppm[s], est.ppm_std)
+    # the diagnosis's finding, held out on 60 s halves (blocks of half a cabin period, the transits left out):
+    # measured |rate| 25.25 ppm on the second half, 0.81 ppm after the first half's rate
+    from pipelines.diagnose import clock_findings
+
+    (found,), rejected = clock_findings(d, 1.0)
+    assert found.cause == "clock_walk" and set(found.parameters["ppm"]) == {"S03", "S07"} and not rejected
+    assert found.held_out and found.before > 20 and found.after < 2 and "not held out" not in found.evidence
 
 
 def test_card_faults_on_the_foreign_cards(tmp_path, truth):
