@@ -64,7 +64,8 @@ def test_a_logger_mounted_otherwise_is_noted_once_and_not_printed(tmp_path):
     turn_card(dump / "S12", "xz")
     out = tmp_path / "out"
     oma = os.path.join(os.path.dirname(sys.executable), "oma")
-    run = subprocess.run([oma, "identify", str(dump), "--out", str(out), "--report", "none", "--quiet"],
+    run = subprocess.run([oma, "identify", str(dump), "--out", str(out), "--report", "none", "--quiet", "--no-diagnosis",
+                          "--method", "efdd"],
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "check the manifest axes" not in run.stderr and "Warning" not in run.stderr
