@@ -27,7 +27,7 @@ from sensors.format import CARD_DIR_RE, HEADER_OFFSETS, card_dir_name
 from sensors.lazy import BlockSource, LazyArray
 from sensors.manifest import Campaign, SensorPlacement, find_key_line, load_manifest
 from sensors.orientation import COMPONENTS, Orientation, estimate_orientation
-from sensors.reader import CHUNK_SAMPLES, Recording, read_card
+from sensors.reader import CHUNK_SAMPLES, Recording, header_sensor_id, read_card
 
 #: columns decoded, rotated and resampled at a time by body_signals: 16 k samples x 7 rows of
 #: float64 stay in the CPU cache (1M-sample chunks were 2-3 x slower, memory-bound)
@@ -698,6 +698,28 @@ def _magnitude(r: Recording) -> np.ndarray:
     return out
 
 
+def swapped_cards(folders: Mapping[int, Path]) -> dict[int, int]:
+    """Folder sensor id -> the sensor id its card's headers name, for the cards copied into one another's folders.
+
+    Only whole cycles: S03 holds the card whose intact headers say 6 and S06 the one that says 3 (or
+    S03 -> S06 -> S09 -> S03). Two cards whose firmware both wrote the other's id is far less likely than two
+    folders mixed up when the cards were copied; a card alone naming another sensor (whose folder holds its
+    own card, or is missing) stays under its folder, as the reader reports it (``sensor_id_mismatch``).
+    """
+    claimed = {s: c for s, c in ((s, header_sensor_id(p)) for s, p in folders.items()) if c is not None}
+    out: dict[int, int] = {}
+    for s in sorted(claimed):
+        if s in out:
+            continue
+        cycle, c = [s], claimed[s]
+        while c in claimed and c not in cycle and c not in out:
+            cycle.append(c)
+            c = claimed[c]
+        if len(cycle) > 1 and c == s:
+            out.update({a: claimed[a] for a in cycle})
+    return out
+
+
 def read_dump(
     path: str | os.PathLike,
     *,
@@ -745,6 +767,9 @@ def read_dump(
     folders = {int(m.group(1)): p for p in path.iterdir() if p.is_dir() and (m := CARD_DIR_RE.match(p.name))}
     if not folders:
         raise CardFormatError(f"{path}: no card folder (S01..S14) in the dump")
+    # cards copied into one another's folders are read as the loggers their headers name
+    swapped = swapped_cards(folders)
+    folders = {swapped.get(s, s): p for s, p in folders.items()}
     for i, pl in enumerate(manifest.sensors):
         if pl.id not in folders:
             key = f"sensor[{i}].id"
@@ -797,6 +822,17 @@ def read_dump(
                           f"(by {(fi.start_beacon_us - beacon) / 1e6:+.6f} s); data kept, time base not trusted")
                 r.faults.append(f)
         faults.extend(r.faults)
+    for held, logger in sorted(swapped.items()):
+        if logger not in recordings:
+            continue
+        r = recordings[logger]
+        where = r.files[0].file if r.files else f"{card_dir_name(held)}/"
+        f = Fault(logger, where, HEADER_OFFSETS["sensor_id"], "sensor_id_mismatch", None, None,
+                  f"header says sensor {logger} but the card is in folder {card_dir_name(held)}, and the card of "
+                  f"sensor {held} is in folder {card_dir_name(next(h for h, g in swapped.items() if g == held))}: "
+                  f"the cards were copied into one another's folders; read as sensor {logger}, as its headers say")
+        r.faults.append(f)
+        faults.append(f)
     if not any(r.n_valid for r in recordings.values()):
         first_file = next((fi.file for r in recordings.values() for fi in r.files), str(path))
         reason = faults[0].message if faults else "no data blocks"

@@ -26,7 +26,8 @@ class Fault:
     Attributes
     ----------
     sensor : int
-        Sensor id of the card (from its folder name).
+        Sensor id the card's data are kept under: its folder's, or its headers' for cards copied into one
+        another's folders (:func:`sensors.dump.swapped_cards`).
     file : str
         Path of the file relative to the dump, POSIX style (e.g. ``"S03/LOG00001.BIN"``);
         for a missing file, the name it should have had.

@@ -535,6 +535,23 @@ def _parse_header(raw: np.ndarray) -> np.void:
     return raw[:SECTOR].view(HEADER_DTYPE)[0]
 
 
+def header_sensor_id(folder: str | os.PathLike) -> Optional[int]:
+    """The sensor id written in the headers of the card in ``folder``: that of its lowest-numbered file whose
+    header is an intact one of this format (magic, CRC); None when no file has one. Reads 512 bytes a file."""
+    for p in sorted(Path(folder).iterdir()):
+        if not (FILE_NAME_RE.match(p.name) and p.is_file()):
+            continue
+        try:
+            with open(p, "rb") as f:
+                raw = np.frombuffer(f.read(SECTOR), np.uint8)
+        except OSError:
+            continue
+        if raw.size < SECTOR or bytes(raw[:4]) != MAGIC or not sector_crc_ok(raw.reshape(1, SECTOR))[0]:
+            continue
+        return int(_parse_header(raw)["sensor_id"])
+    return None
+
+
 @dataclass
 class _Sink:
     """Card arrays pre-allocated from the headers, for scattering straight out of the read buffer."""

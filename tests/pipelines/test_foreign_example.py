@@ -225,3 +225,26 @@ def test_card_faults_on_the_foreign_cards(tmp_path, truth):
     for p in pairs:
         assert abs(p.frequency_error_pct) < 1.0 and p.mac >= 0.9, (true[p.index_b].label, p)
     assert out.battery.n_segments_skipped > 0
+
+
+def test_cards_copied_into_each_other_s_folders(tmp_path, outcome):
+    """The foreign example's S03 and S06 cards in each other's folders: read as the sensors their headers name,
+    the swap reported. Kept under their folders (before), the shapes' MAC with the model fell to 0.06-0.33 on four
+    of six modes; now the modes, shapes and comparison are those of the untouched dump to the byte."""
+    import shutil
+
+    from sensors import read_dump
+
+    dump = tmp_path / "swapped"
+    shutil.copytree(DUMP, dump)
+    shutil.move(dump / "S03", dump / "tmp")
+    shutil.move(dump / "S06", dump / "S03")
+    shutil.move(dump / "tmp", dump / "S06")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d = read_dump(dump)
+    for s in (3, 6):
+        assert np.array_equal(d.recordings[s].counts, outcome.dump.recordings[s].counts)
+    (f3,), (f6,) = ([f for f in d.faults if f.sensor == s] for s in (3, 6))
+    assert (f3.kind, f3.file, f6.file) == ("sensor_id_mismatch", "S06/LOG00000.BIN", "S03/LOG00000.BIN")
+    assert "read as sensor 3" in f3.message

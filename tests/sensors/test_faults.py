@@ -130,6 +130,37 @@ def test_sensor_id_mismatch(tmp_path):
     _assert_kept(counts, rec, [])
 
 
+def test_cards_in_one_another_s_folders_are_read_as_their_headers_say(tmp_path):
+    """S01 <-> S02 and S03 -> S04 -> S05 -> S03 copied into the wrong folders: each card read as the sensor its
+    headers name, a ``sensor_id_mismatch`` fault naming both folders. S06's card alone naming sensor 7 (whose
+    folder holds its own card) stays under S06."""
+    import shutil
+
+    from sensors import paper_layout
+
+    pls = paper_layout()[:7]
+    written = {p.id: random_counts(700, seed=p.id) for p in pls}
+    w.write_dump(tmp_path, [w.CardSpec(p.id, counts=written[p.id],
+                                       options={"faults": [w.WrongSensorId(0, 7)]} if p.id == 6 else {})
+                            for p in pls], pls)
+    for a, b in ((1, 2), (3, 4), (3, 5)):  # two swaps of S03 make the cycle 3 -> 4 -> 5 -> 3
+        shutil.move(tmp_path / f"S{a:02d}", tmp_path / "tmp")
+        shutil.move(tmp_path / f"S{b:02d}", tmp_path / f"S{a:02d}")
+        shutil.move(tmp_path / "tmp", tmp_path / f"S{b:02d}")
+    with pytest.warns(DumpWarning, match="sensor_id_mismatch: 6"):
+        d = read_dump(tmp_path)
+    for s in range(1, 8):
+        assert np.array_equal(d.recordings[s].counts.T, written[s]), s
+    held = {f.sensor: f for f in d.faults if f.kind == "sensor_id_mismatch"}
+    assert set(held) == {1, 2, 3, 4, 5, 6}
+    assert held[1].file == "S02/LOG00000.BIN" and held[1].offset == HEADER_OFFSETS["sensor_id"]
+    assert "in folder S02" in held[1].message and "card of sensor 2 is in folder S01" in held[1].message
+    assert held[3].file == "S04/LOG00000.BIN" and "card of sensor 4 is in folder S05" in held[3].message
+    assert "read as sensor 3" in held[3].message
+    assert held[6].file == "S06/LOG00000.BIN" and "data kept under S06" in held[6].message
+    assert np.array_equal(d.recordings[7].counts.T, written[7]) and not d.recordings[7].faults
+
+
 def test_missing_file(tmp_path):
     counts, lay, rec = _card(tmp_path, [w.MissingFile(1)])
     (f,) = _only(rec, "file_sequence")
