@@ -25,6 +25,7 @@ __all__ = [
     "ModePair",
     "mac",
     "mac_matrix",
+    "comac",
     "modal_phase_collinearity",
     "normalise_shape",
     "compare_modes",
@@ -114,6 +115,47 @@ def mac_matrix(shapes_a: np.ndarray, shapes_b: np.ndarray) -> np.ndarray:
     if np.any(den == 0):
         raise ValueError("MAC of a zero shape is undefined")
     return cross / den
+
+
+def comac(shapes_a: np.ndarray, shapes_b: np.ndarray) -> np.ndarray:
+    """Coordinate Modal Assurance Criterion of each point over paired modes, signed (1 = the point moves as
+    predicted in every pair, 0 = not at all, -1 = against it).
+
+    Each pair is first scaled to unit norm and ``b`` turned onto ``a`` (the phase of ``a^H b``, the sign of
+    the modal scale factor); with ``s_j = sum_k Re(conj(a_kj) b_kj)``,
+    ``COMAC_j = sign(s_j) s_j^2 / (sum_k |a_kj|^2 sum_k |b_kj|^2)``. Lieven and Ewins' COMAC sums absolute
+    products, which leaves a point at 1 whatever its polarity and hides part of a misplaced point's scatter;
+    the signed sum goes to about 0 at a point measured at the wrong place (its products change sign from mode to
+    mode) and to -1 at a point measured with reversed polarity (a logger mounted otherwise than the manifest
+    says), and is the classical value (Allemang's, with signed products) elsewhere.
+
+    Parameters
+    ----------
+    shapes_a, shapes_b : ndarray, shape (n_pairs, n_points)
+        Row k of each: the shapes of the k-th pair (e.g. identified and model), at the same points.
+
+    Returns
+    -------
+    ndarray, shape (n_points,)
+        In [-1, 1]; NaN at a point where either set is zero in every pair. Pairs with a non-finite value or a
+        zero shape are left out.
+    """
+    a = np.atleast_2d(np.asarray(shapes_a, dtype=complex))
+    b = np.atleast_2d(np.asarray(shapes_b, dtype=complex))
+    if a.shape != b.shape:
+        raise ValueError(f"COMAC needs paired shapes of one shape, got {a.shape} and {b.shape}")
+    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    a, b = a[ok], b[ok]
+    na, nb = np.linalg.norm(a, axis=1, keepdims=True), np.linalg.norm(b, axis=1, keepdims=True)
+    keep = (na[:, 0] > 0) & (nb[:, 0] > 0)
+    a, b = a[keep] / na[keep], b[keep] / nb[keep]
+    msf = np.einsum("kj,kj->k", a.conj(), b)
+    b = b * np.where(np.abs(msf) > 0, np.conj(msf) / np.maximum(np.abs(msf), 1e-300), 1.0)[:, None]
+    sums = np.sum(np.real(a.conj() * b), axis=0)
+    num = np.sign(sums) * sums**2
+    den = np.sum(np.abs(a) ** 2, axis=0) * np.sum(np.abs(b) ** 2, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
 
 
 def modal_phase_collinearity(shape: np.ndarray) -> float:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from oma.modes import ModeSet, compare_modes, mac_matrix
+from oma.modes import ModeSet, comac, compare_modes, mac_matrix
 
-__all__ = ["COMPARISON_COLUMNS", "comparison_table", "shared_mac_matrix"]
+__all__ = ["COMPARISON_COLUMNS", "LOW_COMAC", "comac_table", "comparison_table", "shared_mac_matrix"]
 
 #: columns of ``comparison.csv``
 COMPARISON_COLUMNS = ("mode", "model_mode", "frequency_nd", "frequency_model_nd", "frequency_error_pct", "mac")
@@ -75,3 +75,37 @@ def shared_mac_matrix(identified: ModeSet, predicted: ModeSet) -> tuple[np.ndarr
     if not common or len(identified) == 0 or len(predicted) == 0:
         return np.full((len(identified), len(predicted)), np.nan), common
     return mac_matrix(identified.subset(common).shapes, predicted.subset(common).shapes), common
+
+
+#: a sensor whose COMAC over the paired modes falls below this is named in the report: measured on the foreign
+#: example (an independent simulator, roller 2 worn) 0.80-1.00 at every sensor over six pairs, -0.04 and -0.08 at
+#: the two sensors whose positions the manifest swapped, 0.80 lowest elsewhere
+LOW_COMAC = 0.5
+
+
+def comac_table(identified: ModeSet, predicted: ModeSet, comparison: pd.DataFrame) -> pd.DataFrame:
+    """COMAC of each sensor over the paired modes of ``comparison`` (:func:`oma.modes.comac`).
+
+    Parameters
+    ----------
+    identified, predicted : ModeSet
+        The sets :func:`comparison_table` paired (``mode`` and ``model_mode`` number them from 1).
+    comparison : DataFrame
+        :func:`comparison_table`'s pairs.
+
+    Returns
+    -------
+    DataFrame
+        ``sensor`` (a point both sets have, in ``predicted``'s order), ``comac`` (0-1; NaN with no pair),
+        ``n_pairs``: one row per shared point; empty with fewer than two pairs (one pair says nothing a
+        point's own share of the MAC would not).
+    """
+    common = [p for p in predicted.points if p in identified.points]
+    cols = ["sensor", "comac", "n_pairs"]
+    if len(comparison) < 2 or not common:
+        return pd.DataFrame(columns=cols)
+    a = identified.subset(common).shapes[comparison["mode"].to_numpy(int) - 1]
+    b = predicted.subset(common).shapes[comparison["model_mode"].to_numpy(int) - 1]
+    values = comac(a, b)
+    n = int(np.sum(np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)))
+    return pd.DataFrame({"sensor": common, "comac": values, "n_pairs": n}, columns=cols)

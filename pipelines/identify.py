@@ -45,7 +45,7 @@ from oma.modes import Body, Mode, ModeSet
 from oma.transits import find_cabin_transits
 from pipelines import __version__
 from pipelines.cabin import identify_cabin
-from pipelines.comparison import comparison_table
+from pipelines.comparison import comac_table, comparison_table
 from pipelines.discrepancy import (
     DiscrepancyResult,
     Prefetch,
@@ -409,6 +409,7 @@ def summary_dict(outcome: IdentifyOutcome, files: dict[str, Path]) -> dict:
         "n_segments_skipped": bat.n_segments_skipped if bat else None,
         "n_segments_excluded": bat.n_segments_excluded if bat else None,
         "comparison": outcome.comparison.to_dict(orient="records"),
+        "comac": comac_table(outcome.modes, outcome.model_modes, outcome.comparison).to_dict(orient="records"),
         "discrepancy": (outcome.discrepancy.summary() if outcome.discrepancy is not None
                         else {"note": outcome.discrepancy_note}),
         "settings": {k: v for k, v in (bat.settings.items() if bat else ()) if _jsonable(v)},

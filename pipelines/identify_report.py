@@ -20,7 +20,7 @@ import pandas as pd
 from model.kinematics import POINT_NAMES, reference_positions
 from oma.averaging import residual_envelope
 from oma.modes import Body, Method
-from pipelines.comparison import shared_mac_matrix
+from pipelines.comparison import LOW_COMAC, comac_table, shared_mac_matrix
 from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
 from pipelines.figures import (
     plot_decay_fit,
@@ -132,6 +132,21 @@ def diagnosis_findings(outcome: IdentifyOutcome) -> list[tuple[str, str]]:
     return out
 
 
+def low_comac_sensors(outcome: IdentifyOutcome) -> list[tuple[str, float]]:
+    """(sensor, COMAC) of the sensors whose COMAC over the paired modes is below
+    :data:`pipelines.comparison.LOW_COMAC`, lowest first."""
+    table = comac_table(outcome.modes, outcome.model_modes, outcome.comparison)
+    low = table[table["comac"] < LOW_COMAC]
+    return sorted(zip(low["sensor"], low["comac"].astype(float)), key=lambda t: t[1])
+
+
+def _low_comac_text(low: Sequence[tuple[str, float]]) -> str:
+    return (", ".join(f"{s} (COMAC {c:.2f})" for s, c in low)
+            + f": below {LOW_COMAC:g} over the paired modes, these sensors do not move as the model predicts. Check "
+              "their place (at) and axes in campaign.toml: a logger placed or mounted otherwise than the manifest "
+              "says gives this (oma diagnose names 180-degree turns); else the model is wrong there.")
+
+
 def summary_items(outcome: IdentifyOutcome,
                   findings: Sequence[tuple[str, str]] | None = None) -> list[tuple[str, str]]:
     """The (title, text) items of the first page: card faults, findings, forcing lines, cabin, record used.
@@ -155,6 +170,9 @@ def summary_items(outcome: IdentifyOutcome,
     else:
         items.append(("Card faults", "None."))
     items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
+    low = low_comac_sensors(outcome)
+    if low:
+        items.append(("Sensors unlike the model", _low_comac_text(low)))
     forcing = outcome.battery.forcing if outcome.battery is not None else ()
     if forcing:
         items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
@@ -384,6 +402,14 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
     if len(comp):
         rep.add_table(comp, caption="Paired modes: nondimensional frequencies, model error, MAC")
         rep.add_figure_later(partial(plot_frequency_errors, comp), caption="Model frequency error per paired mode")
+    comacs = comac_table(outcome.modes, mm, comp)
+    if len(comacs):
+        rep.add_table(comacs.rename(columns={"comac": "COMAC [-]", "n_pairs": "paired modes"}),
+                      caption="COMAC per sensor over the paired modes (1: the sensor moves as the model predicts in "
+                              "every pair; signed, so that a reversed or misplaced sensor stands out)")
+        low = low_comac_sensors(outcome)
+        if low:
+            rep.add_text(_low_comac_text(low), warning=True)
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
         rep.add_figure_later(partial(plot_mac_matrix, macs, [str(i) for i, _ in numbered],

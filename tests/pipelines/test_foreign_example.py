@@ -248,3 +248,25 @@ def test_cards_copied_into_each_other_s_folders(tmp_path, outcome):
     (f3,), (f6,) = ([f for f in d.faults if f.sensor == s] for s in (3, 6))
     assert (f3.kind, f3.file, f6.file) == ("sensor_id_mismatch", "S06/LOG00000.BIN", "S03/LOG00000.BIN")
     assert "read as sensor 3" in f3.message
+
+
+def test_sensors_placed_otherwise_than_the_manifest_says_have_a_low_comac(tmp_path, outcome):
+    """The manifest's places of S03 and S06 swapped (the cards untouched: two loggers labelled the wrong way round
+    at mounting): their COMAC over the paired modes falls to -0.04 and -0.08 (measured), the others stay at
+    0.79-1.00, as on the untouched dump where no sensor is named."""
+    import shutil
+
+    from pipelines.identify_report import low_comac_sensors
+
+    assert low_comac_sensors(outcome) == []
+    dump = tmp_path / "relabelled"
+    shutil.copytree(DUMP, dump)
+    toml = (dump / "campaign.toml").read_text()
+    s3, s6 = 'at = ["P3", "A2"]', 'at = ["P6", "A3"]'
+    assert toml.count(s3) == toml.count(s6) == 1
+    (dump / "campaign.toml").write_text(toml.replace(s3, "@").replace(s6, s3).replace("@", s6))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = analyse_dump(dump, IdentifySettings(report_formats=(), diagnose=False))
+    low = low_comac_sensors(out)
+    assert [s for s, _ in sorted(low)] == ["S03", "S06"] and all(c < 0.2 for _, c in low)
