@@ -18,6 +18,15 @@ corrected before any structural cause is fitted:
   highest battery mode) after an hour, and about three times the estimator's
   own error here (0.2-0.4 ppm). Held out: the rate fitted on the first half
   of the record, checked on the second.
+* ``sensor_place``: two (or more) loggers labelled the wrong way round, each at
+  another's place in the manifest. Their COMAC with the model over the paired
+  modes falls below :data:`pipelines.comparison.LOW_COMAC` (their products
+  change sign from mode to mode); among those sensors, the exchange of places
+  that best explains the model's shapes is chosen leaving each paired mode out
+  in turn and judged on that mode's MAC. Found when the held-out ``1 - MAC``
+  halves; the analysis then runs again on the corrected manifest. A worn
+  roller changes shapes too, but not by moving two sensors' motion onto each
+  other's places.
 
 Structural causes, each a model extension with fitted parameters, fitted on
 one part of the data and judged on another:
@@ -52,16 +61,18 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from oma.averaging import align_on_template, covariance_similarity, normalised_covariance
-from oma.modes import ModeSet
+from oma.modes import ModeSet, mac
 from oma.transits import find_second_train, mask_crossings
+from pipelines.comparison import LOW_COMAC, comac_table
 from pipelines.outcome import IdentifyOutcome, IdentifySettings
 from sensors import Dump, DumpWarning, load_manifest, read_dump
 from sensors.orientation import body_up, nominal_rotation
 
 __all__ = ["CAUSES", "CLOCK_THRESHOLD_PPM", "Finding", "Rejection", "Diagnosis", "DiagnoseSettings",
-           "mounting_findings", "diagnose_dump", "write_diagnosis"]
+           "mounting_findings", "placement_findings", "diagnose_dump", "write_diagnosis"]
 
-CAUSES = ("sensor_orientation", "clock_walk", "opposite_battery", "contact_stiffness", "parameter_mismatch")
+CAUSES = ("sensor_orientation", "clock_walk", "sensor_place", "opposite_battery", "contact_stiffness",
+          "parameter_mismatch")
 #: clock walks above this are findings (see the module docstring)
 CLOCK_THRESHOLD_PPM = 1.0
 #: a logger sits within this of its (corrected) mounting: the paper's and the foreign dump's tilts are 1-3.3 deg
@@ -165,6 +176,8 @@ class Diagnosis:
     corrected_axes : dict
         Sensor id -> (axis_normal, axis_along) used instead of the manifest's.
     update : model.updating.UpdateResult or None
+    corrected_places : dict
+        Sensor id -> the sensor id whose manifest place (body, at, fraction) it was found at.
     """
 
     findings: tuple[Finding, ...]
@@ -172,11 +185,13 @@ class Diagnosis:
     outcome: IdentifyOutcome
     corrected_axes: dict = field(default_factory=dict)
     update: Any = None
+    corrected_places: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"findings": [f.to_dict() for f in self.findings], "rejected": [r.to_dict() for r in self.rejected],
                 "corrected_axes": {f"S{k:02d}": {"axis_normal": v[0], "axis_along": v[1]}
-                                   for k, v in self.corrected_axes.items()}}
+                                   for k, v in self.corrected_axes.items()},
+                "corrected_places": {f"S{k:02d}": f"S{v:02d}" for k, v in self.corrected_places.items()}}
 
 
 # --------------------------------------------------------------------------------------------- measurement
@@ -301,6 +316,66 @@ def clock_findings(dump: Dump, threshold_ppm: float) -> tuple[list[Finding], lis
         float(np.nanmax([b for _, _, b, _ in rows.values()])), float(np.nanmax([a for _, _, _, a in rows.values()]))
         if any(np.isfinite(a) for _, _, _, a in rows.values()) else float("nan"), held_out=not not_held))
     return found, rejected
+
+
+def placement_findings(outcome: IdentifyOutcome) -> tuple[list[Finding], list[Rejection], dict[int, int]]:
+    """Battery loggers at one another's places, from the shapes of the paired modes (see the module docstring).
+
+    Returns
+    -------
+    findings, rejections, places (sensor id -> the sensor id whose manifest place it was found at; empty when
+    none is found)
+    """
+    comp = outcome.comparison
+    if len(comp) < 3:
+        return [], [Rejection("sensor_place", f"{len(comp)} mode(s) paired with the model: at least 3 are needed")], {}
+    table = comac_table(outcome.modes, outcome.model_modes, comp)
+    low = [str(s) for s, c in zip(table["sensor"], table["comac"]) if c < LOW_COMAC]
+    if len(low) < 2:
+        worst = table.loc[table["comac"].idxmin()] if len(table) else None
+        return [], [Rejection("sensor_place", f"no two sensors with a COMAC below {LOW_COMAC:g} over the "
+                                              f"{len(comp)} paired modes" + (f" (lowest {worst['sensor']}: "
+                                              f"{worst['comac']:.2f})" if worst is not None else ""))], {}
+    points = list(table["sensor"])
+    a = np.real(outcome.modes.subset(points).shapes[comp["mode"].to_numpy(int) - 1])
+    b = np.real(outcome.model_modes.subset(points).shapes[comp["model_mode"].to_numpy(int) - 1])
+    # every exchange of two of the low sensors' places, and none
+    swaps: list[tuple[int, int] | None] = [None] + [(points.index(i), points.index(j))
+                                                   for k, i in enumerate(low) for j in low[k + 1:]]
+
+    def macs(swap: tuple[int, int] | None) -> np.ndarray:
+        x = a.copy()
+        if swap is not None:
+            x[:, list(swap)] = x[:, list(swap[::-1])]
+        return np.array([mac(u, v) for u, v in zip(x, b)])
+
+    table_macs = np.array([macs(sw) for sw in swaps])  # (n_swaps, n_pairs)
+    n = table_macs.shape[1]
+    # leave each pair out: the exchange that fits the others best, judged on the pair left out
+    chosen = [int(np.argmax(np.delete(table_macs, k, axis=1).mean(axis=1))) for k in range(n)]
+    before = float(np.mean(1 - table_macs[0]))
+    after = float(np.mean([1 - table_macs[c, k] for k, c in enumerate(chosen)]))
+    best = int(np.argmax(table_macs.mean(axis=1)))
+    metric = "mean 1 - MAC of each paired mode with the places chosen on the other modes"
+    comacs = ", ".join(f"{s} {c:.2f}" for s, c in zip(table["sensor"], table["comac"]) if str(s) in low)
+    if best == 0 or not after < 0.5 * before:
+        return [], [Rejection("sensor_place", f"sensors {comacs} (COMAC) are unlike the model, but no exchange of "
+                                              f"their places explains the shapes on held-out modes", metric,
+                              before, after)], {}
+    pair = swaps[best]
+    assert pair is not None  # best > 0
+    i, j = (int(points[k][1:]) for k in pair)
+    agree = sum(c == best for c in chosen)
+    found = Finding(
+        "sensor_place", agree / n,
+        {"sensors": [f"S{i:02d}", f"S{j:02d}"], "comac": {s: float(c) for s, c in zip(table["sensor"], table["comac"])
+                                                        if str(s) in low},
+         "mac_before": [float(v) for v in table_macs[0]], "mac_after": [float(v) for v in table_macs[best]]},
+        f"S{i:02d} and S{j:02d} move as the model's points of each other (COMAC {comacs}); with their places "
+        f"exchanged the paired modes' MAC go from {', '.join(f'{v:.2f}' for v in table_macs[0])} to "
+        f"{', '.join(f'{v:.2f}' for v in table_macs[best])} (the exchange chosen with {agree} of {n} modes left out)",
+        metric, before, after)
+    return [found], [], {i: j, j: i}
 
 
 # --------------------------------------------------------------------------------------------- structure
@@ -463,6 +538,15 @@ def diagnose_dump(dump_path: str | Path, settings: DiagnoseSettings | None = Non
             # files and the report written from it later read its records there
             corrected = manifest.with_axes(axes)
     outcome = analyse_dump(path, settings.identify, progress=progress, manifest=corrected)
+    places: dict[int, int] = {}
+    if "sensor_place" in settings.causes:
+        progress("diagnosis: logger places from the shapes")
+        f, r, places = placement_findings(outcome)
+        findings += f
+        rejected += r
+        if places:
+            corrected = (corrected or load_manifest(path / "campaign.toml")).with_places(places)
+            outcome = analyse_dump(path, settings.identify, progress=progress, manifest=corrected)
     if "clock_walk" in settings.causes and settings.identify.align:
         f, r = clock_findings(outcome.dump, settings.clock_threshold_ppm)
         findings += f
@@ -478,7 +562,7 @@ def diagnose_dump(dump_path: str | Path, settings: DiagnoseSettings | None = Non
         findings += f
         rejected += r
     findings.sort(key=lambda f: -f.confidence)
-    return Diagnosis(tuple(findings), tuple(rejected), outcome, axes, update)
+    return Diagnosis(tuple(findings), tuple(rejected), outcome, axes, update, places)
 
 
 def write_diagnosis(diagnosis: Diagnosis, out_dir: str | Path,

@@ -260,21 +260,31 @@ def _modes_datasets(kept: pd.DataFrame, shapes: pd.DataFrame, nodes: Sequence[in
     return out
 
 
+def _diagnosis(results: ResultsFolder) -> dict:
+    path = results.path / "diagnosis.json"
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+
+
 def corrected_axes(results: ResultsFolder) -> dict[int, tuple[str, str]]:
     """The mountings ``oma diagnose`` found for the loggers mounted otherwise than the manifest says
     (``diagnosis.json``'s ``corrected_axes``: sensor id -> (axis_normal, axis_along)); empty without it."""
-    path = results.path / "diagnosis.json"
-    if not path.is_file():
-        return {}
-    found = json.loads(path.read_text(encoding="utf-8")).get("corrected_axes") or {}
+    found = _diagnosis(results).get("corrected_axes") or {}
     return {_sensor_id(k): (str(v["axis_normal"]), str(v["axis_along"])) for k, v in found.items()}
+
+
+def corrected_places(results: ResultsFolder) -> dict[int, int]:
+    """The places ``oma diagnose`` found for loggers labelled the wrong way round (``diagnosis.json``'s
+    ``corrected_places``: sensor id -> the sensor id whose manifest place it has); empty without it."""
+    found = _diagnosis(results).get("corrected_places") or {}
+    return {_sensor_id(k): _sensor_id(v) for k, v in found.items()}
 
 
 def _write_time_histories(path: Path, dump: str | Path, nodes: Sequence[int], phi_R: float, *, align: bool,
                           name: str, axes: Mapping[int, tuple[str, str]] | None = None,
+                          places: Mapping[int, int] | None = None,
                           ) -> tuple[tuple[tuple[int, int], ...], dict[int, int]]:
     """UFF 58 records, one battery sensor at a time (memory: one sensor's three components); the loggers of
-    ``axes`` oriented with those mountings instead of the manifest's."""
+    ``axes`` oriented with those mountings, and those of ``places`` at those places, instead of the manifest's."""
     import warnings
 
     import pyuff
@@ -282,6 +292,8 @@ def _write_time_histories(path: Path, dump: str | Path, nodes: Sequence[int], ph
     from sensors import DumpWarning, read_dump
 
     manifest = load_manifest(Path(dump) / "campaign.toml")
+    if places:
+        manifest = manifest.with_places(places)
     with warnings.catch_warnings():
         # the card faults were reported when the dump was analysed; here they become zeros, counted
         warnings.simplefilter("ignore", DumpWarning)
@@ -352,8 +364,9 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
     dump : path, optional
         The dump the results come from: its manifest gives the sensor geometry
         and its cards the time histories (UFF 58), oriented with the mountings
-        ``oma diagnose`` found where the results hold a ``diagnosis.json`` that
-        corrected some (as the modes were identified).  Without it the manifest is
+        and placed at the places ``oma diagnose`` found where the results hold
+        a ``diagnosis.json`` that corrected some (as the modes were identified).
+        Without it the manifest is
         looked for in the dump named by ``summary.json``, then in the folder
         holding ``results``, and no time history is written.
     align : bool
@@ -379,7 +392,9 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
     import pyuff
 
     res = results if isinstance(results, ResultsFolder) else read_results(results)
-    manifest = _find_manifest(res, dump)
+    places = corrected_places(res)
+    # the modes were identified with the places the diagnosis found: so are the nodes
+    manifest = _find_manifest(res, dump).with_places(places) if places else _find_manifest(res, dump)
     phi = battery_phi(manifest.acquisition.direction, params)
     kept, shapes, skipped = battery_modes(res)
     nodes, coords = sensor_nodes(manifest, phi, params)
@@ -406,7 +421,8 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
     axes = corrected_axes(res) or None
     if dump is not None:
         th_path = out / TIME_HISTORIES_FILE
-        channels, filled = _write_time_histories(th_path, dump, nodes, phi, align=align, name=name, axes=axes)
+        channels, filled = _write_time_histories(th_path, dump, nodes, phi, align=align, name=name, axes=axes,
+                                                 places=places)
     return UffExport(geometry, modes_path, th_path, nodes, coords, phi,
                      tuple(int(m) for m in kept["mode"]), skipped, channels, filled,
                      axes if dump is not None else None)

@@ -555,7 +555,7 @@ def _windows_section(rep: Report, outcome: IdentifyOutcome) -> None:
                                        "per degC and its standard error", float_format="{:.4g}")
 
 
-CAUSE_TITLES = {"sensor_orientation": "Logger mounting", "clock_walk": "Clock walk",
+CAUSE_TITLES = {"sensor_orientation": "Logger mounting", "clock_walk": "Clock walk", "sensor_place": "Logger places",
                 "opposite_battery": "The other battery, through the frame",
                 "contact_stiffness": "Roller contact stiffness",
                 "parameter_mismatch": "Model parameters"}
@@ -573,10 +573,10 @@ def diagnosis_summary_items(diagnosis) -> list[tuple[str, str]]:
 def add_diagnosis_section(rep: Report, diagnosis) -> None:
     """What the model gets wrong: the findings with their fitted parameters and gains, and what was rejected."""
     rep.add_heading("Diagnosis: what the model gets wrong")
-    rep.add_text("Measurement causes (logger mounting, clock walk) are found from the data and corrected before any "
-                 "structural cause is fitted. Each structural cause is a model extension fitted on one part of the "
-                 "data and judged on another: 'before' and 'after' are its metric on the held-out part, lower is "
-                 "better.")
+    rep.add_text("Measurement causes (logger mounting, clock walk, logger places) are found from the data and "
+                 "corrected before any structural cause is fitted. Each structural cause is a model extension "
+                 "fitted on one part of the data and judged on another: 'before' and 'after' are its metric on the "
+                 "held-out part, lower is better.")
     if diagnosis.findings:
         rep.add_table(pd.DataFrame([{
             "cause": f.cause, "confidence": f.confidence, "metric": f.metric, "before": f.before, "after": f.after,

@@ -120,6 +120,20 @@ class Campaign:
     def sensor_ids(self) -> tuple[int, ...]:
         return tuple(s.id for s in self.sensors)
 
+    def with_places(self, places: Mapping[int, int]) -> "Campaign":
+        """This campaign with the loggers of ``places`` (sensor id -> the sensor id whose manifest place it has)
+        put at those places (body, ``at``, ``fraction``), e.g. two loggers labelled the wrong way round as
+        ``oma diagnose`` found them: ``{3: 6, 6: 3}``; their axes stay theirs."""
+        unknown = sorted((set(places) | set(places.values())) - set(self.sensor_ids))
+        if unknown:
+            raise KeyError(f"{self.path or 'campaign.toml'}: no sensor {unknown} to take the place of")
+        if sorted(places) != sorted(places.values()):
+            raise ValueError(f"places must move the loggers among themselves (a permutation), got {dict(places)}")
+        return dataclasses.replace(self, sensors=tuple(
+            dataclasses.replace(p, body=self.sensor(places[p.id]).body, at=self.sensor(places[p.id]).at,
+                                fraction=self.sensor(places[p.id]).fraction) if p.id in places else p
+            for p in self.sensors))
+
     def with_axes(self, axes: Mapping[int, tuple[str, str]]) -> "Campaign":
         """This campaign with the mounting of the loggers in ``axes`` (sensor id -> (axis_normal, axis_along))
         replaced, e.g. as ``oma diagnose`` found them from gravity; the others as they are."""

@@ -21,7 +21,8 @@ from pipelines.commands.identify import ReportChoice
 __all__ = ["diagnose", "register"]
 
 #: the causes ``--causes`` takes (pipelines.diagnose.CAUSES; written out so that --help imports nothing heavy)
-CAUSE_NAMES = ("sensor_orientation", "clock_walk", "opposite_battery", "contact_stiffness", "parameter_mismatch")
+CAUSE_NAMES = ("sensor_orientation", "clock_walk", "sensor_place", "opposite_battery", "contact_stiffness",
+               "parameter_mismatch")
 
 
 def _causes(value: Optional[str]) -> Optional[tuple[str, ...]]:

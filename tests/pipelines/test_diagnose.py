@@ -191,6 +191,35 @@ def test_loggers_mounted_otherwise_than_the_manifest_says(tmp_path):
 
 
 @pytest.mark.slow
+def test_loggers_at_each_other_s_places_on_the_foreign_example(tmp_path):
+    """The foreign example's manifest with the places of S03 and S06 exchanged: ``oma diagnose`` names the
+    exchange, analyses again on the corrected manifest, and finds roller 2 as on the untouched dump."""
+    import shutil
+
+    dump = tmp_path / "relabelled"
+    shutil.copytree(FOREIGN, dump)
+    toml = (dump / "campaign.toml").read_text()
+    s3, s6 = 'at = ["P3", "A2"]', 'at = ["P6", "A3"]'
+    (dump / "campaign.toml").write_text(toml.replace(s3, "@").replace(s6, s3).replace("@", s6))
+    res = runner_diagnose(dump, tmp_path)
+    causes = {f["cause"]: f for f in res["findings"]}
+    assert set(causes) == {"sensor_place", "contact_stiffness"}
+    assert causes["sensor_place"]["parameters"]["sensors"] == ["S03", "S06"]
+    assert res["corrected_places"] == {"S03": "S06", "S06": "S03"}
+    assert causes["contact_stiffness"]["parameters"]["roller"] == 2
+    assert causes["contact_stiffness"]["parameters"]["factor"] == pytest.approx(0.5, abs=0.05)
+    macs = json.loads((tmp_path / "diag" / "summary.json").read_text())["comparison"]
+    assert min(r["mac"] for r in macs) > 0.6  # the untouched dump's (0.64 the lowest)
+    # oma export puts the nodes at the places found: those of the untouched manifest
+    from pipelines.export import battery_phi, export_uff, sensor_nodes
+    from sensors import load_manifest
+
+    done = export_uff(tmp_path / "diag", tmp_path / "uff")
+    nodes, coords = sensor_nodes(load_manifest(FOREIGN / "campaign.toml"), battery_phi("uphill"))
+    assert done.nodes == tuple(nodes) and np.array_equal(done.coordinates_m, coords)
+
+
+@pytest.mark.slow
 def test_walking_clocks(tmp_path):
     rng = np.random.default_rng(501)
     truth = make_synthetic_dump(tmp_path / "clock", _nuisance(rng, ppm_max=float(rng.uniform(10, 30))))

@@ -253,7 +253,9 @@ def test_cards_copied_into_each_other_s_folders(tmp_path, outcome):
 def test_sensors_placed_otherwise_than_the_manifest_says_have_a_low_comac(tmp_path, outcome):
     """The manifest's places of S03 and S06 swapped (the cards untouched: two loggers labelled the wrong way round
     at mounting): their COMAC over the paired modes falls to -0.04 and -0.08 (measured), the others stay at
-    0.79-1.00, as on the untouched dump where no sensor is named."""
+    0.79-1.00, as on the untouched dump where no sensor is named. ``oma diagnose`` of that dump (measured, 26 s CPU)
+    names the exchange, runs the analysis again on the corrected manifest (the paired MACs of the untouched dump)
+    and still finds roller 2 at 0.504; test_diagnose.py runs it in the slow suite."""
     import shutil
 
     from pipelines.identify_report import low_comac_sensors
@@ -270,3 +272,11 @@ def test_sensors_placed_otherwise_than_the_manifest_says_have_a_low_comac(tmp_pa
         out = analyse_dump(dump, IdentifySettings(report_formats=(), diagnose=False))
     low = low_comac_sensors(out)
     assert [s for s, _ in sorted(low)] == ["S03", "S06"] and all(c < 0.2 for _, c in low)
+    # the diagnosis's cause: the exchange of their places, chosen with each paired mode left out (measured: held-out
+    # 1 - MAC 0.497 -> 0.079, the same exchange in 6 of 6 folds); none on the untouched dump
+    from pipelines.diagnose import placement_findings
+
+    (found,), rejected, places = placement_findings(out)
+    assert places == {3: 6, 6: 3} and not rejected and found.parameters["sensors"] == ["S03", "S06"]
+    assert found.after < 0.2 * found.before and found.confidence == 1.0
+    assert placement_findings(outcome)[0] == [] and placement_findings(outcome)[2] == {}

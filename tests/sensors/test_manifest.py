@@ -155,3 +155,17 @@ def test_with_axes_replaces_the_mounting_of_the_named_loggers_only():
         campaign.with_axes({9: ("-x", "+y")})
     with pytest.raises(ValueError):
         campaign.with_axes({2: ("+x", "-x")})  # parallel axes are no mounting
+
+
+def test_with_places_exchanges_where_the_named_loggers_sit():
+    campaign = parse_manifest(manifest_text(paper_layout()[:3]))
+    moved = campaign.with_places({1: 3, 3: 1})
+    for a, b in ((1, 3), (3, 1)):
+        got, want = moved.sensor(a), campaign.sensor(b)
+        assert (got.body, got.at, got.fraction) == (want.body, want.at, want.fraction)
+        assert (got.axis_normal, got.axis_along) == (campaign.sensor(a).axis_normal, campaign.sensor(a).axis_along)
+    assert moved.sensor(2) == campaign.sensor(2)
+    with pytest.raises(ValueError, match="permutation"):
+        campaign.with_places({1: 3})
+    with pytest.raises(KeyError, match="9"):
+        campaign.with_places({1: 9, 9: 1})
