@@ -18,15 +18,16 @@ corrected before any structural cause is fitted:
   highest battery mode) after an hour, and about three times the estimator's
   own error here (0.2-0.4 ppm). Held out: the rate fitted on the first half
   of the record, checked on the second.
-* ``sensor_place``: two (or more) loggers labelled the wrong way round, each at
-  another's place in the manifest. Their COMAC with the model over the paired
+* ``sensor_place``: two loggers labelled the wrong way round, each at the
+  other's place in the manifest. Their COMAC with the model over the paired
   modes falls below :data:`pipelines.comparison.LOW_COMAC` (their products
-  change sign from mode to mode); among those sensors, the exchange of places
-  that best explains the model's shapes is chosen leaving each paired mode out
-  in turn and judged on that mode's MAC. Found when the held-out ``1 - MAC``
-  halves; the analysis then runs again on the corrected manifest. A worn
-  roller changes shapes too, but not by moving two sensors' motion onto each
-  other's places.
+  change sign from mode to mode); among the sensors that low, the exchange of
+  two places that best explains the model's shapes is chosen leaving each
+  paired mode out in turn and judged on that mode's MAC (three or more
+  loggers moved at once are not searched: their COMAC still names them).
+  Found when the held-out ``1 - MAC`` halves; the analysis then runs again on
+  the corrected manifest. A worn roller changes shapes too, but not by moving
+  two sensors' motion onto each other's places.
 
 Structural causes, each a model extension with fitted parameters, fitted on
 one part of the data and judged on another:
@@ -332,7 +333,8 @@ def placement_findings(outcome: IdentifyOutcome) -> tuple[list[Finding], list[Re
     table = comac_table(outcome.modes, outcome.model_modes, comp)
     low = [str(s) for s, c in zip(table["sensor"], table["comac"]) if c < LOW_COMAC]
     if len(low) < 2:
-        worst = table.loc[table["comac"].idxmin()] if len(table) else None
+        known = table.dropna(subset=["comac"])
+        worst = known.loc[known["comac"].idxmin()] if len(known) else None
         return [], [Rejection("sensor_place", f"no two sensors with a COMAC below {LOW_COMAC:g} over the "
                                               f"{len(comp)} paired modes" + (f" (lowest {worst['sensor']}: "
                                               f"{worst['comac']:.2f})" if worst is not None else ""))], {}
