@@ -238,9 +238,10 @@ def _fake_outcome(discrepancy=None):
                                "frequency_model_nd": [0.0597, 0.2766], "frequency_error_pct": [-2.04, 0.27],
                                "mac": [0.9999, 0.998]})
     cabin = SimpleNamespace(method="none", modes=[], decay=None, note="cabin records too short", channel="")
+    model_modes = ModeSet(tuple(Mode(f, 0.02, body="battery") for f in np.linspace(5.2, 23.9, 8)))
     return SimpleNamespace(modes=modes, battery=battery, faults=faults, comparison=comparison, cabin=cabin,
                            discrepancy=discrepancy, discrepancy_note="diagnosis off (--no-diagnosis)",
-                           warnings=("w1", "w2"), time_scale_s=0.01157)
+                           warnings=("w1", "w2"), time_scale_s=0.01157, model_modes=model_modes)
 
 
 def test_summary_items_count_faults_and_take_findings():
@@ -256,6 +257,27 @@ def test_summary_items_count_faults_and_take_findings():
     fed = summary_items(_fake_outcome(), findings=[("Other battery", "through the frame"), ("Bolt", "loose")])
     titles = [t for t, _ in fed]
     assert titles == ["Card faults", "Other battery", "Bolt", "Forcing lines", "Cabin", "Record"]
+
+
+def test_summary_names_the_sensors_unlike_the_model():
+    """Shapes whose S02 and S03 are the model's S03 and S02 over three pairs: both named, with what to check."""
+    from oma.modes import Mode, ModeSet
+    from pipelines.identify_report import summary_items
+
+    points = ("S01", "S02", "S03", "S04")
+    shapes = np.array([[1.0, 0.8, -0.5, 0.2], [0.4, -1.0, 0.9, 0.3], [0.2, 0.6, 0.7, -1.0]])
+    fake = _fake_outcome()
+    fake.modes = ModeSet(tuple(Mode(f, 0.02, shapes[k][[0, 2, 1, 3]], body="battery")
+                               for k, f in enumerate((5.0, 8.0, 11.0))), points, "identified")
+    fake.model_modes = ModeSet(tuple(Mode(f, 0.02, shapes[k], body="battery")
+                                     for k, f in enumerate((5.1, 8.1, 11.1))), points, "model")
+    fake.comparison = pd.DataFrame({"mode": [1, 2, 3], "model_mode": [1, 2, 3]})
+    items = summary_items(fake)
+    titles = [t for t, _ in items]
+    assert titles[:3] == ["Card faults", "Transit diagnosis", "Sensors unlike the model"]
+    text = items[2][1]
+    assert text.startswith("S0") and {"S02", "S03"} == {w for w in text.replace(",", " ").split() if w[:2] == "S0"}
+    assert "campaign.toml" in text
 
 
 def test_modes_summary_table_pairs_model_modes():
