@@ -393,8 +393,9 @@ def export_uff(results: str | Path | ResultsFolder, out_dir: str | Path, *, dump
 
     res = results if isinstance(results, ResultsFolder) else read_results(results)
     places = corrected_places(res)
-    # the modes were identified with the places the diagnosis found: so are the nodes
-    manifest = _find_manifest(res, dump).with_places(places) if places else _find_manifest(res, dump)
+    manifest = _find_manifest(res, dump)
+    if places:  # the modes were identified with the places the diagnosis found: so are the nodes
+        manifest = manifest.with_places(places)
     phi = battery_phi(manifest.acquisition.direction, params)
     kept, shapes, skipped = battery_modes(res)
     nodes, coords = sensor_nodes(manifest, phi, params)
