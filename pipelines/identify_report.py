@@ -132,6 +132,11 @@ def diagnosis_findings(outcome: IdentifyOutcome) -> list[tuple[str, str]]:
     return out
 
 
+#: more than this share of the sensors below :data:`pipelines.comparison.LOW_COMAC` points at the model, not at
+#: the sensors (the paper's measured Table 3 shapes against the model: 9 of 10 below, on generated records)
+MOST_SENSORS_LOW = 1 / 3
+
+
 def low_comac_sensors(outcome: IdentifyOutcome) -> list[tuple[str, float]]:
     """(sensor, COMAC) of the sensors whose COMAC over the paired modes is below
     :data:`pipelines.comparison.LOW_COMAC`, lowest first."""
@@ -140,11 +145,16 @@ def low_comac_sensors(outcome: IdentifyOutcome) -> list[tuple[str, float]]:
     return sorted(zip(low["sensor"], low["comac"].astype(float)), key=lambda t: t[1])
 
 
-def _low_comac_text(low: Sequence[tuple[str, float]]) -> str:
+def _low_comac_text(low: Sequence[tuple[str, float]], n_sensors: int) -> str:
+    if len(low) > MOST_SENSORS_LOW * n_sensors:
+        return (f"COMAC below {LOW_COMAC:g} at {len(low)} of {n_sensors} sensors over the paired modes: the "
+                "measured shapes are unlike the model's nearly everywhere, which points at the model (or its pairing "
+                "of the modes) rather than at a logger's place or axes.")
     return (", ".join(f"{s} (COMAC {c:.2f})" for s, c in low)
             + f": below {LOW_COMAC:g} over the paired modes, these sensors do not move as the model predicts. Check "
               "their place (at) and axes in campaign.toml: a logger placed or mounted otherwise than the manifest "
-              "says gives this (oma diagnose names 180-degree turns); else the model is wrong there.")
+              "says gives this (oma diagnose names 180-degree turns and two loggers labelled the wrong way round); "
+              "else the model is wrong there.")
 
 
 def summary_items(outcome: IdentifyOutcome,
@@ -172,7 +182,7 @@ def summary_items(outcome: IdentifyOutcome,
     items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
     low = low_comac_sensors(outcome)
     if low:
-        items.append(("Sensors unlike the model", _low_comac_text(low)))
+        items.append(("Sensors unlike the model", _low_comac_text(low, len(outcome.model_modes.points))))
     forcing = outcome.battery.forcing if outcome.battery is not None else ()
     if forcing:
         items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
@@ -409,7 +419,7 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
                               "every pair; signed, so that a reversed or misplaced sensor stands out)")
         low = low_comac_sensors(outcome)
         if low:
-            rep.add_text(_low_comac_text(low), warning=True)
+            rep.add_text(_low_comac_text(low, len(comacs)), warning=True)
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
         rep.add_figure_later(partial(plot_mac_matrix, macs, [str(i) for i, _ in numbered],

@@ -146,6 +146,14 @@ def test_records_unlike_the_model(tmp_path, seed):
         assert p.mac >= 0.95
     assert out.battery.transit_search.expected >= 29  # the train found on the cabin period
     assert any(abs(fl.frequency_hz - 51.28) < 0.2 for fl in out.battery.forcing)
+    # shapes unlike the model's everywhere (COMAC below 0.5 at 9 of 10 sensors on 300 s of seeds 1-2, measured):
+    # no exchange of two loggers' places is claimed, and the report blames the model, not a sensor
+    from pipelines.diagnose import placement_findings
+    from pipelines.identify_report import summary_items
+
+    assert placement_findings(out)[2] == {}
+    unlike = dict(summary_items(out)).get("Sensors unlike the model", "points at the model")
+    assert "points at the model" in unlike
 
 
 def test_with_the_transits_kept_the_roller_comb_is_forcing():

@@ -260,24 +260,32 @@ def test_summary_items_count_faults_and_take_findings():
 
 
 def test_summary_names_the_sensors_unlike_the_model():
-    """Shapes whose S02 and S03 are the model's S03 and S02 over three pairs: both named, with what to check."""
+    """Shapes whose S02 and S03 are the model's S03 and S02 over six pairs: both named, with what to check."""
     from oma.modes import Mode, ModeSet
     from pipelines.identify_report import summary_items
 
-    points = ("S01", "S02", "S03", "S04")
-    shapes = np.array([[1.0, 0.8, -0.5, 0.2], [0.4, -1.0, 0.9, 0.3], [0.2, 0.6, 0.7, -1.0]])
-    fake = _fake_outcome()
-    fake.modes = ModeSet(tuple(Mode(f, 0.02, shapes[k][[0, 2, 1, 3]], body="battery")
-                               for k, f in enumerate((5.0, 8.0, 11.0))), points, "identified")
-    fake.model_modes = ModeSet(tuple(Mode(f, 0.02, shapes[k], body="battery")
-                                     for k, f in enumerate((5.1, 8.1, 11.1))), points, "model")
-    fake.comparison = pd.DataFrame({"mode": [1, 2, 3], "model_mode": [1, 2, 3]})
-    items = summary_items(fake)
+    points = tuple(f"S{i:02d}" for i in range(1, 9))
+    shapes = np.random.default_rng(0).standard_normal((6, 8))
+    freqs = 5.0 + 3.0 * np.arange(6)
+
+    def fake(order):
+        f = _fake_outcome()
+        f.modes = ModeSet(tuple(Mode(fr, 0.02, shapes[k][order], body="battery") for k, fr in enumerate(freqs)),
+                          points, "identified")
+        f.model_modes = ModeSet(tuple(Mode(fr * 1.01, 0.02, shapes[k], body="battery") for k, fr in enumerate(freqs)),
+                                points, "model")
+        f.comparison = pd.DataFrame({"mode": np.arange(1, 7), "model_mode": np.arange(1, 7)})
+        return f
+
+    items = summary_items(fake([0, 2, 1, 3, 4, 5, 6, 7]))
     titles = [t for t, _ in items]
     assert titles[:3] == ["Card faults", "Transit diagnosis", "Sensors unlike the model"]
     text = items[2][1]
     assert text.startswith("S0") and {"S02", "S03"} == {w for w in text.replace(",", " ").split() if w[:2] == "S0"}
     assert "campaign.toml" in text
+    # unlike the model nearly everywhere: the model is blamed, no sensor is
+    text = dict(summary_items(fake([7, 6, 5, 4, 3, 2, 1, 0])))["Sensors unlike the model"]
+    assert "of 8 sensors" in text and "points at the model" in text and "campaign.toml" not in text
 
 
 def test_modes_summary_table_pairs_model_modes():
