@@ -231,3 +231,10 @@ def test_walking_clocks(tmp_path):
         true = ((1 + truth.ppm[s] * 1e-6) / (1 + truth.ppm[ref] * 1e-6) - 1) * 1e6
         assert ppm == pytest.approx(true, abs=1.0)
     assert f.after < f.before
+
+
+def test_the_cli_offers_every_cause():
+    """``--causes`` lists the causes without importing the diagnosis (for a fast ``--help``): the same names."""
+    from pipelines.commands.diagnose import CAUSE_NAMES
+
+    assert CAUSE_NAMES == CAUSES
