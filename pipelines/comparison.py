@@ -7,7 +7,7 @@ import pandas as pd
 
 from oma.modes import ModeSet, comac, compare_modes, mac_matrix
 
-__all__ = ["COMPARISON_COLUMNS", "LOW_COMAC", "comac_table", "comparison_table", "shared_mac_matrix"]
+__all__ = ["COMPARISON_COLUMNS", "LOW_COMAC", "comac_table", "comparison_table", "low_comac", "shared_mac_matrix"]
 
 #: columns of ``comparison.csv``
 COMPARISON_COLUMNS = ("mode", "model_mode", "frequency_nd", "frequency_model_nd", "frequency_error_pct", "mac")
@@ -109,3 +109,9 @@ def comac_table(identified: ModeSet, predicted: ModeSet, comparison: pd.DataFram
     values = comac(a, b)
     n = int(np.sum(np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)))
     return pd.DataFrame({"sensor": common, "comac": values, "n_pairs": n}, columns=cols)
+
+
+def low_comac(table: pd.DataFrame) -> list[tuple[str, float]]:
+    """(sensor, COMAC) of the rows of :func:`comac_table` below :data:`LOW_COMAC`, in the table's order."""
+    low = table[table["comac"] < LOW_COMAC]
+    return [(str(s), float(c)) for s, c in zip(low["sensor"], low["comac"])]

@@ -64,7 +64,7 @@ import numpy as np
 from oma.averaging import align_on_template, covariance_similarity, normalised_covariance
 from oma.modes import ModeSet, mac
 from oma.transits import find_second_train, mask_crossings
-from pipelines.comparison import LOW_COMAC, comac_table
+from pipelines.comparison import LOW_COMAC, comac_table, low_comac
 from pipelines.outcome import IdentifyOutcome, IdentifySettings
 from sensors import Dump, DumpWarning, load_manifest, read_dump
 from sensors.orientation import body_up, nominal_rotation
@@ -331,7 +331,7 @@ def placement_findings(outcome: IdentifyOutcome) -> tuple[list[Finding], list[Re
     if len(comp) < 3:
         return [], [Rejection("sensor_place", f"{len(comp)} mode(s) paired with the model: at least 3 are needed")], {}
     table = comac_table(outcome.modes, outcome.model_modes, comp)
-    low = [str(s) for s, c in zip(table["sensor"], table["comac"]) if c < LOW_COMAC]
+    low = [s for s, _ in low_comac(table)]
     if len(low) < 2:
         known = table.dropna(subset=["comac"])
         worst = known.loc[known["comac"].idxmin()] if len(known) else None
@@ -359,7 +359,7 @@ def placement_findings(outcome: IdentifyOutcome) -> tuple[list[Finding], list[Re
     after = float(np.mean([1 - table_macs[c, k] for k, c in enumerate(chosen)]))
     best = int(np.argmax(table_macs.mean(axis=1)))
     metric = "mean 1 - MAC of each paired mode with the places chosen on the other modes"
-    comacs = ", ".join(f"{s} {c:.2f}" for s, c in zip(table["sensor"], table["comac"]) if str(s) in low)
+    comacs = ", ".join(f"{s} {c:.2f}" for s, c in low_comac(table))
     if best == 0 or not after < 0.5 * before:
         return [], [Rejection("sensor_place", f"sensors {comacs} (COMAC) are unlike the model, but no exchange of "
                                               f"their places explains the shapes on held-out modes", metric,
@@ -370,8 +370,7 @@ def placement_findings(outcome: IdentifyOutcome) -> tuple[list[Finding], list[Re
     agree = sum(c == best for c in chosen)
     found = Finding(
         "sensor_place", agree / n,
-        {"sensors": [f"S{i:02d}", f"S{j:02d}"], "comac": {s: float(c) for s, c in zip(table["sensor"], table["comac"])
-                                                        if str(s) in low},
+        {"sensors": [f"S{i:02d}", f"S{j:02d}"], "comac": dict(low_comac(table)),
          "mac_before": [float(v) for v in table_macs[0]], "mac_after": [float(v) for v in table_macs[best]]},
         f"S{i:02d} and S{j:02d} move as the model's points of each other (COMAC {comacs}); with their places "
         f"exchanged the paired modes' MAC go from {', '.join(f'{v:.2f}' for v in table_macs[0])} to "

@@ -20,7 +20,7 @@ import pandas as pd
 from model.kinematics import POINT_NAMES, reference_positions
 from oma.averaging import residual_envelope
 from oma.modes import Body, Method
-from pipelines.comparison import LOW_COMAC, comac_table, shared_mac_matrix
+from pipelines.comparison import LOW_COMAC, comac_table, low_comac, shared_mac_matrix
 from pipelines.discrepancy import EVENT_THRESHOLD, INPUT_LABELS
 from pipelines.figures import (
     plot_decay_fit,
@@ -140,12 +140,16 @@ MOST_SENSORS_LOW = 1 / 3
 def low_comac_sensors(outcome: IdentifyOutcome) -> list[tuple[str, float]]:
     """(sensor, COMAC) of the sensors whose COMAC over the paired modes is below
     :data:`pipelines.comparison.LOW_COMAC`, lowest first."""
-    table = comac_table(outcome.modes, outcome.model_modes, outcome.comparison)
-    low = table[table["comac"] < LOW_COMAC]
-    return sorted(zip(low["sensor"], low["comac"].astype(float)), key=lambda t: t[1])
+    return sorted(low_comac(comac_table(outcome.modes, outcome.model_modes, outcome.comparison)), key=lambda t: t[1])
 
 
-def _low_comac_text(low: Sequence[tuple[str, float]], n_sensors: int) -> str:
+def comac_note(table: pd.DataFrame) -> str:
+    """What the report says of the sensors below :data:`pipelines.comparison.LOW_COMAC` in ``table``
+    (:func:`pipelines.comparison.comac_table`); "" when there is none."""
+    low = sorted(low_comac(table), key=lambda t: t[1])
+    if not low:
+        return ""
+    n_sensors = len(table)
     if len(low) > MOST_SENSORS_LOW * n_sensors:
         return (f"COMAC below {LOW_COMAC:g} at {len(low)} of {n_sensors} sensors over the paired modes: the "
                 "measured shapes are unlike the model's nearly everywhere, which points at the model (or its pairing "
@@ -180,9 +184,9 @@ def summary_items(outcome: IdentifyOutcome,
     else:
         items.append(("Card faults", "None."))
     items.extend((str(t), str(x)) for t, x in (diagnosis_findings(outcome) if findings is None else findings))
-    low = low_comac_sensors(outcome)
-    if low:
-        items.append(("Sensors unlike the model", _low_comac_text(low, len(outcome.model_modes.points))))
+    note = comac_note(comac_table(outcome.modes, outcome.model_modes, outcome.comparison))
+    if note:
+        items.append(("Sensors unlike the model", note))
     forcing = outcome.battery.forcing if outcome.battery is not None else ()
     if forcing:
         items.append(("Forcing lines", f"{len(forcing)}, not modes: " + "; ".join(
@@ -417,9 +421,8 @@ def _battery_sections(rep: Report, outcome: IdentifyOutcome) -> None:
         rep.add_table(comacs.rename(columns={"comac": "COMAC [-]", "n_pairs": "paired modes"}),
                       caption="COMAC per sensor over the paired modes (1: the sensor moves as the model predicts in "
                               "every pair; signed, so that a reversed or misplaced sensor stands out)")
-        low = low_comac_sensors(outcome)
-        if low:
-            rep.add_text(_low_comac_text(low, len(comacs)), warning=True)
+        if note := comac_note(comacs):
+            rep.add_text(note, warning=True)
     macs, common = shared_mac_matrix(bat.modes, mm)
     if macs.size and common:
         rep.add_figure_later(partial(plot_mac_matrix, macs, [str(i) for i, _ in numbered],

@@ -129,10 +129,10 @@ class Campaign:
             raise KeyError(f"{self.path or 'campaign.toml'}: no sensor {unknown} to take the place of")
         if sorted(places) != sorted(places.values()):
             raise ValueError(f"places must move the loggers among themselves (a permutation), got {dict(places)}")
+        place = {s: self.sensor(t) for s, t in places.items()}
         return dataclasses.replace(self, sensors=tuple(
-            dataclasses.replace(p, body=self.sensor(places[p.id]).body, at=self.sensor(places[p.id]).at,
-                                fraction=self.sensor(places[p.id]).fraction) if p.id in places else p
-            for p in self.sensors))
+            dataclasses.replace(p, body=place[p.id].body, at=place[p.id].at, fraction=place[p.id].fraction)
+            if p.id in place else p for p in self.sensors))
 
     def with_axes(self, axes: Mapping[int, tuple[str, str]]) -> "Campaign":
         """This campaign with the mounting of the loggers in ``axes`` (sensor id -> (axis_normal, axis_along))

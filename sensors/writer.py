@@ -24,6 +24,7 @@ from typing import Any, Optional, Sequence, Union
 import numpy as np
 
 from sensors._runs import runs
+from sensors.crc import sector_crc_ok
 from sensors.format import (
     BLOCK_DTYPE,
     DEFAULT_ACC_SCALE,
@@ -524,8 +525,7 @@ def turn_card(folder: str | os.PathLike, axes: str) -> int:
         if n <= 0:
             continue
         sectors = raw[SECTOR : SECTOR * (n + 1)].reshape(n, SECTOR)
-        stored = sectors[:, 508:].copy().view("<u4").ravel()
-        good = np.array([zlib.crc32(s[:508].tobytes()) for s in sectors], dtype="<u4") == stored
+        good = sector_crc_ok(sectors)
         sel = sectors[good]  # a copy of the blocks to turn, written back with their new CRCs
         rec = sel.view(BLOCK_DTYPE).ravel()["records"]  # (k, 35, 7) int16, a view of sel
         rec[..., cols] = np.clip(-rec[..., cols].astype(np.int32), -32768, 32767)
